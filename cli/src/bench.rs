@@ -1,0 +1,135 @@
+//! `pendubot bench sim`: closed-loop steps per second on one core, beside the bare plant
+//! integration measured in the same run, and the allocations counted inside the step loop.
+
+use crate::config_file::LoadedScenario;
+use crate::design_cmd::obtain;
+use anyhow::Result;
+use clap::{Args, Subcommand};
+use pendubot_core::model::integrate::rk4_step;
+use pendubot_core::sim::build;
+use serde::Serialize;
+use std::hint::black_box;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+/// Counts heap allocations so the bench can prove the step loop makes none.
+pub struct CountingAlloc;
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+unsafe impl std::alloc::GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        std::alloc::System.alloc(layout)
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        std::alloc::System.dealloc(ptr, layout)
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        std::alloc::System.realloc(ptr, layout, new_size)
+    }
+}
+
+#[global_allocator]
+static GLOBAL: CountingAlloc = CountingAlloc;
+
+#[derive(Args)]
+pub struct BenchArgs {
+    #[command(subcommand)]
+    pub what: BenchWhat,
+}
+
+#[derive(Subcommand)]
+pub enum BenchWhat {
+    /// Offline closed loop (plant + observer + supervisor + laws) throughput.
+    Sim {
+        /// Scenario to run (default: the swing-up from rest).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Simulated seconds per repetition.
+        #[arg(long, default_value_t = 20.0)]
+        seconds: f64,
+        /// Repetitions (the best is reported, as well as the median).
+        #[arg(long, default_value_t = 5)]
+        repeat: usize,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Serialize)]
+struct SimBench {
+    steps_per_s: f64,
+    steps_per_s_median: f64,
+    realtime_factor: f64,
+    ts: f64,
+    steps_per_repetition: u64,
+    repetitions: usize,
+    allocations_in_step_loop: u64,
+    /// Bare RK4 plant steps per second in the same run (the yardstick).
+    yardstick_rk4_steps_per_s: f64,
+    closed_loop_cost_vs_rk4: f64,
+    target_steps_per_s: f64,
+}
+
+pub fn run(a: BenchArgs) -> Result<bool> {
+    match a.what {
+        BenchWhat::Sim { scenario, seconds, repeat, json } => sim(scenario, seconds, repeat, json),
+    }
+}
+
+fn sim(scenario: Option<PathBuf>, seconds: f64, repeat: usize, json: bool) -> Result<bool> {
+    let path = scenario.unwrap_or_else(crate::default_scenario);
+    let loaded = LoadedScenario::load(&path)?;
+    let mut sc = loaded.scenario.clone();
+    sc.duration = seconds;
+    let design = obtain(None, loaded.design_path(), &sc.plant, &sc.controller, sc.ts, true)?;
+    let n = (seconds / sc.ts) as u64;
+    let mut rates = Vec::new();
+    let mut allocs = 0;
+    for _ in 0..repeat.max(1) {
+        let mut r = build(&sc, &design);
+        let before = ALLOCATIONS.load(Ordering::Relaxed);
+        let t0 = Instant::now();
+        for _ in 0..n {
+            black_box(r.step());
+        }
+        let dt = t0.elapsed().as_secs_f64();
+        allocs += ALLOCATIONS.load(Ordering::Relaxed) - before - r.jumps.len().min(1) as u64 * 0;
+        rates.push(n as f64 / dt);
+    }
+    // Yardstick: the plant's integrator alone.
+    let params = sc.plant.params();
+    let mut x = sc.initial.state;
+    let t0 = Instant::now();
+    for k in 0..n {
+        x = rk4_step(&params, black_box(&x), black_box((k as f64 * 1e-3).sin()), [0.0; 2], sc.ts);
+    }
+    black_box(x);
+    let rk4_rate = n as f64 / t0.elapsed().as_secs_f64();
+    rates.sort_by(f64::total_cmp);
+    let best = *rates.last().unwrap_or(&0.0);
+    let median = rates[rates.len() / 2];
+    let b = SimBench {
+        steps_per_s: best,
+        steps_per_s_median: median,
+        realtime_factor: best * sc.ts,
+        ts: sc.ts,
+        steps_per_repetition: n,
+        repetitions: rates.len(),
+        allocations_in_step_loop: allocs,
+        yardstick_rk4_steps_per_s: rk4_rate,
+        closed_loop_cost_vs_rk4: rk4_rate / best,
+        target_steps_per_s: 2.0e6,
+    };
+    if json {
+        println!("{}", serde_json::to_string_pretty(&b)?);
+    } else {
+        println!("closed loop, one core: {:.3e} steps/s (median {:.3e}), real-time factor {:.0}x at Ts = {} s", b.steps_per_s, b.steps_per_s_median, b.realtime_factor, b.ts);
+        println!("yardstick (bare RK4 plant step): {:.3e} steps/s; a closed-loop step costs {:.2} RK4 steps", b.yardstick_rk4_steps_per_s, b.closed_loop_cost_vs_rk4);
+        println!("allocations inside the step loop: {} over {} steps x {} repetitions", b.allocations_in_step_loop, n, b.repetitions);
+        println!("target >= 2.0e6 steps/s: {}", if best >= 2.0e6 { "met" } else { "MISSED" });
+    }
+    Ok(true)
+}

@@ -1,0 +1,56 @@
+//! `pendubot` — one command for the Pendubot throw-and-catch stack.
+
+mod bench;
+mod config_file;
+mod design_cmd;
+mod monte_carlo;
+mod plot;
+mod sim_cmd;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "pendubot", version, about = "Pendubot hybrid throw-and-catch supervisor: design, simulate, benchmark", long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Compute LQR gains, throw schedules, catch thresholds and timers for a plant.
+    ///
+    /// CONFIG is a plant file (keys: ts, plant, controller) or a scenario. The result is the
+    /// design file the supervisor loads (`controller.design` in a scenario).
+    Design(design_cmd::DesignArgs),
+    /// Run the offline closed loop of a scenario at Ts, or a Monte Carlo campaign.
+    Sim(sim_cmd::SimArgs),
+    /// Benchmarks.
+    Bench(bench::BenchArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result: Result<bool> = match cli.command {
+        Command::Design(a) => design_cmd::run(a),
+        Command::Sim(a) => sim_cmd::run(a),
+        Command::Bench(a) => bench::run(a),
+    };
+    match result {
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::from(1),
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// Default locations inside the repository (the binary may run from anywhere: paths are
+/// relative to the current directory, as users pass them).
+pub fn default_scenario() -> PathBuf {
+    PathBuf::from("launch-configs/scenarios/swing-up-from-rest.yaml")
+}

@@ -1,0 +1,249 @@
+//! Configuration types of a scenario (plant, controller, supervisor, disturbances) with value
+//! validation. Parsing text into these types (and reporting the key path of a parse error)
+//! happens in the CLI; [`Scenario::validate`] reports the key path of bad values.
+
+use crate::laws::lqr::LqrWeights;
+use crate::laws::throw::ThrowMode;
+use crate::model::{Link, Params, ShoulderFriction, State};
+use crate::observers::ObserverConfig;
+use crate::plant::{Disturbance, RigConfig};
+use crate::supervisor::{Mode, Path, SupervisorConfig};
+use serde::{Deserialize, Serialize};
+
+/// A validation failure: the key path (e.g. `plant.hardware.torque_limit`) and what was expected.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    pub path: String,
+    pub message: String,
+}
+
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.path, self.message)
+    }
+}
+
+fn err(path: impl Into<String>, message: impl Into<String>) -> ConfigError {
+    ConfigError { path: path.into(), message: message.into() }
+}
+
+fn sub(prefix: &str, (key, msg): (String, String)) -> ConfigError {
+    err(format!("{prefix}.{key}"), msg)
+}
+
+/// How the plant's parameters are given.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum ModelSpec {
+    /// Mechatronic Systems P-1, seed 002's identified θ.
+    P1,
+    /// Lumped parameters θ1..θ7 and gravity.
+    Theta {
+        theta: [f64; 7],
+        #[serde(default = "default_g")]
+        g: f64,
+    },
+    /// Physical link data (θ derived).
+    Physical {
+        link1: Link,
+        link2: Link,
+        #[serde(default = "default_g")]
+        g: f64,
+    },
+}
+
+fn default_g() -> f64 {
+    crate::model::params::GRAVITY
+}
+
+impl Default for ModelSpec {
+    fn default() -> Self {
+        Self::P1
+    }
+}
+
+/// The plant: model, friction model, sensors and actuator.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantConfig {
+    pub model: ModelSpec,
+    pub shoulder_friction: ShoulderFriction,
+    pub hardware: RigConfig,
+}
+
+impl PlantConfig {
+    pub fn params(&self) -> Params {
+        let mut p = match self.model {
+            ModelSpec::P1 => Params::p1(),
+            ModelSpec::Theta { theta, g } => Params { theta, g, shoulder_friction: ShoulderFriction::Viscous },
+            ModelSpec::Physical { link1, link2, g } => Params::from_links(&link1, &link2, g),
+        };
+        p.shoulder_friction = self.shoulder_friction;
+        p
+    }
+
+    pub fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
+        if let ModelSpec::Physical { link1, link2, .. } = &self.model {
+            for (name, l) in [("link1", link1), ("link2", link2)] {
+                let fields = [
+                    ("mass", l.mass, false),
+                    ("length", l.length, false),
+                    ("com", l.com, true),
+                    ("inertia", l.inertia, true),
+                    ("friction", l.friction, true),
+                ];
+                for (f, v, zero_ok) in fields {
+                    let ok = v.is_finite() && if zero_ok { v >= 0.0 } else { v > 0.0 };
+                    if !ok {
+                        let want = if zero_ok { ">= 0" } else { "> 0" };
+                        return Err(err(format!("{prefix}.model.physical.{name}.{f}"), format!("{v}: expected a finite value {want}")));
+                    }
+                }
+                if l.com > l.length {
+                    return Err(err(format!("{prefix}.model.physical.{name}.com"), format!("{}: the centre of mass must lie on the link (<= length {})", l.com, l.length)));
+                }
+            }
+        }
+        if let ShoulderFriction::Seed004 { gamma } = self.shoulder_friction {
+            if let Some(i) = gamma.iter().position(|g| !g.is_finite()) {
+                return Err(err(format!("{prefix}.shoulder_friction.gamma[{i}]"), "expected a finite number"));
+            }
+        }
+        let model_path = match self.model {
+            ModelSpec::P1 => "p1",
+            ModelSpec::Theta { .. } => "theta",
+            ModelSpec::Physical { .. } => "physical",
+        };
+        self.params().check().map_err(|m| err(format!("{prefix}.model.{model_path}"), m))?;
+        self.hardware.check().map_err(|e| sub(&format!("{prefix}.hardware"), e))
+    }
+}
+
+/// Controller stack: observer, laws, supervisor constants, throw design.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    pub observer: ObserverConfig,
+    /// LQR weights of κ_u and κ_r.
+    pub catch_weights: LqrWeights,
+    /// λ of κ_e.
+    pub energy_removal_gain: f64,
+    pub throw_mode: ThrowMode,
+    /// Weights of the time-varying LQR of tracking throws.
+    pub tracking_weights: LqrWeights,
+    /// Supervisor constants; when absent, the design file's proposal is used.
+    pub supervisor: Option<SupervisorConfig>,
+    /// Design file made by `pendubot design` (relative to the scenario file). When absent the
+    /// design is computed at start-up.
+    pub design: Option<String>,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        Self {
+            observer: ObserverConfig::default(),
+            catch_weights: LqrWeights::default(),
+            energy_removal_gain: 0.2,
+            throw_mode: ThrowMode::default(),
+            tracking_weights: LqrWeights { q: [100.0, 10.0, 100.0, 10.0], r: 1.0 },
+            supervisor: None,
+            design: None,
+        }
+    }
+}
+
+fn check_weights(prefix: &str, w: &LqrWeights) -> Result<(), ConfigError> {
+    for (i, q) in w.q.iter().enumerate() {
+        if !(q.is_finite() && *q >= 0.0) {
+            return Err(err(format!("{prefix}.q[{i}]"), format!("{q}: expected a weight >= 0")));
+        }
+    }
+    if !(w.r.is_finite() && w.r > 0.0) {
+        return Err(err(format!("{prefix}.r"), format!("{}: expected a weight > 0", w.r)));
+    }
+    Ok(())
+}
+
+impl ControllerConfig {
+    pub fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
+        self.observer.check().map_err(|e| sub(&format!("{prefix}.observer"), e))?;
+        check_weights(&format!("{prefix}.catch_weights"), &self.catch_weights)?;
+        check_weights(&format!("{prefix}.tracking_weights"), &self.tracking_weights)?;
+        let l = self.energy_removal_gain;
+        if !(l.is_finite() && l >= 0.0) {
+            return Err(err(format!("{prefix}.energy_removal_gain"), format!("{l}: expected lambda >= 0")));
+        }
+        if let Some(s) = &self.supervisor {
+            s.thresholds.check().map_err(|m| err(format!("{prefix}.supervisor.thresholds"), m))?;
+            s.timers.check().map_err(|m| err(format!("{prefix}.supervisor.timers"), m))?;
+        }
+        Ok(())
+    }
+}
+
+/// Initial condition of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Initial {
+    /// `[φ1, φ̇1, φ2, φ̇2]`.
+    pub state: State,
+    #[serde(default = "default_q")]
+    pub q: Mode,
+    #[serde(default = "default_p")]
+    pub p: Path,
+}
+
+fn default_q() -> Mode {
+    Mode::Recovery
+}
+fn default_p() -> Path {
+    Path::FromUprightRest
+}
+
+/// A simulation scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// Simulated duration [s].
+    pub duration: f64,
+    /// Control sample time [s] (seed: 0.5 ms).
+    #[serde(default = "default_ts")]
+    pub ts: f64,
+    /// Seed of the sensor-noise generator.
+    #[serde(default)]
+    pub seed: u64,
+    pub initial: Initial,
+    #[serde(default)]
+    pub plant: PlantConfig,
+    #[serde(default)]
+    pub controller: ControllerConfig,
+    #[serde(default)]
+    pub disturbances: Vec<Disturbance>,
+}
+
+pub fn default_ts() -> f64 {
+    0.0005
+}
+
+impl Scenario {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(self.duration.is_finite() && self.duration > 0.0 && self.duration <= 3600.0) {
+            return Err(err("duration", format!("{}: expected 0 < duration <= 3600 s", self.duration)));
+        }
+        if !(self.ts.is_finite() && self.ts >= 1e-5 && self.ts <= 0.05) {
+            return Err(err("ts", format!("{}: expected a sample time in [1e-5, 0.05] s", self.ts)));
+        }
+        if let Some(i) = self.initial.state.iter().position(|v| !v.is_finite()) {
+            return Err(err(format!("initial.state[{i}]"), "expected a finite number"));
+        }
+        self.plant.validate("plant")?;
+        self.controller.validate("controller")?;
+        for (i, d) in self.disturbances.iter().enumerate() {
+            d.check().map_err(|e| sub(&format!("disturbances[{i}]"), e))?;
+        }
+        Ok(())
+    }
+}

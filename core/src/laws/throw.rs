@@ -1,0 +1,154 @@
+//! α: throws between equilibrium neighbourhoods, built from collocated PFL (SPEC §3).
+//!
+//! A throw is designed once (see `design`) as a recorded torque schedule from the exact start
+//! equilibrium. At run time it executes in one of three modes:
+//! * `replay` — the recorded schedule open loop, as seed 002 does;
+//! * `live_pfl` — the PFL law with the designed gains and reference, closed loop;
+//! * `tracking` — the nominal trajectory of the schedule tracked with time-varying LQR.
+
+use super::lqr::LqrWeights;
+use super::pfl::{pfl_torque, PflGains};
+use crate::linalg::lqr_gain;
+use crate::model::integrate::rk4_step;
+use crate::model::linearize::discrete_jacobians;
+use crate::model::{Equilibrium, Params, State};
+use nalgebra::{Matrix4, Vector4};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::TAU;
+
+/// How a throw is executed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ThrowMode {
+    Replay,
+    LivePfl,
+    #[default]
+    Tracking,
+}
+
+/// A designed throw: what `pendubot design` records and the supervisor loads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThrowSchedule {
+    pub from: Equilibrium,
+    pub to: Equilibrium,
+    /// Sample time the schedule was recorded at [s].
+    pub ts: f64,
+    /// PFL outer-loop gains that produced the schedule.
+    pub gains: PflGains,
+    /// Link-1 reference relative to the start equilibrium's φ1 [rad].
+    pub phi1_ref_offset: f64,
+    /// Sample at which the nominal trajectory enters the target set deepest (the landing).
+    pub landing_step: usize,
+    /// Recorded torque, one value per sample: PFL up to the landing, then the target's
+    /// catch law on the nominal (so the nominal ends at the target equilibrium).
+    pub torque: Vec<f64>,
+}
+
+/// Runtime throw law.
+#[derive(Debug, Clone)]
+pub struct Throw {
+    pub schedule: ThrowSchedule,
+    pub mode: ThrowMode,
+    params: Params,
+    /// Nominal states x_nom[k] (reproduced from the schedule), for tracking.
+    nominal: Vec<State>,
+    /// Time-varying LQR gains along the nominal, for tracking.
+    gains: Vec<[f64; 4]>,
+    /// Multiples of 2π that map the start equilibrium onto the equivalent the throw began at.
+    anchor: [f64; 2],
+}
+
+impl Throw {
+    /// Prepares a throw: replays the schedule from the start equilibrium to rebuild the nominal
+    /// trajectory and runs the backward Riccati recursion for the tracking gains, with the
+    /// target's catch cost-to-go `terminal_p` as terminal cost.
+    pub fn new(
+        params: &Params,
+        schedule: ThrowSchedule,
+        mode: ThrowMode,
+        weights: &LqrWeights,
+        terminal_p: &[[f64; 4]; 4],
+    ) -> Self {
+        let nominal = nominal_trajectory(params, &schedule);
+        let gains = if mode == ThrowMode::Tracking {
+            tracking_gains(params, &schedule, &nominal, weights, terminal_p)
+        } else {
+            Vec::new()
+        };
+        Self { schedule, mode, params: *params, nominal, gains, anchor: [0.0; 2] }
+    }
+
+    /// Nominal trajectory (one state per sample, plus the final one).
+    pub fn nominal(&self) -> &[State] {
+        &self.nominal
+    }
+
+    /// Call when the throw starts: picks the 2π-equivalent of the start equilibrium nearest to `x`.
+    pub fn enter(&mut self, x: &State) {
+        let s = self.schedule.from.state();
+        self.anchor = [
+            TAU * ((x[0] - s[0]) / TAU).round(),
+            TAU * ((x[2] - s[2]) / TAU).round(),
+        ];
+    }
+
+    /// Torque at sample `step` since the throw started.
+    #[inline]
+    pub fn torque(&self, step: usize, x: &State) -> f64 {
+        let sch = &self.schedule;
+        match self.mode {
+            ThrowMode::Replay => sch.torque.get(step).copied().unwrap_or(0.0),
+            ThrowMode::LivePfl => {
+                let reference = sch.from.state()[0] + self.anchor[0] + sch.phi1_ref_offset;
+                pfl_torque(&self.params, x, &sch.gains, reference)
+            }
+            ThrowMode::Tracking => {
+                let k = step.min(sch.torque.len() - 1);
+                let xn = &self.nominal[k];
+                let d = [
+                    x[0] - (xn[0] + self.anchor[0]),
+                    x[1] - xn[1],
+                    x[2] - (xn[2] + self.anchor[1]),
+                    x[3] - xn[3],
+                ];
+                let g = &self.gains[k];
+                sch.torque[k] - (g[0] * d[0] + g[1] * d[1] + g[2] * d[2] + g[3] * d[3])
+            }
+        }
+    }
+}
+
+/// Open-loop replay of the schedule from the exact start equilibrium.
+pub fn nominal_trajectory(params: &Params, schedule: &ThrowSchedule) -> Vec<State> {
+    let mut x = schedule.from.state();
+    let mut out = Vec::with_capacity(schedule.torque.len() + 1);
+    out.push(x);
+    for &u in &schedule.torque {
+        x = rk4_step(params, &x, u, [0.0; 2], schedule.ts);
+        out.push(x);
+    }
+    out
+}
+
+fn tracking_gains(
+    params: &Params,
+    schedule: &ThrowSchedule,
+    nominal: &[State],
+    weights: &LqrWeights,
+    terminal_p: &[[f64; 4]; 4],
+) -> Vec<[f64; 4]> {
+    let n = schedule.torque.len();
+    let q = Matrix4::from_diagonal(&Vector4::from(weights.q));
+    let mut p = Matrix4::from_fn(|i, j| terminal_p[i][j]);
+    let mut gains = vec![[0.0; 4]; n];
+    for k in (0..n).rev() {
+        let (a, b) = discrete_jacobians(params, &nominal[k], schedule.torque[k], schedule.ts);
+        let kk = lqr_gain(&a, &b, &p, weights.r);
+        let acl = a - b * kk;
+        p = q + kk.transpose() * weights.r * kk + acl.transpose() * p * acl;
+        p = (p + p.transpose()) * 0.5;
+        gains[k] = [kk[0], kk[1], kk[2], kk[3]];
+    }
+    gains
+}

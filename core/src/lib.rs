@@ -1,0 +1,18 @@
+//! Pure core of the Pendubot throw-and-catch stack.
+//!
+//! Everything here is a deterministic function of state, parameters and time: no I/O, no
+//! clocks, no threads, no DDS. The offline simulator (`sim`) and the ROS 2 nodes run this same
+//! code. Layers, bottom up: [`model`] → [`laws`] → [`supervisor`] (+ [`observers`]) →
+//! [`plant`] (simulated hardware) → [`sim`] (closed loop); [`design`] computes what the
+//! supervisor needs for a given plant; [`config`] holds the validated configuration types.
+
+pub mod config;
+pub mod design;
+pub mod laws;
+pub mod linalg;
+pub mod model;
+pub mod observers;
+pub mod plant;
+pub mod rng;
+pub mod sim;
+pub mod supervisor;

@@ -1,0 +1,249 @@
+//! The simulated plant: the core model integrated with RK4, encoders with quantization, noise
+//! and offset faults, and scheduled disturbances. Torque saturation is applied here too because
+//! it is what the motor amplifier does; the DDS driver adds its own safety layer on top.
+
+use crate::model::integrate::rk4_step;
+use crate::model::{Params, State};
+use crate::rng::Rng;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::TAU;
+
+/// Which joint a disturbance acts on (1 = shoulder, 2 = elbow).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "u8", into = "u8")]
+pub enum Joint {
+    Shoulder,
+    Elbow,
+}
+
+impl Joint {
+    pub fn index(self) -> usize {
+        match self {
+            Self::Shoulder => 0,
+            Self::Elbow => 1,
+        }
+    }
+}
+
+impl TryFrom<u8> for Joint {
+    type Error = String;
+    fn try_from(j: u8) -> Result<Self, String> {
+        match j {
+            1 => Ok(Self::Shoulder),
+            2 => Ok(Self::Elbow),
+            _ => Err(format!("joint {j}: expected 1 (shoulder) or 2 (elbow)")),
+        }
+    }
+}
+
+impl From<Joint> for u8 {
+    fn from(j: Joint) -> u8 {
+        j.index() as u8 + 1
+    }
+}
+
+/// A disturbance applied at a scheduled time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Disturbance {
+    /// External torque `torque` [N·m] on `joint` for `duration` [s] from `at` [s].
+    TorquePulse { at: f64, joint: Joint, torque: f64, duration: f64 },
+    /// Instantaneous change of the joint velocity by `delta` [rad/s].
+    VelocityKick { at: f64, joint: Joint, delta: f64 },
+    /// Encoder miscount: the reading of `joint` jumps by `counts` and stays wrong until a
+    /// calibration re-zeroes the angles.
+    EncoderOffset { at: f64, joint: Joint, counts: i64 },
+    /// Sets the standard deviation of the additive Gaussian angle noise [rad] (0 = off).
+    SensorNoise { at: f64, std: f64 },
+}
+
+impl Disturbance {
+    pub fn at(&self) -> f64 {
+        match *self {
+            Self::TorquePulse { at, .. }
+            | Self::VelocityKick { at, .. }
+            | Self::EncoderOffset { at, .. }
+            | Self::SensorNoise { at, .. } => at,
+        }
+    }
+    pub fn check(&self) -> Result<(), (String, String)> {
+        let at = self.at();
+        if !(at.is_finite() && at >= 0.0) {
+            return Err(("at".into(), format!("{at}: expected a time >= 0 [s]")));
+        }
+        match *self {
+            Self::TorquePulse { torque, duration, .. } => {
+                if !torque.is_finite() || torque.abs() > 100.0 {
+                    return Err(("torque".into(), format!("{torque}: expected |torque| <= 100 N·m")));
+                }
+                if !(duration.is_finite() && duration > 0.0 && duration <= 10.0) {
+                    return Err(("duration".into(), format!("{duration}: expected 0 < duration <= 10 s")));
+                }
+            }
+            Self::VelocityKick { delta, .. } => {
+                if !delta.is_finite() || delta.abs() > 50.0 {
+                    return Err(("delta".into(), format!("{delta}: expected |delta| <= 50 rad/s")));
+                }
+            }
+            Self::EncoderOffset { counts, .. } => {
+                if counts == 0 || counts.abs() > 1_000_000 {
+                    return Err(("counts".into(), format!("{counts}: expected a non-zero miscount, |counts| <= 1e6")));
+                }
+            }
+            Self::SensorNoise { std, .. } => {
+                if !(std.is_finite() && (0.0..=0.5).contains(&std)) {
+                    return Err(("std".into(), format!("{std}: expected 0 <= std <= 0.5 rad")));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Sensor and actuator properties of the simulated rig.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RigConfig {
+    /// Encoder counts per revolution (quadrature); 0 disables quantization.
+    pub counts_per_rev: u32,
+    /// Standard deviation of additive Gaussian angle noise at start [rad].
+    pub noise_std: f64,
+    /// Motor torque limit [N·m].
+    pub torque_limit: f64,
+}
+
+impl Default for RigConfig {
+    fn default() -> Self {
+        Self { counts_per_rev: 5000, noise_std: 0.0, torque_limit: 10.0 }
+    }
+}
+
+impl RigConfig {
+    pub fn check(&self) -> Result<(), (String, String)> {
+        if !(self.noise_std.is_finite() && (0.0..=0.5).contains(&self.noise_std)) {
+            return Err(("noise_std".into(), format!("{}: expected 0 <= noise_std <= 0.5 rad", self.noise_std)));
+        }
+        if !(self.torque_limit.is_finite() && self.torque_limit > 0.0) {
+            return Err(("torque_limit".into(), format!("{}: expected a limit > 0 N·m", self.torque_limit)));
+        }
+        Ok(())
+    }
+    /// Angle of one count [rad] (0 when quantization is off).
+    pub fn resolution(&self) -> f64 {
+        if self.counts_per_rev == 0 {
+            0.0
+        } else {
+            TAU / self.counts_per_rev as f64
+        }
+    }
+}
+
+/// The simulated Pendubot.
+#[derive(Debug, Clone)]
+pub struct SimulatedPlant {
+    pub params: Params,
+    pub rig: RigConfig,
+    ts: f64,
+    x: State,
+    step: u64,
+    disturbances: Vec<Disturbance>,
+    next_disturbance: usize,
+    active_pulses: Vec<(f64, usize, f64)>,
+    encoder_offset: [f64; 2],
+    noise_std: f64,
+    rng: Rng,
+}
+
+impl SimulatedPlant {
+    pub fn new(params: Params, rig: RigConfig, ts: f64, x0: State, mut disturbances: Vec<Disturbance>, seed: u64) -> Self {
+        disturbances.sort_by(|a, b| a.at().total_cmp(&b.at()));
+        Self {
+            params,
+            rig,
+            ts,
+            x: x0,
+            step: 0,
+            active_pulses: Vec::with_capacity(disturbances.len()),
+            disturbances,
+            next_disturbance: 0,
+            encoder_offset: [0.0; 2],
+            noise_std: rig.noise_std,
+            rng: Rng::new(seed),
+        }
+    }
+    /// True state.
+    pub fn state(&self) -> State {
+        self.x
+    }
+    /// Simulated time [s].
+    pub fn time(&self) -> f64 {
+        self.step as f64 * self.ts
+    }
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+    pub fn sample_time(&self) -> f64 {
+        self.ts
+    }
+    /// Encoder reading of both joints now: quantized, with offset faults and noise.
+    pub fn measure(&mut self) -> [f64; 2] {
+        let res = self.rig.resolution();
+        let mut y = [self.x[0], self.x[2]];
+        for (j, yj) in y.iter_mut().enumerate() {
+            if res > 0.0 {
+                *yj = (*yj / res).floor() * res;
+            }
+            *yj += self.encoder_offset[j];
+            if self.noise_std > 0.0 {
+                *yj += self.noise_std * self.rng.normal();
+            }
+        }
+        y
+    }
+    /// Saturates a torque command to the motor limit.
+    #[inline]
+    pub fn saturate(&self, u: f64) -> f64 {
+        u.clamp(-self.rig.torque_limit, self.rig.torque_limit)
+    }
+    /// Disturbances that fire at the current sample are applied; returns how many fired.
+    fn apply_due_disturbances(&mut self) -> usize {
+        let t = self.time() + 0.5 * self.ts;
+        let mut fired = 0;
+        while let Some(d) = self.disturbances.get(self.next_disturbance).copied() {
+            if d.at() > t {
+                break;
+            }
+            self.next_disturbance += 1;
+            fired += 1;
+            match d {
+                Disturbance::TorquePulse { joint, torque, duration, at } => {
+                    self.active_pulses.push((at + duration, joint.index(), torque));
+                }
+                Disturbance::VelocityKick { joint, delta, .. } => {
+                    self.x[2 * joint.index() + 1] += delta;
+                }
+                Disturbance::EncoderOffset { joint, counts, .. } => {
+                    let res = if self.rig.resolution() > 0.0 { self.rig.resolution() } else { TAU / 5000.0 };
+                    self.encoder_offset[joint.index()] += counts as f64 * res;
+                }
+                Disturbance::SensorNoise { std, .. } => self.noise_std = std,
+            }
+        }
+        fired
+    }
+    /// Advances one sample with shoulder torque `u` (saturated here) held constant.
+    /// Returns the torque actually applied.
+    pub fn advance(&mut self, u: f64) -> f64 {
+        self.apply_due_disturbances();
+        let t = self.time();
+        let mut tau_d = [0.0; 2];
+        self.active_pulses.retain(|&(end, _, _)| end > t + 1e-12);
+        for &(_, j, torque) in &self.active_pulses {
+            tau_d[j] += torque;
+        }
+        let applied = if u.is_finite() { self.saturate(u) } else { 0.0 };
+        self.x = rk4_step(&self.params, &self.x, applied, tau_d, self.ts);
+        self.step += 1;
+        applied
+    }
+}

@@ -1,0 +1,151 @@
+//! The offline closed loop: simulated plant + controller stack at Ts, sample by sample.
+
+pub mod stack;
+
+use crate::config::Scenario;
+use crate::design::Design;
+use crate::laws::Law;
+use crate::model::{Energies, Equilibrium, Params, State};
+use crate::plant::SimulatedPlant;
+use crate::supervisor::{Jump, Mode, Supervisor};
+use serde::{Deserialize, Serialize};
+pub use stack::{ControlSample, ControlStack};
+
+/// One recorded sample of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Sample {
+    pub t: f64,
+    pub x: State,
+    pub x_hat: State,
+    pub u: f64,
+    pub q: i8,
+    pub p: u8,
+    pub law: Law,
+    /// Energies of the estimate (what the supervisor saw).
+    pub energies: Energies,
+}
+
+/// When a run may stop early.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StopRule {
+    /// Run for the scenario's full duration.
+    FullDuration,
+    /// Stop once the upright catch has been held this long [s].
+    HeldFor(f64),
+}
+
+/// Outcome of a run (the `--json` of `pendubot sim`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    /// Ends in q = −3, entered at `catch_time_s` and never left, with the true state upright.
+    pub caught: bool,
+    pub catch_time_s: Option<f64>,
+    pub jumps: Vec<JumpRecord>,
+    pub final_state: State,
+    pub max_abs_torque: f64,
+    pub steps: u64,
+}
+
+/// A jump in report form: `{t, from, to, rule}` with q codes and p.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct JumpRecord {
+    pub t: f64,
+    pub from: i8,
+    pub to: i8,
+    pub p: u8,
+    pub rule: u8,
+}
+
+impl From<&Jump> for JumpRecord {
+    fn from(j: &Jump) -> Self {
+        Self { t: j.t, from: j.from.q(), to: j.to.q(), p: j.to_path.p(), rule: j.rule.0 }
+    }
+}
+
+/// Everything needed to run: the scenario and the design its controller uses.
+pub struct Run {
+    pub plant: SimulatedPlant,
+    pub stack: ControlStack,
+    pub jumps: Vec<Jump>,
+    pub max_abs_torque: f64,
+    catch_since: Option<f64>,
+}
+
+/// Builds the law set, supervisor and plant of a scenario from its design.
+pub fn build(scenario: &Scenario, design: &Design) -> Run {
+    let params = scenario.plant.params();
+    let c = &scenario.controller;
+    let laws = design.law_set(&params, c);
+    let sup_cfg = c.supervisor.unwrap_or(design.supervisor);
+    let supervisor = Supervisor::new(sup_cfg, scenario.ts, scenario.initial.q, scenario.initial.p);
+    let observer = c.observer.build(scenario.ts);
+    let limit = scenario.plant.hardware.torque_limit;
+    let stack = ControlStack::new(params, scenario.ts, limit, observer, supervisor, laws);
+    let plant = SimulatedPlant::new(
+        params,
+        scenario.plant.hardware,
+        scenario.ts,
+        scenario.initial.state,
+        scenario.disturbances.clone(),
+        scenario.seed,
+    );
+    Run { plant, stack, jumps: Vec::with_capacity(64), max_abs_torque: 0.0, catch_since: None }
+}
+
+impl Run {
+    /// One closed-loop sample: measure, control, advance. Returns the sample (for recording).
+    #[inline]
+    pub fn step(&mut self) -> Sample {
+        let t = self.plant.time();
+        let y = self.plant.measure();
+        let x = self.plant.state();
+        let c = self.stack.step(t, y, &mut self.jumps);
+        let applied = self.plant.advance(c.u);
+        self.max_abs_torque = self.max_abs_torque.max(applied.abs());
+        let sup = &self.stack.supervisor;
+        if sup.mode() == Mode::CatchUpright {
+            if self.catch_since.is_none() {
+                self.catch_since = Some(t);
+            }
+        } else {
+            self.catch_since = None;
+        }
+        Sample { t, x, x_hat: c.x_hat, u: applied, q: sup.mode().q(), p: sup.path().p(), law: c.law, energies: c.energies }
+    }
+
+    /// Time the current upright catch began, if the supervisor is in q = −3.
+    pub fn catch_since(&self) -> Option<f64> {
+        self.catch_since
+    }
+
+    pub fn summary(&self, params: &Params, exit_threshold: f64) -> RunSummary {
+        let x = self.plant.state();
+        let upright = crate::model::energy::w(params, Equilibrium::Upright, &x) < exit_threshold;
+        let caught = self.catch_since.is_some() && upright;
+        RunSummary {
+            caught,
+            catch_time_s: if caught { self.catch_since } else { None },
+            jumps: self.jumps.iter().map(JumpRecord::from).collect(),
+            final_state: x,
+            max_abs_torque: self.max_abs_torque,
+            steps: self.plant.steps(),
+        }
+    }
+}
+
+/// Runs a scenario; `record` receives every sample (pass `|_| {}` to record nothing).
+pub fn run(scenario: &Scenario, design: &Design, stop: StopRule, mut record: impl FnMut(&Sample)) -> RunSummary {
+    let mut r = build(scenario, design);
+    let n = (scenario.duration / scenario.ts).round() as u64;
+    for _ in 0..n {
+        let s = r.step();
+        record(&s);
+        if let (StopRule::HeldFor(hold), Some(since)) = (stop, r.catch_since) {
+            if s.t - since >= hold {
+                break;
+            }
+        }
+    }
+    let exit = r.stack.supervisor.cfg.thresholds.c_u_exit;
+    r.summary(&scenario.plant.params(), exit)
+}

@@ -1,0 +1,384 @@
+//! The hybrid throw-and-catch supervisor of seed 002 §II-B/§III-E (SPEC §4).
+//!
+//! Controller logic state (q, p, τ): logic mode q, throw-down path p, timer τ. Every sample the
+//! supervisor evaluates the jump rules on the energies of the *estimated* state and reports each
+//! jump with its time, from→to and the rule that fired.
+//!
+//! Evaluation order within one sample (documented priority):
+//! 1. rule 11 (path p) is applied first, so a throw down started in the same sample uses it;
+//! 2. at most one jump of q, the first applicable in the order
+//!    **4, 2, 1, 3, 8, 6, 5, 7, 10, 9** — catches (→ −3, → −2) outrank throws, throws outrank
+//!    hysteresis exits and timeouts, and the stuck detector / calibration end come last.
+//!
+//! The timer τ is reset at every jump, p-only jumps included. After a jump the new mode's
+//! rules are evaluated from the next sample on (no chains of jumps within one sample).
+
+use crate::laws::Law;
+use crate::model::Energies;
+use serde::{Deserialize, Serialize};
+
+/// Logic mode q.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(try_from = "i8", into = "i8")]
+pub enum Mode {
+    /// q = −3: catch at upright (κ_u).
+    CatchUpright,
+    /// q = −2: catch at rest (κ_r).
+    CatchRest,
+    /// q = 0: recovery, energy removal (κ_e).
+    Recovery,
+    /// q = 1: throw down (α_{ur→r} for p = 1, α_{ru→r} for p = 2).
+    ThrowDown,
+    /// q = 2: throw up (α_{r→u}).
+    ThrowUp,
+    /// q = 4: reset / calibration (κ_0).
+    Reset,
+}
+
+impl Mode {
+    pub const ALL: [Mode; 6] = [
+        Mode::CatchUpright,
+        Mode::CatchRest,
+        Mode::Recovery,
+        Mode::ThrowDown,
+        Mode::ThrowUp,
+        Mode::Reset,
+    ];
+    /// The seed's integer code.
+    pub fn q(self) -> i8 {
+        match self {
+            Self::CatchUpright => -3,
+            Self::CatchRest => -2,
+            Self::Recovery => 0,
+            Self::ThrowDown => 1,
+            Self::ThrowUp => 2,
+            Self::Reset => 4,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::CatchUpright => "catch_upright",
+            Self::CatchRest => "catch_rest",
+            Self::Recovery => "recovery",
+            Self::ThrowDown => "throw_down",
+            Self::ThrowUp => "throw_up",
+            Self::Reset => "reset",
+        }
+    }
+    /// The law this mode applies on path `p`.
+    pub fn law(self, path: Path) -> Law {
+        match (self, path) {
+            (Self::CatchUpright, _) => Law::KappaU,
+            (Self::CatchRest, _) => Law::KappaR,
+            (Self::Recovery, _) => Law::KappaE,
+            (Self::ThrowDown, Path::FromUprightRest) => Law::AlphaUrR,
+            (Self::ThrowDown, Path::FromRestUpright) => Law::AlphaRuR,
+            (Self::ThrowUp, _) => Law::AlphaRU,
+            (Self::Reset, _) => Law::Kappa0,
+        }
+    }
+}
+
+impl TryFrom<i8> for Mode {
+    type Error = String;
+    fn try_from(q: i8) -> Result<Self, String> {
+        Mode::ALL
+            .into_iter()
+            .find(|m| m.q() == q)
+            .ok_or_else(|| format!("q = {q} is not a logic mode (expected one of -3, -2, 0, 1, 2, 4)"))
+    }
+}
+
+impl From<Mode> for i8 {
+    fn from(m: Mode) -> i8 {
+        m.q()
+    }
+}
+
+/// Throw-down path p.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(try_from = "u8", into = "u8")]
+pub enum Path {
+    /// p = 1: from A_ur.
+    FromUprightRest,
+    /// p = 2: from A_ru.
+    FromRestUpright,
+}
+
+impl Path {
+    pub fn p(self) -> u8 {
+        match self {
+            Self::FromUprightRest => 1,
+            Self::FromRestUpright => 2,
+        }
+    }
+}
+
+impl TryFrom<u8> for Path {
+    type Error = String;
+    fn try_from(p: u8) -> Result<Self, String> {
+        match p {
+            1 => Ok(Self::FromUprightRest),
+            2 => Ok(Self::FromRestUpright),
+            _ => Err(format!("p = {p} is not a path (expected 1 or 2)")),
+        }
+    }
+}
+
+impl From<Path> for u8 {
+    fn from(p: Path) -> u8 {
+        p.p()
+    }
+}
+
+/// Energy thresholds (SPEC §4; names follow the seed: `c_u` enter, `c_u_exit` = c̄_u leave).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Thresholds {
+    pub c_u: f64,
+    pub c_u_exit: f64,
+    pub c_r: f64,
+    pub c_r_exit: f64,
+    pub c_r_to_u: f64,
+    pub c_ur_to_r: f64,
+    pub c_ru_to_r: f64,
+}
+
+impl Default for Thresholds {
+    /// Seed 002 values for the P-1.
+    fn default() -> Self {
+        Self {
+            c_u: 0.08,
+            c_u_exit: 0.55,
+            c_r: 0.2,
+            c_r_exit: 2.0,
+            c_r_to_u: 0.01,
+            c_ur_to_r: 0.1,
+            c_ru_to_r: 0.1,
+        }
+    }
+}
+
+/// Timer limits [s].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Timers {
+    pub t_r_to_u: f64,
+    pub t_ur_to_r: f64,
+    pub t_ru_to_r: f64,
+    pub t_reset: f64,
+    pub t_calib: f64,
+}
+
+impl Default for Timers {
+    fn default() -> Self {
+        Self { t_r_to_u: 1.5, t_ur_to_r: 2.0, t_ru_to_r: 2.0, t_reset: 8.0, t_calib: 7.0 }
+    }
+}
+
+impl Thresholds {
+    /// Checks that every threshold is positive and each exit lies above its entry.
+    pub fn check(&self) -> Result<(), String> {
+        let all = [
+            ("c_u", self.c_u),
+            ("c_u_exit", self.c_u_exit),
+            ("c_r", self.c_r),
+            ("c_r_exit", self.c_r_exit),
+            ("c_r_to_u", self.c_r_to_u),
+            ("c_ur_to_r", self.c_ur_to_r),
+            ("c_ru_to_r", self.c_ru_to_r),
+        ];
+        for (name, v) in all {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} = {v}: expected a finite energy > 0 [J]"));
+            }
+        }
+        if self.c_u_exit <= self.c_u {
+            return Err(format!(
+                "c_u_exit = {} must exceed c_u = {} (hysteresis)",
+                self.c_u_exit, self.c_u
+            ));
+        }
+        if self.c_r_exit <= self.c_r {
+            return Err(format!(
+                "c_r_exit = {} must exceed c_r = {} (hysteresis)",
+                self.c_r_exit, self.c_r
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl Timers {
+    pub fn check(&self) -> Result<(), String> {
+        let all = [
+            ("t_r_to_u", self.t_r_to_u),
+            ("t_ur_to_r", self.t_ur_to_r),
+            ("t_ru_to_r", self.t_ru_to_r),
+            ("t_reset", self.t_reset),
+            ("t_calib", self.t_calib),
+        ];
+        for (name, v) in all {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} = {v}: expected a finite duration > 0 [s]"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The jump rule that fired (numbering of SPEC §4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct Rule(pub u8);
+
+impl Rule {
+    pub fn description(self) -> &'static str {
+        match self.0 {
+            1 => "near A_ur or A_ru: throw down",
+            2 => "W_r < c_r: catch at rest",
+            3 => "W_r < c_r_to_u at rest: throw up",
+            4 => "W_u < c_u: catch at upright",
+            5 => "throw-down timer expired",
+            6 => "W_r > c_r_exit: left the rest basin",
+            7 => "throw-up timer expired",
+            8 => "W_u > c_u_exit: lost the upright catch",
+            9 => "calibration finished: angles re-zeroed",
+            10 => "stuck: no progress for T_reset, recalibrate",
+            11 => "path update near A_ur / A_ru",
+            _ => "unknown rule",
+        }
+    }
+}
+
+/// A reported jump.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Jump {
+    /// Time of the sample at which the jump happened [s].
+    pub t: f64,
+    pub from: Mode,
+    pub to: Mode,
+    pub from_path: Path,
+    pub to_path: Path,
+    pub rule: Rule,
+}
+
+/// What one supervisor sample produced.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepOutcome {
+    /// Rule 11 changed p.
+    pub path_jump: Option<Jump>,
+    /// A rule changed q.
+    pub mode_jump: Option<Jump>,
+    /// Rule 9 fired: the angle offsets must be re-zeroed now.
+    pub rezero: bool,
+}
+
+/// Configuration of the automaton.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisorConfig {
+    pub thresholds: Thresholds,
+    pub timers: Timers,
+}
+
+/// The hybrid automaton (x̂ is supplied each sample; this holds q, p, τ).
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    pub cfg: SupervisorConfig,
+    ts: f64,
+    q: Mode,
+    p: Path,
+    /// Samples since the last jump (τ = steps · Ts, exact and drift-free).
+    steps_in_mode: u64,
+}
+
+impl Supervisor {
+    pub fn new(cfg: SupervisorConfig, ts: f64, q0: Mode, p0: Path) -> Self {
+        Self { cfg, ts, q: q0, p: p0, steps_in_mode: 0 }
+    }
+    pub fn mode(&self) -> Mode {
+        self.q
+    }
+    pub fn path(&self) -> Path {
+        self.p
+    }
+    pub fn law(&self) -> Law {
+        self.q.law(self.p)
+    }
+    /// τ [s].
+    pub fn timer(&self) -> f64 {
+        self.steps_in_mode as f64 * self.ts
+    }
+    /// Samples since the last jump.
+    pub fn steps_in_mode(&self) -> u64 {
+        self.steps_in_mode
+    }
+
+    /// The mode rule that applies in mode `q` with energies `e` and timer `tau`, in priority order.
+    pub fn applicable_rule(&self, q: Mode, p: Path, tau: f64, e: &Energies) -> Option<(Rule, Mode)> {
+        use Mode::*;
+        let c = &self.cfg.thresholds;
+        let t = &self.cfg.timers;
+        let near_ur = e.w_ur < c.c_ur_to_r;
+        let near_ru = e.w_ru < c.c_ru_to_r;
+        let throw_down_limit = match p {
+            Path::FromUprightRest => t.t_ur_to_r,
+            Path::FromRestUpright => t.t_ru_to_r,
+        };
+        let candidates = [
+            (4, q != CatchUpright && e.w_u < c.c_u, CatchUpright),
+            (2, matches!(q, Recovery | ThrowDown) && e.w_r < c.c_r, CatchRest),
+            (1, q != ThrowDown && (near_ur || near_ru), ThrowDown),
+            (3, q == CatchRest && e.w_r < c.c_r_to_u, ThrowUp),
+            (8, q == CatchUpright && e.w_u > c.c_u_exit, Recovery),
+            (6, q == CatchRest && e.w_r > c.c_r_exit, Recovery),
+            (5, q == ThrowDown && tau > throw_down_limit, Recovery),
+            (7, q == ThrowUp && tau > t.t_r_to_u, Recovery),
+            (10, matches!(q, Recovery | CatchRest) && tau > t.t_reset, Reset),
+            (9, q == Reset && tau > t.t_calib, Recovery),
+        ];
+        candidates
+            .into_iter()
+            .find(|(_, applies, _)| *applies)
+            .map(|(rule, _, to)| (Rule(rule), to))
+    }
+
+    /// One sample at time `t` with the energies of the estimated state. Advances τ.
+    pub fn step(&mut self, t: f64, e: &Energies) -> StepOutcome {
+        let mut out = StepOutcome::default();
+        let c = &self.cfg.thresholds;
+        // Rule 11 first.
+        let new_p = if e.w_ur < c.c_ur_to_r {
+            Path::FromUprightRest
+        } else if e.w_ru < c.c_ru_to_r {
+            Path::FromRestUpright
+        } else {
+            self.p
+        };
+        if new_p != self.p {
+            out.path_jump = Some(Jump {
+                t,
+                from: self.q,
+                to: self.q,
+                from_path: self.p,
+                to_path: new_p,
+                rule: Rule(11),
+            });
+            self.p = new_p;
+            self.steps_in_mode = 0;
+        }
+        let tau = self.timer();
+        if let Some((rule, to)) = self.applicable_rule(self.q, self.p, tau, e) {
+            out.mode_jump = Some(Jump { t, from: self.q, to, from_path: self.p, to_path: self.p, rule });
+            out.rezero = rule.0 == 9;
+            self.q = to;
+            self.steps_in_mode = 0;
+        } else {
+            self.steps_in_mode += 1;
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests;
