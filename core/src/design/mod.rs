@@ -10,7 +10,7 @@ mod search;
 pub use basin::{BasinEstimate, BasinLevel};
 pub use search::{ThrowCandidate, ThrowSearch};
 
-use crate::config::{ControllerConfig, PlantConfig, Scenario, Initial};
+use crate::config::{ControllerConfig, Initial, PlantConfig, Scenario};
 use crate::laws::lqr::{Lqr, LqrError};
 use crate::laws::set::LawSet;
 use crate::laws::throw::{Throw, ThrowSchedule};
@@ -33,27 +33,47 @@ pub struct PlantFingerprint {
 
 impl PlantFingerprint {
     pub fn of(params: &Params, torque_limit: f64, ts: f64) -> Self {
-        Self { theta: params.theta, g: params.g, shoulder_friction: params.shoulder_friction, torque_limit, ts }
+        Self {
+            theta: params.theta,
+            g: params.g,
+            shoulder_friction: params.shoulder_friction,
+            torque_limit,
+            ts,
+        }
     }
     /// Describes the first difference from `other`, if any.
     pub fn mismatch(&self, other: &Self) -> Option<String> {
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * (1.0 + a.abs().max(b.abs()));
         for i in 0..7 {
             if !close(self.theta[i], other.theta[i]) {
-                return Some(format!("theta{} is {} in the design but {} in the scenario", i + 1, self.theta[i], other.theta[i]));
+                return Some(format!(
+                    "theta{} is {} in the design but {} in the scenario",
+                    i + 1,
+                    self.theta[i],
+                    other.theta[i]
+                ));
             }
         }
         if !close(self.g, other.g) {
-            return Some(format!("g is {} in the design but {} in the scenario", self.g, other.g));
+            return Some(format!(
+                "g is {} in the design but {} in the scenario",
+                self.g, other.g
+            ));
         }
         if self.shoulder_friction != other.shoulder_friction {
             return Some("the shoulder friction model differs".into());
         }
         if !close(self.torque_limit, other.torque_limit) {
-            return Some(format!("torque_limit is {} in the design but {} in the scenario", self.torque_limit, other.torque_limit));
+            return Some(format!(
+                "torque_limit is {} in the design but {} in the scenario",
+                self.torque_limit, other.torque_limit
+            ));
         }
         if !close(self.ts, other.ts) {
-            return Some(format!("ts is {} in the design but {} in the scenario", self.ts, other.ts));
+            return Some(format!(
+                "ts is {} in the design but {} in the scenario",
+                self.ts, other.ts
+            ));
         }
         None
     }
@@ -137,7 +157,12 @@ pub struct DesignOptions {
 
 impl Default for DesignOptions {
     fn default() -> Self {
-        Self { throw_torque_fraction: 0.7, basin_samples: 48, closed_loop_trials: 40, seed: 2 }
+        Self {
+            throw_torque_fraction: 0.7,
+            basin_samples: 48,
+            closed_loop_trials: 40,
+            seed: 2,
+        }
     }
 }
 
@@ -164,10 +189,19 @@ impl Design {
         // The catch laws were already designed once when this design was made, so failure here
         // would mean a corrupted design; the fingerprint check guards the plant.
         let ts = self.plant.ts;
-        let up = Lqr::design(params, 0.0, 0.0, ts, &c.catch_weights).unwrap_or_else(|e| panic!("kappa_u: {e}"));
+        let up = Lqr::design(params, 0.0, 0.0, ts, &c.catch_weights)
+            .unwrap_or_else(|e| panic!("kappa_u: {e}"));
         let rest = Lqr::design(params, std::f64::consts::PI, 0.0, ts, &c.catch_weights)
             .unwrap_or_else(|e| panic!("kappa_r: {e}"));
-        let throw = |s: &ThrowSchedule, terminal: &Lqr| Throw::new(params, s.clone(), c.throw_mode, &c.tracking_weights, &terminal.p);
+        let throw = |s: &ThrowSchedule, terminal: &Lqr| {
+            Throw::new(
+                params,
+                s.clone(),
+                c.throw_mode,
+                &c.tracking_weights,
+                &terminal.p,
+            )
+        };
         LawSet {
             throw_up: throw(&self.throws.up, &up),
             throw_down_ur: throw(&self.throws.down_from_ur, &rest),
@@ -192,8 +226,10 @@ pub fn design(
     let params = plant.params();
     let limit = plant.hardware.torque_limit;
     progress("catch laws (DARE)");
-    let up = Lqr::design(&params, 0.0, 0.0, ts, &c.catch_weights).map_err(|e| DesignError::Lqr("kappa_u", e))?;
-    let rest = Lqr::design(&params, PI, 0.0, ts, &c.catch_weights).map_err(|e| DesignError::Lqr("kappa_r", e))?;
+    let up = Lqr::design(&params, 0.0, 0.0, ts, &c.catch_weights)
+        .map_err(|e| DesignError::Lqr("kappa_u", e))?;
+    let rest = Lqr::design(&params, PI, 0.0, ts, &c.catch_weights)
+        .map_err(|e| DesignError::Lqr("kappa_r", e))?;
 
     progress("basin of the saturated upright catch");
     let basin = basin::estimate(&params, &up, &plant.hardware, ts, c, opts)?;
@@ -201,7 +237,11 @@ pub fn design(
     // Enter the catch well inside the verified basin, leave it at the basin's edge.
     let c_u = (0.5 * basin.c_basin).min(seed.c_u);
     let c_u_exit = basin.c_basin.max(2.0 * c_u);
-    let thresholds = Thresholds { c_u, c_u_exit, ..seed };
+    let thresholds = Thresholds {
+        c_u,
+        c_u_exit,
+        ..seed
+    };
 
     let cap = opts.throw_torque_fraction * limit;
     progress("throw up (PFL search)");
@@ -211,11 +251,17 @@ pub fn design(
         ref_offsets: vec![-PI],
         horizon_s: 3.0,
         torque_cap: cap,
+        avoid: vec![
+            (Equilibrium::UprightRest, thresholds.c_ur_to_r),
+            (Equilibrium::RestUpright, thresholds.c_ru_to_r),
+        ],
     };
-    let up_best = up_search.run(&params, ts, &up).ok_or(DesignError::NoThrow {
-        name: "alpha_r_u",
-        reason: format!("no PFL gains reach the upright within {cap:.2} N·m"),
-    })?;
+    let up_best = up_search
+        .run(&params, ts, &up)
+        .ok_or(DesignError::NoThrow {
+            name: "alpha_r_u",
+            reason: format!("no PFL gains reach the upright within {cap:.2} N·m"),
+        })?;
     progress("throws down (PFL search)");
     let down_ur = ThrowSearch {
         from: Equilibrium::UprightRest,
@@ -223,22 +269,36 @@ pub fn design(
         ref_offsets: vec![-PI, PI],
         horizon_s: 1.8,
         torque_cap: cap,
+        avoid: vec![(Equilibrium::RestUpright, thresholds.c_ru_to_r)],
     }
     .run(&params, ts, &rest)
-    .ok_or(DesignError::NoThrow { name: "alpha_ur_r", reason: format!("no PFL gains within {cap:.2} N·m") })?;
+    .ok_or(DesignError::NoThrow {
+        name: "alpha_ur_r",
+        reason: format!("no PFL gains within {cap:.2} N·m"),
+    })?;
     let down_ru = ThrowSearch {
         from: Equilibrium::RestUpright,
         to: Equilibrium::Rest,
-        ref_offsets: vec![0.0, -PI / 2.0, PI / 2.0, -PI, PI],
+        ref_offsets: (-4..=4).map(|i| i as f64 * PI / 4.0).collect(),
         horizon_s: 1.8,
         torque_cap: cap,
+        avoid: vec![(Equilibrium::UprightRest, thresholds.c_ur_to_r)],
     }
     .run(&params, ts, &rest)
-    .ok_or(DesignError::NoThrow { name: "alpha_ru_r", reason: format!("no PFL gains within {cap:.2} N·m") })?;
+    .ok_or(DesignError::NoThrow {
+        name: "alpha_ru_r",
+        reason: format!("no PFL gains within {cap:.2} N·m"),
+    })?;
 
     let seed_timers = Timers::default();
     let t_r_to_u = seed_timers.t_r_to_u.max(up_best.landing_time_s + 0.5);
-    let supervisor = SupervisorConfig { thresholds, timers: Timers { t_r_to_u, ..seed_timers } };
+    let supervisor = SupervisorConfig {
+        thresholds,
+        timers: Timers {
+            t_r_to_u,
+            ..seed_timers
+        },
+    };
     let mut design = Design {
         plant: PlantFingerprint::of(&params, limit, ts),
         supervisor,
@@ -252,26 +312,55 @@ pub fn design(
 
     progress("closed-loop checks of the throws");
     let mut rng = Rng::new(opts.seed ^ 0xC0FFEE);
-    let up_check = closed_loop_check(&design, plant, c, ts, opts.closed_loop_trials, Transition::Up, &mut rng);
+    let up_check = closed_loop_check(
+        &design,
+        plant,
+        c,
+        ts,
+        opts.closed_loop_trials,
+        Transition::Up,
+        &mut rng,
+    );
     // The timer must cover the slowest verified throw.
     if up_check.landed > 0 {
-        design.supervisor.timers.t_r_to_u = design.supervisor.timers.t_r_to_u.max(up_check.worst_throw_time_s + 0.3);
+        design.supervisor.timers.t_r_to_u = design
+            .supervisor
+            .timers
+            .t_r_to_u
+            .max(up_check.worst_throw_time_s + 0.3);
     }
-    let ur_check = closed_loop_check(&design, plant, c, ts, opts.closed_loop_trials, Transition::DownUr, &mut rng);
-    let ru_check = closed_loop_check(&design, plant, c, ts, opts.closed_loop_trials, Transition::DownRu, &mut rng);
+    let ur_check = closed_loop_check(
+        &design,
+        plant,
+        c,
+        ts,
+        opts.closed_loop_trials,
+        Transition::DownUr,
+        &mut rng,
+    );
+    let ru_check = closed_loop_check(
+        &design,
+        plant,
+        c,
+        ts,
+        opts.closed_loop_trials,
+        Transition::DownRu,
+        &mut rng,
+    );
     let th = &design.supervisor.thresholds;
-    let ev = |name: &str, cand: &ThrowCandidate, threshold: f64, check: ClosedLoopCheck| ThrowEvidence {
-        name: name.into(),
-        jp: cand.schedule.gains.jp,
-        jd: cand.schedule.gains.jd,
-        phi1_ref_offset: cand.schedule.phi1_ref_offset,
-        min_w_target: cand.min_w,
-        threshold,
-        margin: threshold - cand.min_w,
-        peak_torque: cand.peak_torque,
-        landing_time_s: cand.landing_time_s,
-        closed_loop: check,
-    };
+    let ev =
+        |name: &str, cand: &ThrowCandidate, threshold: f64, check: ClosedLoopCheck| ThrowEvidence {
+            name: name.into(),
+            jp: cand.schedule.gains.jp,
+            jd: cand.schedule.gains.jd,
+            phi1_ref_offset: cand.schedule.phi1_ref_offset,
+            min_w_target: cand.min_w,
+            threshold,
+            margin: threshold - cand.min_w,
+            peak_torque: cand.peak_torque,
+            landing_time_s: cand.landing_time_s,
+            closed_loop: check,
+        };
     design.evidence = Some(Evidence {
         catch_upright_gain: up.k,
         catch_upright_moduli: up.closed_loop_moduli,
@@ -297,8 +386,20 @@ enum Transition {
 /// A random state near `eq` with W_eq ≈ `level` (random direction, scaled onto the level set).
 pub(crate) fn state_on_level(params: &Params, eq: Equilibrium, level: f64, rng: &mut Rng) -> State {
     let e = eq.state();
-    let d = [rng.normal(), rng.normal() * 3.0, rng.normal(), rng.normal() * 3.0];
-    let at = |s: f64| [e[0] + s * d[0], e[1] + s * d[1], e[2] + s * d[2], e[3] + s * d[3]];
+    let d = [
+        rng.normal(),
+        rng.normal() * 3.0,
+        rng.normal(),
+        rng.normal() * 3.0,
+    ];
+    let at = |s: f64| {
+        [
+            e[0] + s * d[0],
+            e[1] + s * d[1],
+            e[2] + s * d[2],
+            e[3] + s * d[3],
+        ]
+    };
     let (mut lo, mut hi) = (0.0, 1e-3);
     while crate::model::energy::w(params, eq, &at(hi)) < level && hi < 100.0 {
         lo = hi;
@@ -334,9 +435,27 @@ fn closed_loop_check(
     for i in 0..trials {
         let (eq, level, q0, p0, limit) = match which {
             // From anywhere in the rest catch set below c_r: κ_r settles it, then the throw.
-            Transition::Up => (Equilibrium::Rest, rng.range(th.c_r_to_u, th.c_r), Mode::CatchRest, Path::FromUprightRest, timers.t_r_to_u),
-            Transition::DownUr => (Equilibrium::UprightRest, rng.range(0.0, th.c_ur_to_r), Mode::Recovery, Path::FromUprightRest, timers.t_ur_to_r),
-            Transition::DownRu => (Equilibrium::RestUpright, rng.range(0.0, th.c_ru_to_r), Mode::Recovery, Path::FromRestUpright, timers.t_ru_to_r),
+            Transition::Up => (
+                Equilibrium::Rest,
+                rng.range(th.c_r_to_u, th.c_r),
+                Mode::CatchRest,
+                Path::FromUprightRest,
+                timers.t_r_to_u,
+            ),
+            Transition::DownUr => (
+                Equilibrium::UprightRest,
+                rng.range(0.0, th.c_ur_to_r),
+                Mode::Recovery,
+                Path::FromUprightRest,
+                timers.t_ur_to_r,
+            ),
+            Transition::DownRu => (
+                Equilibrium::RestUpright,
+                rng.range(0.0, th.c_ru_to_r),
+                Mode::Recovery,
+                Path::FromRestUpright,
+                timers.t_ru_to_r,
+            ),
         };
         let x0 = state_on_level(&params, eq, level, rng);
         let scenario = Scenario {
@@ -345,16 +464,34 @@ fn closed_loop_check(
             duration: 12.0,
             ts,
             seed: rng.next_u64() ^ i as u64,
-            initial: Initial { state: x0, q: q0, p: p0 },
+            initial: Initial {
+                state: x0,
+                q: q0,
+                p: p0,
+            },
             plant: *plant,
-            controller: ControllerConfig { supervisor: Some(design.supervisor), design: None, ..c.clone() },
+            controller: ControllerConfig {
+                supervisor: Some(design.supervisor),
+                design: None,
+                ..c.clone()
+            },
             disturbances: vec![],
         };
         let mut throw_start = None;
         let mut done_at = None;
-        let target = if which == Transition::Up { Mode::CatchUpright } else { Mode::CatchRest };
-        let start_mode = if which == Transition::Up { Mode::ThrowUp } else { Mode::ThrowDown };
+        let target = if which == Transition::Up {
+            Mode::CatchUpright
+        } else {
+            Mode::CatchRest
+        };
+        let start_mode = if which == Transition::Up {
+            Mode::ThrowUp
+        } else {
+            Mode::ThrowDown
+        };
         let mut r = sim::build(&scenario, design);
+        // The transition is entered from a running loop whose estimate has converged.
+        r.stack.start_estimate_at(&x0);
         let n = (scenario.duration / ts) as usize;
         for _ in 0..n {
             let s = r.step();
@@ -371,7 +508,8 @@ fn closed_loop_check(
                 }
             }
             if let Some(d) = done_at {
-                if which != Transition::Up || r.catch_since().is_some_and(|since| s.t - since > 1.0) {
+                if which != Transition::Up || r.catch_since().is_some_and(|since| s.t - since > 1.0)
+                {
                     if d <= limit {
                         landed += 1;
                         worst = worst.max(d);
@@ -381,7 +519,11 @@ fn closed_loop_check(
             }
         }
     }
-    ClosedLoopCheck { trials, landed, worst_throw_time_s: worst }
+    ClosedLoopCheck {
+        trials,
+        landed,
+        worst_throw_time_s: worst,
+    }
 }
 
 /// Energies of a state (re-export for the CLI's tables).

@@ -19,6 +19,9 @@ pub struct ThrowSearch {
     pub horizon_s: f64,
     /// Largest |u| the nominal may use.
     pub torque_cap: f64,
+    /// Sets {W_e < c} the nominal must never enter: passing through them would make the
+    /// supervisor abandon the throw (rule 1) or re-route it (rule 11).
+    pub avoid: Vec<(Equilibrium, f64)>,
 }
 
 /// The best throw found.
@@ -44,7 +47,11 @@ impl ThrowSearch {
         let mut x = self.from.state();
         let reference = x[0] + offset;
         let n = (self.horizon_s / ts) as usize;
-        let mut best = Score { min_w: f64::INFINITY, step: 0, peak: 0.0 };
+        let mut best = Score {
+            min_w: f64::INFINITY,
+            step: 0,
+            peak: 0.0,
+        };
         for k in 0..n {
             let u = pfl_torque(p, &x, gains, reference);
             if !u.is_finite() || u.abs() > self.torque_cap {
@@ -52,6 +59,9 @@ impl ThrowSearch {
             }
             best.peak = best.peak.max(u.abs());
             x = rk4_step(p, &x, u, [0.0; 2], ts);
+            if self.avoid.iter().any(|&(eq, c)| w(p, eq, &x) < c) {
+                return None;
+            }
             let wt = w(p, self.to, &x);
             if wt < best.min_w {
                 best.min_w = wt;
@@ -84,7 +94,10 @@ impl ThrowSearch {
             while step > 0.002 {
                 let mut improved = false;
                 for (dp, dd) in [(step, 0.0), (-step, 0.0), (0.0, step), (0.0, -step)] {
-                    let g = PflGains { jp: (lp + dp).exp(), jd: (ld + dd).exp() };
+                    let g = PflGains {
+                        jp: (lp + dp).exp(),
+                        jd: (ld + dd).exp(),
+                    };
                     if let Some(s) = self.score(p, ts, &g, offset) {
                         if s.min_w < wbest {
                             wbest = s.min_w;

@@ -17,11 +17,11 @@ pub struct LawSet {
 
 impl LawSet {
     /// Called when `law` becomes active with estimate `x` (throws anchor themselves here).
-    pub fn enter(&mut self, law: Law, x: &State) {
+    pub fn enter(&mut self, law: Law, x: &State, limit: f64) {
         match law {
-            Law::AlphaRU => self.throw_up.enter(x),
-            Law::AlphaUrR => self.throw_down_ur.enter(x),
-            Law::AlphaRuR => self.throw_down_ru.enter(x),
+            Law::AlphaRU => self.throw_up.enter(x, limit),
+            Law::AlphaUrR => self.throw_down_ur.enter(x, limit),
+            Law::AlphaRuR => self.throw_down_ru.enter(x, limit),
             _ => {}
         }
     }

@@ -57,7 +57,13 @@ pub struct Throw {
     gains: Vec<[f64; 4]>,
     /// Multiples of 2π that map the start equilibrium onto the equivalent the throw began at.
     anchor: [f64; 2],
+    /// Execute the mirror image of the throw (x ↦ 2e − x, u ↦ −u about the start equilibrium e;
+    /// the dynamics are odd about every unforced equilibrium). Chosen at entry.
+    mirrored: bool,
 }
+
+/// Look-ahead used at entry to choose between the throw and its mirror image [s].
+const MIRROR_LOOKAHEAD_S: f64 = 0.3;
 
 impl Throw {
     /// Prepares a throw: replays the schedule from the start equilibrium to rebuild the nominal
@@ -76,7 +82,15 @@ impl Throw {
         } else {
             Vec::new()
         };
-        Self { schedule, mode, params: *params, nominal, gains, anchor: [0.0; 2] }
+        Self {
+            schedule,
+            mode,
+            params: *params,
+            nominal,
+            gains,
+            anchor: [0.0; 2],
+            mirrored: false,
+        }
     }
 
     /// Nominal trajectory (one state per sample, plus the final one).
@@ -84,36 +98,100 @@ impl Throw {
         &self.nominal
     }
 
-    /// Call when the throw starts: picks the 2π-equivalent of the start equilibrium nearest to `x`.
-    pub fn enter(&mut self, x: &State) {
+    /// Whether the running throw is the mirror image of the recorded one.
+    pub fn is_mirrored(&self) -> bool {
+        self.mirrored
+    }
+
+    /// Call when the throw starts: picks the 2π-equivalent of the start equilibrium nearest to
+    /// `x`, and whichever of the throw and its mirror image the model predicts to track better
+    /// from `x` over a short look-ahead (a small start deviation decides which way link 2 falls).
+    pub fn enter(&mut self, x: &State, limit: f64) {
         let s = self.schedule.from.state();
         self.anchor = [
             TAU * ((x[0] - s[0]) / TAU).round(),
             TAU * ((x[2] - s[2]) / TAU).round(),
         ];
+        let n = ((MIRROR_LOOKAHEAD_S / self.schedule.ts) as usize).min(self.schedule.torque.len());
+        let cost = |mirrored: bool| {
+            let probe = self.clone_light(mirrored);
+            let mut xs = *x;
+            let mut total = 0.0;
+            for k in 0..n {
+                let u = probe.torque(k, &xs).clamp(-limit, limit);
+                xs = rk4_step(&self.params, &xs, u, [0.0; 2], self.schedule.ts);
+                let d = probe.deviation(k + 1, &xs);
+                total += d[0] * d[0] + 0.1 * d[1] * d[1] + d[2] * d[2] + 0.1 * d[3] * d[3];
+            }
+            total
+        };
+        let plain = cost(false);
+        let mirror = cost(true);
+        self.mirrored = mirror < plain;
+    }
+
+    /// A view sharing nothing mutable, for look-ahead rollouts (no allocation: borrows).
+    fn clone_light(&self, mirrored: bool) -> ThrowView<'_> {
+        ThrowView {
+            throw: self,
+            mirrored,
+        }
     }
 
     /// Torque at sample `step` since the throw started.
     #[inline]
     pub fn torque(&self, step: usize, x: &State) -> f64 {
-        let sch = &self.schedule;
-        match self.mode {
-            ThrowMode::Replay => sch.torque.get(step).copied().unwrap_or(0.0),
+        ThrowView {
+            throw: self,
+            mirrored: self.mirrored,
+        }
+        .torque(step, x)
+    }
+}
+
+/// A throw executed as recorded or mirrored.
+struct ThrowView<'a> {
+    throw: &'a Throw,
+    mirrored: bool,
+}
+
+impl ThrowView<'_> {
+    /// Nominal state at `k` mapped onto the anchored (and possibly mirrored) throw.
+    #[inline]
+    fn nominal_at(&self, k: usize) -> State {
+        let t = self.throw;
+        let xn = t.nominal[k.min(t.nominal.len() - 1)];
+        let e = t.schedule.from.state();
+        let xn = if self.mirrored {
+            [2.0 * e[0] - xn[0], -xn[1], 2.0 * e[2] - xn[2], -xn[3]]
+        } else {
+            xn
+        };
+        [xn[0] + t.anchor[0], xn[1], xn[2] + t.anchor[1], xn[3]]
+    }
+
+    #[inline]
+    fn deviation(&self, k: usize, x: &State) -> State {
+        let xn = self.nominal_at(k);
+        [x[0] - xn[0], x[1] - xn[1], x[2] - xn[2], x[3] - xn[3]]
+    }
+
+    #[inline]
+    fn torque(&self, step: usize, x: &State) -> f64 {
+        let t = self.throw;
+        let sch = &t.schedule;
+        let sign = if self.mirrored { -1.0 } else { 1.0 };
+        match t.mode {
+            ThrowMode::Replay => sign * sch.torque.get(step).copied().unwrap_or(0.0),
             ThrowMode::LivePfl => {
-                let reference = sch.from.state()[0] + self.anchor[0] + sch.phi1_ref_offset;
-                pfl_torque(&self.params, x, &sch.gains, reference)
+                let reference = sch.from.state()[0] + t.anchor[0] + sign * sch.phi1_ref_offset;
+                pfl_torque(&t.params, x, &sch.gains, reference)
             }
             ThrowMode::Tracking => {
                 let k = step.min(sch.torque.len() - 1);
-                let xn = &self.nominal[k];
-                let d = [
-                    x[0] - (xn[0] + self.anchor[0]),
-                    x[1] - xn[1],
-                    x[2] - (xn[2] + self.anchor[1]),
-                    x[3] - xn[3],
-                ];
-                let g = &self.gains[k];
-                sch.torque[k] - (g[0] * d[0] + g[1] * d[1] + g[2] * d[2] + g[3] * d[3])
+                let d = self.deviation(k, x);
+                let g = &t.gains[k];
+                sign * sch.torque[k] - (g[0] * d[0] + g[1] * d[1] + g[2] * d[2] + g[3] * d[3])
             }
         }
     }

@@ -33,7 +33,14 @@ pub struct ControlStack {
 }
 
 impl ControlStack {
-    pub fn new(params: Params, ts: f64, torque_limit: f64, observer: Box<dyn Observer>, supervisor: Supervisor, laws: LawSet) -> Self {
+    pub fn new(
+        params: Params,
+        ts: f64,
+        torque_limit: f64,
+        observer: Box<dyn Observer>,
+        supervisor: Supervisor,
+        laws: LawSet,
+    ) -> Self {
         Self {
             params,
             ts,
@@ -48,6 +55,17 @@ impl ControlStack {
         }
     }
 
+    /// Starts the observer at a known state instead of the first measurement (for checks that
+    /// model a transition entered with a converged estimate).
+    pub fn start_estimate_at(&mut self, x: &State) {
+        let y = self.offsets.apply([x[0], x[2]]);
+        self.observer.reset(y);
+        self.observer.initialize(x, self.ts);
+        self.started = true;
+        let law = self.supervisor.law();
+        self.laws.enter(law, x, self.torque_limit);
+    }
+
     /// One sample at time `t` from the raw encoder angles. Jumps are appended to `jumps`
     /// (which allocates only when a jump happens).
     pub fn step(&mut self, t: f64, raw: [f64; 2], jumps: &mut Vec<Jump>) -> ControlSample {
@@ -57,7 +75,7 @@ impl ControlStack {
             self.started = true;
             let x0 = self.observer.update(y, 0.0);
             let law = self.supervisor.law();
-            self.laws.enter(law, &x0);
+            self.laws.enter(law, &x0, self.torque_limit);
             return self.finish(t, x0, jumps);
         }
         let x_hat = self.observer.update(y, self.u_prev);
@@ -96,12 +114,21 @@ impl ControlStack {
         }
         let law = self.supervisor.law();
         if law != before || outcome.mode_jump.is_some() || outcome.path_jump.is_some() {
-            self.laws.enter(law, &x_hat);
+            self.laws.enter(law, &x_hat, self.torque_limit);
         }
         let step = self.supervisor.steps_in_mode() as usize;
         let raw_u = self.laws.torque(law, step, &x_hat);
-        let u = if raw_u.is_finite() { raw_u.clamp(-self.torque_limit, self.torque_limit) } else { 0.0 };
+        let u = if raw_u.is_finite() {
+            raw_u.clamp(-self.torque_limit, self.torque_limit)
+        } else {
+            0.0
+        };
         self.u_prev = u;
-        ControlSample { x_hat, energies, law, u }
+        ControlSample {
+            x_hat,
+            energies,
+            law,
+            u,
+        }
     }
 }

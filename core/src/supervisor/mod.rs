@@ -10,8 +10,11 @@
 //!    **4, 2, 1, 3, 8, 6, 5, 7, 10, 9** — catches (→ −3, → −2) outrank throws, throws outrank
 //!    hysteresis exits and timeouts, and the stuck detector / calibration end come last.
 //!
-//! The timer τ is reset at every jump, p-only jumps included. After a jump the new mode's
-//! rules are evaluated from the next sample on (no chains of jumps within one sample).
+//! The timer τ is reset at every jump, p-only jumps included: τ = 0 at the sample of the jump,
+//! n·Ts n samples later, so a timer rule `τ > T` fires at the first sample with n·Ts > T.
+//! After a jump the new mode's rules are evaluated from the next sample on (no chains of jumps
+//! within one sample). The sets of rule 11 are disjoint for any sane thresholds (c < 2·θ5·g);
+//! were both to hold, p = 1 wins.
 
 use crate::laws::Law;
 use crate::model::Energies;
@@ -288,13 +291,16 @@ pub struct Supervisor {
     ts: f64,
     q: Mode,
     p: Path,
-    /// Samples since the last jump (τ = steps · Ts, exact and drift-free).
+    /// Samples since the last jump (τ = steps · Ts, exact and drift-free): 0 at the sample
+    /// of the jump, 1 at the next.
     steps_in_mode: u64,
+    /// Whether `step` has run once (the first sample is τ = 0 of the initial mode).
+    started: bool,
 }
 
 impl Supervisor {
     pub fn new(cfg: SupervisorConfig, ts: f64, q0: Mode, p0: Path) -> Self {
-        Self { cfg, ts, q: q0, p: p0, steps_in_mode: 0 }
+        Self { cfg, ts, q: q0, p: p0, steps_in_mode: 0, started: false }
     }
     pub fn mode(&self) -> Mode {
         self.q
@@ -345,6 +351,10 @@ impl Supervisor {
 
     /// One sample at time `t` with the energies of the estimated state. Advances τ.
     pub fn step(&mut self, t: f64, e: &Energies) -> StepOutcome {
+        if self.started {
+            self.steps_in_mode += 1;
+        }
+        self.started = true;
         let mut out = StepOutcome::default();
         let c = &self.cfg.thresholds;
         // Rule 11 first.
@@ -373,8 +383,6 @@ impl Supervisor {
             out.rezero = rule.0 == 9;
             self.q = to;
             self.steps_in_mode = 0;
-        } else {
-            self.steps_in_mode += 1;
         }
         out
     }
