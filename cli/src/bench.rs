@@ -75,7 +75,12 @@ struct SimBench {
 
 pub fn run(a: BenchArgs) -> Result<bool> {
     match a.what {
-        BenchWhat::Sim { scenario, seconds, repeat, json } => sim(scenario, seconds, repeat, json),
+        BenchWhat::Sim {
+            scenario,
+            seconds,
+            repeat,
+            json,
+        } => sim(scenario, seconds, repeat, json),
     }
 }
 
@@ -84,7 +89,14 @@ fn sim(scenario: Option<PathBuf>, seconds: f64, repeat: usize, json: bool) -> Re
     let loaded = LoadedScenario::load(&path)?;
     let mut sc = loaded.scenario.clone();
     sc.duration = seconds;
-    let design = obtain(None, loaded.design_path(), &sc.plant, &sc.controller, sc.ts, true)?;
+    let design = obtain(
+        None,
+        loaded.design_path(),
+        &sc.plant,
+        &sc.controller,
+        sc.ts,
+        true,
+    )?;
     let n = (seconds / sc.ts) as u64;
     let mut rates = Vec::new();
     let mut allocs = 0;
@@ -104,7 +116,13 @@ fn sim(scenario: Option<PathBuf>, seconds: f64, repeat: usize, json: bool) -> Re
     let mut x = sc.initial.state;
     let t0 = Instant::now();
     for k in 0..n {
-        x = rk4_step(&params, black_box(&x), black_box((k as f64 * 1e-3).sin()), [0.0; 2], sc.ts);
+        x = rk4_step(
+            &params,
+            black_box(&x),
+            black_box((k as f64 * 1e-3).sin()),
+            [0.0; 2],
+            sc.ts,
+        );
     }
     black_box(x);
     let rk4_rate = n as f64 / t0.elapsed().as_secs_f64();
@@ -128,8 +146,14 @@ fn sim(scenario: Option<PathBuf>, seconds: f64, repeat: usize, json: bool) -> Re
     } else {
         println!("closed loop, one core: {:.3e} steps/s (median {:.3e}), real-time factor {:.0}x at Ts = {} s", b.steps_per_s, b.steps_per_s_median, b.realtime_factor, b.ts);
         println!("yardstick (bare RK4 plant step): {:.3e} steps/s; a closed-loop step costs {:.2} RK4 steps", b.yardstick_rk4_steps_per_s, b.closed_loop_cost_vs_rk4);
-        println!("allocations inside the step loop: {} over {} steps x {} repetitions", b.allocations_in_step_loop, n, b.repetitions);
-        println!("target >= 2.0e6 steps/s: {}", if best >= 2.0e6 { "met" } else { "MISSED" });
+        println!(
+            "allocations inside the step loop: {} over {} steps x {} repetitions",
+            b.allocations_in_step_loop, n, b.repetitions
+        );
+        println!(
+            "target >= 2.0e6 steps/s: {}",
+            if best >= 2.0e6 { "met" } else { "MISSED" }
+        );
     }
     Ok(true)
 }

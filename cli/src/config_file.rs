@@ -14,7 +14,11 @@ pub fn parse_yaml<T: DeserializeOwned>(text: &str, file: &Path) -> Result<T> {
     serde_path_to_error::deserialize(de).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner();
-        let at = if path == "." { "(top level)".to_string() } else { path };
+        let at = if path == "." {
+            "(top level)".to_string()
+        } else {
+            path
+        };
         anyhow!("{}: {at}: {inner}", file.display())
     })
 }
@@ -32,12 +36,21 @@ pub struct LoadedScenario {
 impl LoadedScenario {
     pub fn load(file: &Path) -> Result<Self> {
         let scenario: Scenario = parse_yaml(&read(file)?, file)?;
-        scenario.validate().map_err(|e| anyhow!("{}: {e}", file.display()))?;
-        Ok(Self { scenario, path: file.to_path_buf() })
+        scenario
+            .validate()
+            .map_err(|e| anyhow!("{}: {e}", file.display()))?;
+        Ok(Self {
+            scenario,
+            path: file.to_path_buf(),
+        })
     }
     /// The design file the scenario names, resolved against the scenario's directory.
     pub fn design_path(&self) -> Option<PathBuf> {
-        self.scenario.controller.design.as_ref().map(|d| resolve(&self.path, d))
+        self.scenario
+            .controller
+            .design
+            .as_ref()
+            .map(|d| resolve(&self.path, d))
     }
 }
 
@@ -70,16 +83,28 @@ pub struct PlantFile {
 pub fn load_plant_file(file: &Path) -> Result<PlantFile> {
     let text = read(file)?;
     // A scenario carries the same plant and controller sections.
-    let value: serde_yaml::Value = serde_yaml::from_str(&text).with_context(|| format!("{}: not YAML", file.display()))?;
+    let value: serde_yaml::Value =
+        serde_yaml::from_str(&text).with_context(|| format!("{}: not YAML", file.display()))?;
     let is_scenario = value.get("initial").is_some();
     let pf = if is_scenario {
         let s: Scenario = parse_yaml(&text, file)?;
-        s.validate().map_err(|e| anyhow!("{}: {e}", file.display()))?;
-        PlantFile { name: s.name, description: s.description, ts: s.ts, plant: s.plant, controller: s.controller }
+        s.validate()
+            .map_err(|e| anyhow!("{}: {e}", file.display()))?;
+        PlantFile {
+            name: s.name,
+            description: s.description,
+            ts: s.ts,
+            plant: s.plant,
+            controller: s.controller,
+        }
     } else {
         let pf: PlantFile = parse_yaml(&text, file)?;
-        pf.plant.validate("plant").map_err(|e| anyhow!("{}: {e}", file.display()))?;
-        pf.controller.validate("controller").map_err(|e| anyhow!("{}: {e}", file.display()))?;
+        pf.plant
+            .validate("plant")
+            .map_err(|e| anyhow!("{}: {e}", file.display()))?;
+        pf.controller
+            .validate("controller")
+            .map_err(|e| anyhow!("{}: {e}", file.display()))?;
         pf
     };
     Ok(pf)

@@ -25,10 +25,15 @@ pub struct DesignArgs {
 
 pub fn run(a: DesignArgs) -> Result<bool> {
     let pf = load_plant_file(&a.config)?;
-    let opts = DesignOptions { closed_loop_trials: a.trials, ..DesignOptions::default() };
+    let opts = DesignOptions {
+        closed_loop_trials: a.trials,
+        ..DesignOptions::default()
+    };
     let t0 = Instant::now();
-    let d = design(&pf.plant, &pf.controller, pf.ts, &opts, |stage| eprintln!("design: {stage} ..."))
-        .map_err(|e| anyhow!("{}: {e}", a.config.display()))?;
+    let d = design(&pf.plant, &pf.controller, pf.ts, &opts, |stage| {
+        eprintln!("design: {stage} ...")
+    })
+    .map_err(|e| anyhow!("{}: {e}", a.config.display()))?;
     eprintln!("design: done in {:.1} s", t0.elapsed().as_secs_f64());
     if let Some(out) = &a.output {
         let text = serde_yaml::to_string(&d)?;
@@ -40,7 +45,11 @@ pub fn run(a: DesignArgs) -> Result<bool> {
     } else {
         print_summary(&d);
     }
-    let ok = d.evidence.as_ref().is_some_and(|e| e.throws.iter().all(|t| t.margin > 0.0 && t.closed_loop.landed == t.closed_loop.trials));
+    let ok = d.evidence.as_ref().is_some_and(|e| {
+        e.throws
+            .iter()
+            .all(|t| t.margin > 0.0 && t.closed_loop.landed == t.closed_loop.trials)
+    });
     if !ok {
         eprintln!("design: WARNING: not every throw lands with a positive margin from every trial start (see the table)");
     }
@@ -52,17 +61,45 @@ pub fn print_summary(d: &Design) {
     let th = &d.supervisor.thresholds;
     let tm = &d.supervisor.timers;
     println!("catch laws (u = u_eq - K dx):");
-    println!("  K_u = [{}]   |eig(A-BK)| max {:.5}", fmt4(&e.catch_upright_gain), max4(&e.catch_upright_moduli));
-    println!("  K_r = [{}]   |eig(A-BK)| max {:.5}", fmt4(&e.catch_rest_gain), max4(&e.catch_rest_moduli));
-    println!("basin of the saturated upright catch ({} samples per level, |u| <= {} N·m):", e.basin.samples_per_level, d.plant.torque_limit);
-    let row: Vec<String> = e.basin.levels.iter().map(|l| format!("{:.2}:{:.0}%", l.w_u, 100.0 * l.caught_fraction)).collect();
+    println!(
+        "  K_u = [{}]   |eig(A-BK)| max {:.5}",
+        fmt4(&e.catch_upright_gain),
+        max4(&e.catch_upright_moduli)
+    );
+    println!(
+        "  K_r = [{}]   |eig(A-BK)| max {:.5}",
+        fmt4(&e.catch_rest_gain),
+        max4(&e.catch_rest_moduli)
+    );
+    println!(
+        "basin of the saturated upright catch ({} samples per level, |u| <= {} N·m):",
+        e.basin.samples_per_level, d.plant.torque_limit
+    );
+    let row: Vec<String> = e
+        .basin
+        .levels
+        .iter()
+        .map(|l| format!("{:.2}:{:.0}%", l.w_u, 100.0 * l.caught_fraction))
+        .collect();
     println!("  W_u level:caught  {}", row.join("  "));
     println!("  verified basin W_u < {:.3}", e.basin.c_basin);
     println!("proposed thresholds: c_u {:.3}  c_u_exit {:.3}  c_r {:.3}  c_r_exit {:.3}  c_r_to_u {:.3}  c_ur_to_r {:.3}  c_ru_to_r {:.3}",
         th.c_u, th.c_u_exit, th.c_r, th.c_r_exit, th.c_r_to_u, th.c_ur_to_r, th.c_ru_to_r);
     println!("proposed timers: T_r_to_u {:.2} s  T_ur_to_r {:.2} s  T_ru_to_r {:.2} s  T_reset {:.1} s  T_calib {:.1} s",
         tm.t_r_to_u, tm.t_ur_to_r, tm.t_ru_to_r, tm.t_reset, tm.t_calib);
-    println!("{:<11} {:>8} {:>7} {:>8} {:>10} {:>9} {:>9} {:>9} {:>10} {:>11}", "throw", "J_P", "J_D", "ref", "min W", "thresh", "margin", "peak u", "landing s", "closed loop");
+    println!(
+        "{:<11} {:>8} {:>7} {:>8} {:>10} {:>9} {:>9} {:>9} {:>10} {:>11}",
+        "throw",
+        "J_P",
+        "J_D",
+        "ref",
+        "min W",
+        "thresh",
+        "margin",
+        "peak u",
+        "landing s",
+        "closed loop"
+    );
     for t in &e.throws {
         println!("{:<11} {:>8.2} {:>7.2} {:>8.3} {:>10.5} {:>9.3} {:>9.4} {:>9.2} {:>10.3} {:>5}/{:<5} worst {:.2} s",
             t.name, t.jp, t.jd, t.phi1_ref_offset, t.min_w_target, t.threshold, t.margin, t.peak_torque, t.landing_time_s,
@@ -71,7 +108,10 @@ pub fn print_summary(d: &Design) {
 }
 
 fn fmt4(v: &[f64; 4]) -> String {
-    v.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>().join(", ")
+    v.iter()
+        .map(|x| format!("{x:.3}"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 fn max4(v: &[f64; 4]) -> f64 {
     v.iter().cloned().fold(0.0, f64::max)
@@ -79,14 +119,24 @@ fn max4(v: &[f64; 4]) -> f64 {
 
 /// The design a run uses: the file named by `--design` or the scenario, checked against the
 /// plant; computed on the spot when there is none.
-pub fn obtain(explicit: Option<&Path>, named: Option<PathBuf>, plant: &PlantConfig, c: &ControllerConfig, ts: f64, quiet: bool) -> Result<Design> {
+pub fn obtain(
+    explicit: Option<&Path>,
+    named: Option<PathBuf>,
+    plant: &PlantConfig,
+    c: &ControllerConfig,
+    ts: f64,
+    quiet: bool,
+) -> Result<Design> {
     let path = explicit.map(Path::to_path_buf).or(named);
     let want = PlantFingerprint::of(&plant.params(), plant.hardware.torque_limit, ts);
     match path {
         Some(p) => {
             let d = load_design(&p)?;
             if let Some(m) = d.plant.mismatch(&want) {
-                return Err(anyhow!("{}: made for a different plant ({m}); rerun `pendubot design`", p.display()));
+                return Err(anyhow!(
+                    "{}: made for a different plant ({m}); rerun `pendubot design`",
+                    p.display()
+                ));
             }
             Ok(d)
         }
@@ -94,7 +144,10 @@ pub fn obtain(explicit: Option<&Path>, named: Option<PathBuf>, plant: &PlantConf
             if !quiet {
                 eprintln!("no design file given: designing for this plant now (save one with `pendubot design -o`)");
             }
-            let opts = DesignOptions { closed_loop_trials: 0, ..DesignOptions::default() };
+            let opts = DesignOptions {
+                closed_loop_trials: 0,
+                ..DesignOptions::default()
+            };
             design(plant, c, ts, &opts, |_| {}).map_err(|e| anyhow!("design: {e}"))
         }
     }

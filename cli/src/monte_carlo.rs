@@ -22,7 +22,12 @@ pub const CAMPAIGN_NOISE_STD: f64 = 2e-4;
 pub fn campaign_scenario(base: &Scenario, seed: u64, i: usize, max_time: f64) -> Scenario {
     let run_seed = seed.wrapping_add(i as u64);
     let mut rng = Rng::new(run_seed);
-    let x0 = [rng.range(-PI, PI), rng.range(-15.0, 15.0), rng.range(-PI, PI), rng.range(-15.0, 15.0)];
+    let x0 = [
+        rng.range(-PI, PI),
+        rng.range(-15.0, 15.0),
+        rng.range(-PI, PI),
+        rng.range(-15.0, 15.0),
+    ];
     let mut s = base.clone();
     s.name = format!("campaign-{seed}-run-{i}");
     s.duration = max_time;
@@ -86,7 +91,10 @@ pub fn run(a: &SimArgs, loaded: &LoadedScenario, design: &Design) -> Result<bool
     }
     let n = a.monte_carlo.unwrap_or(0);
     if let Some(j) = a.jobs {
-        rayon::ThreadPoolBuilder::new().num_threads(j.max(1)).build_global().ok();
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(j.max(1))
+            .build_global()
+            .ok();
     }
     let t0 = std::time::Instant::now();
     let bar = ProgressBar::new(n as u64);
@@ -94,22 +102,31 @@ pub fn run(a: &SimArgs, loaded: &LoadedScenario, design: &Design) -> Result<bool
         bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
     }
     bar.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} runs ({per_sec}, eta {eta}) {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} runs ({per_sec}, eta {eta}) {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let results: Vec<(usize, Scenario, RunSummary, bool)> = (0..n)
         .into_par_iter()
         .map(|i| {
             let s = campaign_scenario(base, a.seed, i, a.max_time);
             let summary = run_sim(&s, design, StopRule::HeldFor(a.hold), |_| {});
-            let held = summary.caught && summary.catch_time_s.is_some_and(|t| summary.steps as f64 * s.ts - t >= a.hold - 1e-9);
+            let held = summary.caught
+                && summary
+                    .catch_time_s
+                    .is_some_and(|t| summary.steps as f64 * s.ts - t >= a.hold - 1e-9);
             bar.inc(1);
             (i, s, summary, held)
         })
         .collect();
     bar.finish_and_clear();
     let successes = results.iter().filter(|r| r.3).count();
-    let mut times: Vec<f64> = results.iter().filter(|r| r.3).filter_map(|r| r.2.catch_time_s).collect();
+    let mut times: Vec<f64> = results
+        .iter()
+        .filter(|r| r.3)
+        .filter_map(|r| r.2.catch_time_s)
+        .collect();
     times.sort_by(f64::total_cmp);
     let pct = (!times.is_empty()).then(|| Percentiles {
         p50: percentile(&times, 0.5),
@@ -129,11 +146,18 @@ pub fn run(a: &SimArgs, loaded: &LoadedScenario, design: &Design) -> Result<bool
             jumps: summary.jumps.len(),
         })
         .collect();
-    let hw = results.first().map(|r| r.1.plant.hardware).unwrap_or(base.plant.hardware);
+    let hw = results
+        .first()
+        .map(|r| r.1.plant.hardware)
+        .unwrap_or(base.plant.hardware);
     let report = CampaignReport {
         runs: n,
         successes,
-        success_rate: if n == 0 { 0.0 } else { successes as f64 / n as f64 },
+        success_rate: if n == 0 {
+            0.0
+        } else {
+            successes as f64 / n as f64
+        },
         seed: a.seed,
         max_time_s: a.max_time,
         hold_s: a.hold,
@@ -147,10 +171,23 @@ pub fn run(a: &SimArgs, loaded: &LoadedScenario, design: &Design) -> Result<bool
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        println!("Monte Carlo: {} runs, seed {}, |u| <= {} N·m, {} counts/rev, noise {:.1e} rad", n, a.seed, hw.torque_limit, hw.counts_per_rev, hw.noise_std);
-        println!("  success (caught at A_u, held {} s within {} s): {}/{} = {:.1} %", a.hold, a.max_time, successes, n, 100.0 * report.success_rate);
+        println!(
+            "Monte Carlo: {} runs, seed {}, |u| <= {} N·m, {} counts/rev, noise {:.1e} rad",
+            n, a.seed, hw.torque_limit, hw.counts_per_rev, hw.noise_std
+        );
+        println!(
+            "  success (caught at A_u, held {} s within {} s): {}/{} = {:.1} %",
+            a.hold,
+            a.max_time,
+            successes,
+            n,
+            100.0 * report.success_rate
+        );
         if let Some(p) = &report.catch_time_s {
-            println!("  catch time [s]: p50 {:.2}  p90 {:.2}  p99 {:.2}  max {:.2}  mean {:.2}", p.p50, p.p90, p.p99, p.max, p.mean);
+            println!(
+                "  catch time [s]: p50 {:.2}  p90 {:.2}  p99 {:.2}  max {:.2}  mean {:.2}",
+                p.p50, p.p90, p.p99, p.max, p.mean
+            );
         }
         for f in report.failures.iter().take(50) {
             println!("  FAILED run {} (replay: pendubot sim --seed {} --replay {}): x0 = [{:.3}, {:.3}, {:.3}, {:.3}], last mode {}",

@@ -29,7 +29,11 @@ fn nice_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
     let span = (hi - lo).max(1e-9);
     let raw = span / n as f64;
     let mag = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 2.5, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
+    let step = [1.0, 2.0, 2.5, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|s| *s >= raw)
+        .unwrap_or(10.0 * mag);
     let mut t = (lo / step).ceil() * step;
     let mut out = vec![];
     while t <= hi + 1e-9 {
@@ -70,8 +74,16 @@ fn decimate(points: Vec<(f64, f64)>, max: usize) -> Vec<(f64, f64)> {
 fn render(title: &str, t_end: f64, panels: Vec<Panel>, marks: &[(f64, String)]) -> String {
     let h = TOP + panels.len() as f64 * (PANEL_H + GAP) + 30.0;
     let mut s = String::new();
-    let _ = writeln!(s, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{h}" viewBox="0 0 {W} {h}" font-family="sans-serif" font-size="12">"#);
-    let _ = writeln!(s, r#"<rect width="100%" height="100%" fill="white"/><text x="{}" y="22" font-size="15" text-anchor="middle">{}</text>"#, W / 2.0, xml(title));
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{h}" viewBox="0 0 {W} {h}" font-family="sans-serif" font-size="12">"#
+    );
+    let _ = writeln!(
+        s,
+        r#"<rect width="100%" height="100%" fill="white"/><text x="{}" y="22" font-size="15" text-anchor="middle">{}</text>"#,
+        W / 2.0,
+        xml(title)
+    );
     let pw = W - LEFT - RIGHT;
     for (i, panel) in panels.iter().enumerate() {
         let y0 = TOP + i as f64 * (PANEL_H + GAP);
@@ -94,21 +106,50 @@ fn render(title: &str, t_end: f64, panels: Vec<Panel>, marks: &[(f64, String)]) 
         let (lo, hi) = (lo - pad, hi + pad);
         let sx = |t: f64| LEFT + pw * t / t_end.max(1e-9);
         let sy = |v: f64| y0 + PANEL_H * (1.0 - (v - lo) / (hi - lo));
-        let _ = writeln!(s, r##"<rect x="{LEFT}" y="{y0}" width="{pw}" height="{PANEL_H}" fill="none" stroke="#444"/>"##);
-        let yt = panel.yticks.clone().unwrap_or_else(|| nice_ticks(lo, hi, 5));
+        let _ = writeln!(
+            s,
+            r##"<rect x="{LEFT}" y="{y0}" width="{pw}" height="{PANEL_H}" fill="none" stroke="#444"/>"##
+        );
+        let yt = panel
+            .yticks
+            .clone()
+            .unwrap_or_else(|| nice_ticks(lo, hi, 5));
         for v in yt {
             let y = sy(v);
-            let _ = writeln!(s, r##"<line x1="{LEFT}" x2="{}" y1="{y:.1}" y2="{y:.1}" stroke="#ddd"/><text x="{}" y="{:.1}" text-anchor="end">{}</text>"##, LEFT + pw, LEFT - 6.0, y + 4.0, fmt_tick(v));
+            let _ = writeln!(
+                s,
+                r##"<line x1="{LEFT}" x2="{}" y1="{y:.1}" y2="{y:.1}" stroke="#ddd"/><text x="{}" y="{:.1}" text-anchor="end">{}</text>"##,
+                LEFT + pw,
+                LEFT - 6.0,
+                y + 4.0,
+                fmt_tick(v)
+            );
         }
         for t in nice_ticks(0.0, t_end, 10) {
             let x = sx(t);
-            let _ = writeln!(s, r##"<line x1="{x:.1}" x2="{x:.1}" y1="{y0}" y2="{}" stroke="#eee"/><text x="{x:.1}" y="{}" text-anchor="middle">{}</text>"##, y0 + PANEL_H, y0 + PANEL_H + 14.0, fmt_tick(t));
+            let _ = writeln!(
+                s,
+                r##"<line x1="{x:.1}" x2="{x:.1}" y1="{y0}" y2="{}" stroke="#eee"/><text x="{x:.1}" y="{}" text-anchor="middle">{}</text>"##,
+                y0 + PANEL_H,
+                y0 + PANEL_H + 14.0,
+                fmt_tick(t)
+            );
         }
         for (t, _) in marks {
             let x = sx(*t);
-            let _ = writeln!(s, r##"<line x1="{x:.1}" x2="{x:.1}" y1="{y0}" y2="{}" stroke="#c66" stroke-dasharray="3,3" stroke-width="0.8"/>"##, y0 + PANEL_H);
+            let _ = writeln!(
+                s,
+                r##"<line x1="{x:.1}" x2="{x:.1}" y1="{y0}" y2="{}" stroke="#c66" stroke-dasharray="3,3" stroke-width="0.8"/>"##,
+                y0 + PANEL_H
+            );
         }
-        let _ = writeln!(s, r#"<text x="18" y="{:.1}" transform="rotate(-90 18 {:.1})" text-anchor="middle">{}</text>"#, y0 + PANEL_H / 2.0, y0 + PANEL_H / 2.0, xml(panel.ylabel));
+        let _ = writeln!(
+            s,
+            r#"<text x="18" y="{:.1}" transform="rotate(-90 18 {:.1})" text-anchor="middle">{}</text>"#,
+            y0 + PANEL_H / 2.0,
+            y0 + PANEL_H / 2.0,
+            xml(panel.ylabel)
+        );
         for (k, se) in panel.series.iter().enumerate() {
             let mut d = String::new();
             let mut last: Option<(f64, f64)> = None;
@@ -127,12 +168,31 @@ fn render(title: &str, t_end: f64, panels: Vec<Panel>, marks: &[(f64, String)]) 
                 }
                 last = Some((x, y));
             }
-            let _ = writeln!(s, r#"<path d="{d}" fill="none" stroke="{}" stroke-width="1.3"/>"#, se.color);
+            let _ = writeln!(
+                s,
+                r#"<path d="{d}" fill="none" stroke="{}" stroke-width="1.3"/>"#,
+                se.color
+            );
             let lx = LEFT + pw - 140.0 + 70.0 * k as f64 - 70.0 * (panel.series.len() as f64 - 1.0);
-            let _ = writeln!(s, r#"<line x1="{lx}" x2="{}" y1="{}" y2="{}" stroke="{}" stroke-width="2"/><text x="{}" y="{}">{}</text>"#, lx + 18.0, y0 + 14.0, y0 + 14.0, se.color, lx + 22.0, y0 + 18.0, xml(se.label));
+            let _ = writeln!(
+                s,
+                r#"<line x1="{lx}" x2="{}" y1="{}" y2="{}" stroke="{}" stroke-width="2"/><text x="{}" y="{}">{}</text>"#,
+                lx + 18.0,
+                y0 + 14.0,
+                y0 + 14.0,
+                se.color,
+                lx + 22.0,
+                y0 + 18.0,
+                xml(se.label)
+            );
         }
     }
-    let _ = writeln!(s, r#"<text x="{}" y="{}" text-anchor="middle">time [s]</text>"#, LEFT + pw / 2.0, h - 8.0);
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="{}" text-anchor="middle">time [s]</text>"#,
+        LEFT + pw / 2.0,
+        h - 8.0
+    );
     s.push_str("</svg>\n");
     s
 }
@@ -148,36 +208,64 @@ fn fmt_tick(v: f64) -> String {
 }
 
 fn xml(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 /// Figure of one run: φ1 (true and estimated), φ2, q; jumps marked by dashed lines.
 pub fn run_figure(name: &str, samples: &[Sample], summary: &RunSummary) -> String {
     let t_end = samples.last().map_or(1.0, |s| s.t);
-    let col = |f: &dyn Fn(&Sample) -> f64| decimate(samples.iter().map(|s| (s.t, f(s))).collect(), 3000);
+    let col =
+        |f: &dyn Fn(&Sample) -> f64| decimate(samples.iter().map(|s| (s.t, f(s))).collect(), 3000);
     let panels = vec![
         Panel {
             ylabel: "φ1 [rad]",
-            series: vec![Series { label: "φ1", color: "#1f5fbf", points: col(&|s| s.x[0]), step: false }],
+            series: vec![Series {
+                label: "φ1",
+                color: "#1f5fbf",
+                points: col(&|s| s.x[0]),
+                step: false,
+            }],
             yticks: None,
         },
         Panel {
             ylabel: "φ2 [rad]",
-            series: vec![Series { label: "φ2", color: "#2a9d3a", points: col(&|s| s.x[2]), step: false }],
+            series: vec![Series {
+                label: "φ2",
+                color: "#2a9d3a",
+                points: col(&|s| s.x[2]),
+                step: false,
+            }],
             yticks: None,
         },
         Panel {
             ylabel: "u [N·m]",
-            series: vec![Series { label: "u", color: "#888", points: col(&|s| s.u), step: false }],
+            series: vec![Series {
+                label: "u",
+                color: "#888",
+                points: col(&|s| s.u),
+                step: false,
+            }],
             yticks: None,
         },
         Panel {
             ylabel: "logic mode q",
-            series: vec![Series { label: "q", color: "#c0392b", points: col(&|s| s.q as f64), step: true }],
+            series: vec![Series {
+                label: "q",
+                color: "#c0392b",
+                points: col(&|s| s.q as f64),
+                step: true,
+            }],
             yticks: Some(vec![-3.0, -2.0, 0.0, 1.0, 2.0, 4.0]),
         },
     ];
-    let marks: Vec<(f64, String)> = summary.jumps.iter().filter(|j| j.from != j.to).map(|j| (j.t, format!("rule {}", j.rule))).collect();
+    let marks: Vec<(f64, String)> = summary
+        .jumps
+        .iter()
+        .filter(|j| j.from != j.to)
+        .map(|j| (j.t, format!("rule {}", j.rule)))
+        .collect();
     let title = match summary.catch_time_s {
         Some(t) => format!("{name}: caught at the upright at {t:.2} s"),
         None => format!("{name}: not caught"),

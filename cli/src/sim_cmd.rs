@@ -49,7 +49,14 @@ pub fn run(a: SimArgs) -> Result<bool> {
     let path = a.scenario.clone().unwrap_or_else(crate::default_scenario);
     let loaded = LoadedScenario::load(&path)?;
     let sc = &loaded.scenario;
-    let design = obtain(a.design.as_deref(), loaded.design_path(), &sc.plant, &sc.controller, sc.ts, a.json)?;
+    let design = obtain(
+        a.design.as_deref(),
+        loaded.design_path(),
+        &sc.plant,
+        &sc.controller,
+        sc.ts,
+        a.json,
+    )?;
     if a.monte_carlo.is_some() || a.replay.is_some() {
         return crate::monte_carlo::run(&a, &loaded, &design);
     }
@@ -64,10 +71,20 @@ pub fn run(a: SimArgs) -> Result<bool> {
 }
 
 /// Prints the summary (JSON or text) and writes the outputs of a single run.
-pub fn finish(a: &SimArgs, name: &str, summary: &RunSummary, samples: &[Sample], write: bool) -> Result<bool> {
+pub fn finish(
+    a: &SimArgs,
+    name: &str,
+    summary: &RunSummary,
+    samples: &[Sample],
+    write: bool,
+) -> Result<bool> {
     if write {
-        let dir = a.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(name));
-        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let dir = a
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("runs").join(name));
+        std::fs::create_dir_all(&dir)
+            .with_context(|| format!("cannot create {}", dir.display()))?;
         let csv = dir.join("trajectory.csv");
         write_csv(&csv, samples)?;
         let svg = dir.join("plot.svg");
@@ -85,23 +102,42 @@ pub fn finish(a: &SimArgs, name: &str, summary: &RunSummary, samples: &[Sample],
 
 pub fn print_text(name: &str, s: &RunSummary) {
     println!("scenario {name}: {} samples", s.steps);
-    println!("{:>9}  {:>5} -> {:<5} {:>2}  {:>4}  why", "t [s]", "from", "to", "p", "rule");
+    println!(
+        "{:>9}  {:>5} -> {:<5} {:>2}  {:>4}  why",
+        "t [s]", "from", "to", "p", "rule"
+    );
     for j in &s.jumps {
         let why = pendubot_core::supervisor::Rule(j.rule).description();
-        println!("{:>9.4}  {:>5} -> {:<5} {:>2}  {:>4}  {why}", j.t, j.from, j.to, j.p, j.rule);
+        println!(
+            "{:>9.4}  {:>5} -> {:<5} {:>2}  {:>4}  {why}",
+            j.t, j.from, j.to, j.p, j.rule
+        );
     }
     match s.catch_time_s {
-        Some(t) => println!("caught at the upright at {t:.3} s; max |u| = {:.2} N·m", s.max_abs_torque),
-        None => println!("NOT caught at the upright; max |u| = {:.2} N·m", s.max_abs_torque),
+        Some(t) => println!(
+            "caught at the upright at {t:.3} s; max |u| = {:.2} N·m",
+            s.max_abs_torque
+        ),
+        None => println!(
+            "NOT caught at the upright; max |u| = {:.2} N·m",
+            s.max_abs_torque
+        ),
     }
     let x = s.final_state;
-    println!("final state [phi1, dphi1, phi2, dphi2] = [{:.4}, {:.4}, {:.4}, {:.4}]", x[0], x[1], x[2], x[3]);
+    println!(
+        "final state [phi1, dphi1, phi2, dphi2] = [{:.4}, {:.4}, {:.4}, {:.4}]",
+        x[0], x[1], x[2], x[3]
+    );
 }
 
 fn write_csv(path: &Path, samples: &[Sample]) -> Result<()> {
-    let f = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let f =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut w = std::io::BufWriter::new(f);
-    writeln!(w, "t,phi1,dphi1,phi2,dphi2,phi1_hat,dphi1_hat,phi2_hat,dphi2_hat,u,q,p,law,w_u,w_r,w_ur,w_ru")?;
+    writeln!(
+        w,
+        "t,phi1,dphi1,phi2,dphi2,phi1_hat,dphi1_hat,phi2_hat,dphi2_hat,u,q,p,law,w_u,w_r,w_ur,w_ru"
+    )?;
     for s in samples {
         let (x, e) = (&s.x, &s.x_hat);
         writeln!(
@@ -111,5 +147,6 @@ fn write_csv(path: &Path, samples: &[Sample]) -> Result<()> {
             s.energies.w_u, s.energies.w_r, s.energies.w_ur, s.energies.w_ru
         )?;
     }
-    w.flush().with_context(|| format!("cannot write {}", path.display()))
+    w.flush()
+        .with_context(|| format!("cannot write {}", path.display()))
 }

@@ -70,7 +70,10 @@ pub fn dare<const N: usize>(
             return Ok((hk + hk.transpose()) * 0.5);
         }
         if it == 199 {
-            return Err(RiccatiError::NoConvergence { iterations: 200, residual: change });
+            return Err(RiccatiError::NoConvergence {
+                iterations: 200,
+                residual: change,
+            });
         }
     }
     unreachable!("loop returns")

@@ -15,7 +15,7 @@ plant:
 supervisor:
   thresholds:
     c_u: 0.01
-    c_u_exit: 0.02
+    c_u_exit: 0.1
     c_r: 0.2
     c_r_exit: 2.0
     c_r_to_u: 0.01
@@ -16690,6 +16690,7 @@ evidence:
     - w_u: 0.55
       caught_fraction: 0.10416666666666667
     c_basin: 0.02
+    c_even_odds: 0.1
   throws:
   - name: alpha_r_u
     jp: 45.726136980414246
@@ -16728,5 +16729,5 @@ evidence:
     landing_time_s: 0.923
     closed_loop:
       trials: 40
-      landed: 33
-      worst_throw_time_s: 1.747
+      landed: 29
+      worst_throw_time_s: 1.976

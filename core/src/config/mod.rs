@@ -24,7 +24,10 @@ impl std::fmt::Display for ConfigError {
 }
 
 fn err(path: impl Into<String>, message: impl Into<String>) -> ConfigError {
-    ConfigError { path: path.into(), message: message.into() }
+    ConfigError {
+        path: path.into(),
+        message: message.into(),
+    }
 }
 
 fn sub(prefix: &str, (key, msg): (String, String)) -> ConfigError {
@@ -75,7 +78,11 @@ impl PlantConfig {
     pub fn params(&self) -> Params {
         let mut p = match self.model {
             ModelSpec::P1 => Params::p1(),
-            ModelSpec::Theta { theta, g } => Params { theta, g, shoulder_friction: ShoulderFriction::Viscous },
+            ModelSpec::Theta { theta, g } => Params {
+                theta,
+                g,
+                shoulder_friction: ShoulderFriction::Viscous,
+            },
             ModelSpec::Physical { link1, link2, g } => Params::from_links(&link1, &link2, g),
         };
         p.shoulder_friction = self.shoulder_friction;
@@ -96,17 +103,29 @@ impl PlantConfig {
                     let ok = v.is_finite() && if zero_ok { v >= 0.0 } else { v > 0.0 };
                     if !ok {
                         let want = if zero_ok { ">= 0" } else { "> 0" };
-                        return Err(err(format!("{prefix}.model.physical.{name}.{f}"), format!("{v}: expected a finite value {want}")));
+                        return Err(err(
+                            format!("{prefix}.model.physical.{name}.{f}"),
+                            format!("{v}: expected a finite value {want}"),
+                        ));
                     }
                 }
                 if l.com > l.length {
-                    return Err(err(format!("{prefix}.model.physical.{name}.com"), format!("{}: the centre of mass must lie on the link (<= length {})", l.com, l.length)));
+                    return Err(err(
+                        format!("{prefix}.model.physical.{name}.com"),
+                        format!(
+                            "{}: the centre of mass must lie on the link (<= length {})",
+                            l.com, l.length
+                        ),
+                    ));
                 }
             }
         }
         if let ShoulderFriction::Seed004 { gamma } = self.shoulder_friction {
             if let Some(i) = gamma.iter().position(|g| !g.is_finite()) {
-                return Err(err(format!("{prefix}.shoulder_friction.gamma[{i}]"), "expected a finite number"));
+                return Err(err(
+                    format!("{prefix}.shoulder_friction.gamma[{i}]"),
+                    "expected a finite number",
+                ));
             }
         }
         let model_path = match self.model {
@@ -114,8 +133,12 @@ impl PlantConfig {
             ModelSpec::Theta { .. } => "theta",
             ModelSpec::Physical { .. } => "physical",
         };
-        self.params().check().map_err(|m| err(format!("{prefix}.model.{model_path}"), m))?;
-        self.hardware.check().map_err(|e| sub(&format!("{prefix}.hardware"), e))
+        self.params()
+            .check()
+            .map_err(|m| err(format!("{prefix}.model.{model_path}"), m))?;
+        self.hardware
+            .check()
+            .map_err(|e| sub(&format!("{prefix}.hardware"), e))
     }
 }
 
@@ -145,7 +168,10 @@ impl Default for ControllerConfig {
             catch_weights: LqrWeights::default(),
             energy_removal_gain: 0.2,
             throw_mode: ThrowMode::default(),
-            tracking_weights: LqrWeights { q: [100.0, 10.0, 100.0, 10.0], r: 1.0 },
+            tracking_weights: LqrWeights {
+                q: [100.0, 10.0, 100.0, 10.0],
+                r: 1.0,
+            },
             supervisor: None,
             design: None,
         }
@@ -155,27 +181,45 @@ impl Default for ControllerConfig {
 fn check_weights(prefix: &str, w: &LqrWeights) -> Result<(), ConfigError> {
     for (i, q) in w.q.iter().enumerate() {
         if !(q.is_finite() && *q >= 0.0) {
-            return Err(err(format!("{prefix}.q[{i}]"), format!("{q}: expected a weight >= 0")));
+            return Err(err(
+                format!("{prefix}.q[{i}]"),
+                format!("{q}: expected a weight >= 0"),
+            ));
         }
     }
     if !(w.r.is_finite() && w.r > 0.0) {
-        return Err(err(format!("{prefix}.r"), format!("{}: expected a weight > 0", w.r)));
+        return Err(err(
+            format!("{prefix}.r"),
+            format!("{}: expected a weight > 0", w.r),
+        ));
     }
     Ok(())
 }
 
 impl ControllerConfig {
     pub fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
-        self.observer.check().map_err(|e| sub(&format!("{prefix}.observer"), e))?;
+        self.observer
+            .check()
+            .map_err(|e| sub(&format!("{prefix}.observer"), e))?;
         check_weights(&format!("{prefix}.catch_weights"), &self.catch_weights)?;
-        check_weights(&format!("{prefix}.tracking_weights"), &self.tracking_weights)?;
+        check_weights(
+            &format!("{prefix}.tracking_weights"),
+            &self.tracking_weights,
+        )?;
         let l = self.energy_removal_gain;
         if !(l.is_finite() && l >= 0.0) {
-            return Err(err(format!("{prefix}.energy_removal_gain"), format!("{l}: expected lambda >= 0")));
+            return Err(err(
+                format!("{prefix}.energy_removal_gain"),
+                format!("{l}: expected lambda >= 0"),
+            ));
         }
         if let Some(s) = &self.supervisor {
-            s.thresholds.check().map_err(|m| err(format!("{prefix}.supervisor.thresholds"), m))?;
-            s.timers.check().map_err(|m| err(format!("{prefix}.supervisor.timers"), m))?;
+            s.thresholds
+                .check()
+                .map_err(|m| err(format!("{prefix}.supervisor.thresholds"), m))?;
+            s.timers
+                .check()
+                .map_err(|m| err(format!("{prefix}.supervisor.timers"), m))?;
         }
         Ok(())
     }
@@ -231,18 +275,28 @@ pub fn default_ts() -> f64 {
 impl Scenario {
     pub fn validate(&self) -> Result<(), ConfigError> {
         if !(self.duration.is_finite() && self.duration > 0.0 && self.duration <= 3600.0) {
-            return Err(err("duration", format!("{}: expected 0 < duration <= 3600 s", self.duration)));
+            return Err(err(
+                "duration",
+                format!("{}: expected 0 < duration <= 3600 s", self.duration),
+            ));
         }
         if !(self.ts.is_finite() && self.ts >= 1e-5 && self.ts <= 0.05) {
-            return Err(err("ts", format!("{}: expected a sample time in [1e-5, 0.05] s", self.ts)));
+            return Err(err(
+                "ts",
+                format!("{}: expected a sample time in [1e-5, 0.05] s", self.ts),
+            ));
         }
         if let Some(i) = self.initial.state.iter().position(|v| !v.is_finite()) {
-            return Err(err(format!("initial.state[{i}]"), "expected a finite number"));
+            return Err(err(
+                format!("initial.state[{i}]"),
+                "expected a finite number",
+            ));
         }
         self.plant.validate("plant")?;
         self.controller.validate("controller")?;
         for (i, d) in self.disturbances.iter().enumerate() {
-            d.check().map_err(|e| sub(&format!("disturbances[{i}]"), e))?;
+            d.check()
+                .map_err(|e| sub(&format!("disturbances[{i}]"), e))?;
         }
         Ok(())
     }

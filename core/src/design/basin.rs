@@ -23,6 +23,9 @@ pub struct BasinEstimate {
     pub levels: Vec<BasinLevel>,
     /// Largest tested level with every sample (at it and below) caught.
     pub c_basin: f64,
+    /// Largest tested level up to which at least half of the samples at each level were
+    /// caught: beyond it continuing the catch is more likely to fail than not.
+    pub c_even_odds: f64,
 }
 
 pub fn estimate(
@@ -33,11 +36,15 @@ pub fn estimate(
     c: &ControllerConfig,
     opts: &DesignOptions,
 ) -> Result<BasinEstimate, DesignError> {
-    let grid = [0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.1, 0.12, 0.15, 0.2, 0.25, 0.3, 0.4, 0.55];
+    let grid = [
+        0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.1, 0.12, 0.15, 0.2, 0.25, 0.3, 0.4, 0.55,
+    ];
     let mut rng = Rng::new(opts.seed);
     let mut levels = Vec::new();
     let mut c_basin = 0.0;
     let mut all_ok = true;
+    let mut c_even_odds = 0.0;
+    let mut even_ok = true;
     let steps = (3.0 / ts) as usize;
     for &level in &grid {
         let mut caught = 0;
@@ -65,7 +72,15 @@ pub fn estimate(
             }
         }
         let frac = caught as f64 / opts.basin_samples as f64;
-        levels.push(BasinLevel { w_u: level, caught_fraction: frac });
+        levels.push(BasinLevel {
+            w_u: level,
+            caught_fraction: frac,
+        });
+        if even_ok && 2 * caught >= opts.basin_samples {
+            c_even_odds = level;
+        } else {
+            even_ok = false;
+        }
         if all_ok && caught == opts.basin_samples {
             c_basin = level;
         } else {
@@ -78,5 +93,10 @@ pub fn estimate(
             grid[0]
         )));
     }
-    Ok(BasinEstimate { samples_per_level: opts.basin_samples, levels, c_basin })
+    Ok(BasinEstimate {
+        samples_per_level: opts.basin_samples,
+        levels,
+        c_basin,
+        c_even_odds,
+    })
 }

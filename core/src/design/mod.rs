@@ -234,9 +234,11 @@ pub fn design(
     progress("basin of the saturated upright catch");
     let basin = basin::estimate(&params, &up, &plant.hardware, ts, c, opts)?;
     let seed = Thresholds::default();
-    // Enter the catch well inside the verified basin, leave it at the basin's edge.
+    // Enter the catch well inside the verified basin; give up on it only where a catch has
+    // become less likely than not (leaving at the verified edge would abandon catches that
+    // small pushes leave perfectly recoverable).
     let c_u = (0.5 * basin.c_basin).min(seed.c_u);
-    let c_u_exit = basin.c_basin.max(2.0 * c_u);
+    let c_u_exit = basin.c_even_odds.max(2.0 * c_u);
     let thresholds = Thresholds {
         c_u,
         c_u_exit,

@@ -17,7 +17,10 @@ pub struct LqrWeights {
 impl Default for LqrWeights {
     /// Seed 002: Q = diag(13, 5, 5, 3), R = 1.
     fn default() -> Self {
-        Self { q: [13.0, 5.0, 5.0, 3.0], r: 1.0 }
+        Self {
+            q: [13.0, 5.0, 5.0, 3.0],
+            r: 1.0,
+        }
     }
 }
 
@@ -55,7 +58,13 @@ impl std::fmt::Display for LqrError {
 impl Lqr {
     /// Linearize at `[φ1, 0, φ2, 0]` (forced equilibria allowed), discretize with ZOH at `ts`,
     /// solve the DARE.
-    pub fn design(p: &Params, phi1: f64, phi2: f64, ts: f64, w: &LqrWeights) -> Result<Self, LqrError> {
+    pub fn design(
+        p: &Params,
+        phi1: f64,
+        phi2: f64,
+        ts: f64,
+        w: &LqrWeights,
+    ) -> Result<Self, LqrError> {
         let lin = linearize(p, phi1, phi2).ok_or(LqrError::NotAnEquilibrium { phi1, phi2 })?;
         let d = zoh(&lin, ts);
         let q = Matrix4::from_diagonal(&Vector4::from(w.q));

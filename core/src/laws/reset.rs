@@ -40,7 +40,10 @@ impl RestEstimator {
         if self.count == 0 {
             return None;
         }
-        let m = [self.sum[0] / self.count as f64, self.sum[1] / self.count as f64];
+        let m = [
+            self.sum[0] / self.count as f64,
+            self.sum[1] / self.count as f64,
+        ];
         let r1 = PI + TAU * ((m[0] - PI) / TAU).round();
         let r2 = TAU * (m[1] / TAU).round();
         Some([m[0] - r1, m[1] - r2])

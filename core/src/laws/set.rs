@@ -28,7 +28,7 @@ impl LawSet {
 
     /// Unsaturated torque of `law` at `step` samples since it became active.
     #[inline]
-    pub fn torque(&self, law: Law, step: usize, x: &State) -> f64 {
+    pub fn torque(&mut self, law: Law, step: usize, x: &State) -> f64 {
         match law {
             Law::KappaU => self.catch_upright.torque(x),
             Law::KappaR => self.catch_rest.torque(x),

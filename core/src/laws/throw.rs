@@ -60,7 +60,17 @@ pub struct Throw {
     /// Execute the mirror image of the throw (x ↦ 2e − x, u ↦ −u about the start equilibrium e;
     /// the dynamics are odd about every unforced equilibrium). Chosen at entry.
     mirrored: bool,
+    /// Tracking gave up (the state left the nominal by more than [`TRACKING_ABANDON_RAD`]).
+    abandoned: bool,
+    /// Damping applied once tracking has given up (κ_e's λ): a time-varying LQR far from its
+    /// nominal commands meaningless saturated torque that can spin link 1 up to hundreds of
+    /// rad/s before the throw timer expires; removing energy instead hands the supervisor's
+    /// recovery a calmer arm.
+    pub fallback_damping: f64,
 }
+
+/// Angle deviation from the nominal beyond which a tracking throw is considered lost [rad].
+pub const TRACKING_ABANDON_RAD: f64 = 0.8;
 
 /// Look-ahead used at entry to choose between the throw and its mirror image [s].
 const MIRROR_LOOKAHEAD_S: f64 = 0.3;
@@ -90,6 +100,8 @@ impl Throw {
             gains,
             anchor: [0.0; 2],
             mirrored: false,
+            abandoned: false,
+            fallback_damping: 0.2,
         }
     }
 
@@ -128,6 +140,12 @@ impl Throw {
         let plain = cost(false);
         let mirror = cost(true);
         self.mirrored = mirror < plain;
+        self.abandoned = false;
+    }
+
+    /// Whether a tracking throw has given up on its nominal.
+    pub fn is_abandoned(&self) -> bool {
+        self.abandoned
     }
 
     /// A view sharing nothing mutable, for look-ahead rollouts (no allocation: borrows).
@@ -140,7 +158,20 @@ impl Throw {
 
     /// Torque at sample `step` since the throw started.
     #[inline]
-    pub fn torque(&self, step: usize, x: &State) -> f64 {
+    pub fn torque(&mut self, step: usize, x: &State) -> f64 {
+        let view = ThrowView {
+            throw: self,
+            mirrored: self.mirrored,
+        };
+        if self.mode == ThrowMode::Tracking && !self.abandoned {
+            let d = view.deviation(step.min(self.schedule.torque.len() - 1), x);
+            if d[0].abs() > TRACKING_ABANDON_RAD || d[2].abs() > TRACKING_ABANDON_RAD {
+                self.abandoned = true;
+            }
+        }
+        if self.abandoned {
+            return -self.fallback_damping * x[1];
+        }
         ThrowView {
             throw: self,
             mirrored: self.mirrored,

@@ -17,7 +17,12 @@ pub struct FiniteDifference {
 impl FiniteDifference {
     pub fn new(pole: f64, ts: f64) -> Self {
         let a = (-pole * ts).exp();
-        Self { a, gain: (1.0 - a) / ts, prev: [[0.0; 2]; 2], velocity: [0.0; 2] }
+        Self {
+            a,
+            gain: (1.0 - a) / ts,
+            prev: [[0.0; 2]; 2],
+            velocity: [0.0; 2],
+        }
     }
     /// Filter coefficients `((1 − a)/Ts, a)`.
     pub fn coefficients(&self) -> (f64, f64) {
@@ -41,7 +46,8 @@ impl Observer for FiniteDifference {
     #[inline]
     fn update(&mut self, y: [f64; 2], _u_prev: f64) -> State {
         for j in 0..2 {
-            self.velocity[j] = self.gain * (self.prev[0][j] - self.prev[1][j]) + self.a * self.velocity[j];
+            self.velocity[j] =
+                self.gain * (self.prev[0][j] - self.prev[1][j]) + self.a * self.velocity[j];
         }
         self.prev[1] = self.prev[0];
         self.prev[0] = y;

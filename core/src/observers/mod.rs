@@ -44,7 +44,9 @@ fn default_fd_pole() -> f64 {
 
 impl Default for ObserverConfig {
     fn default() -> Self {
-        Self::FiniteDifference { pole: default_fd_pole() }
+        Self::FiniteDifference {
+            pole: default_fd_pole(),
+        }
     }
 }
 
@@ -53,7 +55,10 @@ impl ObserverConfig {
         match self {
             Self::FiniteDifference { pole } => {
                 if !(pole.is_finite() && *pole > 0.0) {
-                    return Err(("pole".into(), format!("{pole}: expected a pole > 0 [rad/s]")));
+                    return Err((
+                        "pole".into(),
+                        format!("{pole}: expected a pole > 0 [rad/s]"),
+                    ));
                 }
             }
         }

@@ -47,7 +47,12 @@ impl From<Joint> for u8 {
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Disturbance {
     /// External torque `torque` [N·m] on `joint` for `duration` [s] from `at` [s].
-    TorquePulse { at: f64, joint: Joint, torque: f64, duration: f64 },
+    TorquePulse {
+        at: f64,
+        joint: Joint,
+        torque: f64,
+        duration: f64,
+    },
     /// Instantaneous change of the joint velocity by `delta` [rad/s].
     VelocityKick { at: f64, joint: Joint, delta: f64 },
     /// Encoder miscount: the reading of `joint` jumps by `counts` and stays wrong until a
@@ -72,22 +77,36 @@ impl Disturbance {
             return Err(("at".into(), format!("{at}: expected a time >= 0 [s]")));
         }
         match *self {
-            Self::TorquePulse { torque, duration, .. } => {
+            Self::TorquePulse {
+                torque, duration, ..
+            } => {
                 if !torque.is_finite() || torque.abs() > 100.0 {
-                    return Err(("torque".into(), format!("{torque}: expected |torque| <= 100 N·m")));
+                    return Err((
+                        "torque".into(),
+                        format!("{torque}: expected |torque| <= 100 N·m"),
+                    ));
                 }
                 if !(duration.is_finite() && duration > 0.0 && duration <= 10.0) {
-                    return Err(("duration".into(), format!("{duration}: expected 0 < duration <= 10 s")));
+                    return Err((
+                        "duration".into(),
+                        format!("{duration}: expected 0 < duration <= 10 s"),
+                    ));
                 }
             }
             Self::VelocityKick { delta, .. } => {
                 if !delta.is_finite() || delta.abs() > 50.0 {
-                    return Err(("delta".into(), format!("{delta}: expected |delta| <= 50 rad/s")));
+                    return Err((
+                        "delta".into(),
+                        format!("{delta}: expected |delta| <= 50 rad/s"),
+                    ));
                 }
             }
             Self::EncoderOffset { counts, .. } => {
                 if counts == 0 || counts.abs() > 1_000_000 {
-                    return Err(("counts".into(), format!("{counts}: expected a non-zero miscount, |counts| <= 1e6")));
+                    return Err((
+                        "counts".into(),
+                        format!("{counts}: expected a non-zero miscount, |counts| <= 1e6"),
+                    ));
                 }
             }
             Self::SensorNoise { std, .. } => {
@@ -114,17 +133,27 @@ pub struct RigConfig {
 
 impl Default for RigConfig {
     fn default() -> Self {
-        Self { counts_per_rev: 5000, noise_std: 0.0, torque_limit: 10.0 }
+        Self {
+            counts_per_rev: 5000,
+            noise_std: 0.0,
+            torque_limit: 10.0,
+        }
     }
 }
 
 impl RigConfig {
     pub fn check(&self) -> Result<(), (String, String)> {
         if !(self.noise_std.is_finite() && (0.0..=0.5).contains(&self.noise_std)) {
-            return Err(("noise_std".into(), format!("{}: expected 0 <= noise_std <= 0.5 rad", self.noise_std)));
+            return Err((
+                "noise_std".into(),
+                format!("{}: expected 0 <= noise_std <= 0.5 rad", self.noise_std),
+            ));
         }
         if !(self.torque_limit.is_finite() && self.torque_limit > 0.0) {
-            return Err(("torque_limit".into(), format!("{}: expected a limit > 0 N·m", self.torque_limit)));
+            return Err((
+                "torque_limit".into(),
+                format!("{}: expected a limit > 0 N·m", self.torque_limit),
+            ));
         }
         Ok(())
     }
@@ -155,7 +184,14 @@ pub struct SimulatedPlant {
 }
 
 impl SimulatedPlant {
-    pub fn new(params: Params, rig: RigConfig, ts: f64, x0: State, mut disturbances: Vec<Disturbance>, seed: u64) -> Self {
+    pub fn new(
+        params: Params,
+        rig: RigConfig,
+        ts: f64,
+        x0: State,
+        mut disturbances: Vec<Disturbance>,
+        seed: u64,
+    ) -> Self {
         disturbances.sort_by(|a, b| a.at().total_cmp(&b.at()));
         Self {
             params,
@@ -216,14 +252,24 @@ impl SimulatedPlant {
             self.next_disturbance += 1;
             fired += 1;
             match d {
-                Disturbance::TorquePulse { joint, torque, duration, at } => {
-                    self.active_pulses.push((at + duration, joint.index(), torque));
+                Disturbance::TorquePulse {
+                    joint,
+                    torque,
+                    duration,
+                    at,
+                } => {
+                    self.active_pulses
+                        .push((at + duration, joint.index(), torque));
                 }
                 Disturbance::VelocityKick { joint, delta, .. } => {
                     self.x[2 * joint.index() + 1] += delta;
                 }
                 Disturbance::EncoderOffset { joint, counts, .. } => {
-                    let res = if self.rig.resolution() > 0.0 { self.rig.resolution() } else { TAU / 5000.0 };
+                    let res = if self.rig.resolution() > 0.0 {
+                        self.rig.resolution()
+                    } else {
+                        TAU / 5000.0
+                    };
                     self.encoder_offset[joint.index()] += counts as f64 * res;
                 }
                 Disturbance::SensorNoise { std, .. } => self.noise_std = std,

@@ -58,7 +58,13 @@ pub struct JumpRecord {
 
 impl From<&Jump> for JumpRecord {
     fn from(j: &Jump) -> Self {
-        Self { t: j.t, from: j.from.q(), to: j.to.q(), p: j.to_path.p(), rule: j.rule.0 }
+        Self {
+            t: j.t,
+            from: j.from.q(),
+            to: j.to.q(),
+            p: j.to_path.p(),
+            rule: j.rule.0,
+        }
     }
 }
 
@@ -89,7 +95,13 @@ pub fn build(scenario: &Scenario, design: &Design) -> Run {
         scenario.disturbances.clone(),
         scenario.seed,
     );
-    Run { plant, stack, jumps: Vec::with_capacity(64), max_abs_torque: 0.0, catch_since: None }
+    Run {
+        plant,
+        stack,
+        jumps: Vec::with_capacity(64),
+        max_abs_torque: 0.0,
+        catch_since: None,
+    }
 }
 
 impl Run {
@@ -110,7 +122,16 @@ impl Run {
         } else {
             self.catch_since = None;
         }
-        Sample { t, x, x_hat: c.x_hat, u: applied, q: sup.mode().q(), p: sup.path().p(), law: c.law, energies: c.energies }
+        Sample {
+            t,
+            x,
+            x_hat: c.x_hat,
+            u: applied,
+            q: sup.mode().q(),
+            p: sup.path().p(),
+            law: c.law,
+            energies: c.energies,
+        }
     }
 
     /// Time the current upright catch began, if the supervisor is in q = −3.
@@ -134,7 +155,12 @@ impl Run {
 }
 
 /// Runs a scenario; `record` receives every sample (pass `|_| {}` to record nothing).
-pub fn run(scenario: &Scenario, design: &Design, stop: StopRule, mut record: impl FnMut(&Sample)) -> RunSummary {
+pub fn run(
+    scenario: &Scenario,
+    design: &Design,
+    stop: StopRule,
+    mut record: impl FnMut(&Sample),
+) -> RunSummary {
     let mut r = build(scenario, design);
     let n = (scenario.duration / scenario.ts).round() as u64;
     for _ in 0..n {

@@ -85,10 +85,9 @@ impl Mode {
 impl TryFrom<i8> for Mode {
     type Error = String;
     fn try_from(q: i8) -> Result<Self, String> {
-        Mode::ALL
-            .into_iter()
-            .find(|m| m.q() == q)
-            .ok_or_else(|| format!("q = {q} is not a logic mode (expected one of -3, -2, 0, 1, 2, 4)"))
+        Mode::ALL.into_iter().find(|m| m.q() == q).ok_or_else(|| {
+            format!("q = {q} is not a logic mode (expected one of -3, -2, 0, 1, 2, 4)")
+        })
     }
 }
 
@@ -175,7 +174,13 @@ pub struct Timers {
 
 impl Default for Timers {
     fn default() -> Self {
-        Self { t_r_to_u: 1.5, t_ur_to_r: 2.0, t_ru_to_r: 2.0, t_reset: 8.0, t_calib: 7.0 }
+        Self {
+            t_r_to_u: 1.5,
+            t_ur_to_r: 2.0,
+            t_ru_to_r: 2.0,
+            t_reset: 8.0,
+            t_calib: 7.0,
+        }
     }
 }
 
@@ -300,7 +305,14 @@ pub struct Supervisor {
 
 impl Supervisor {
     pub fn new(cfg: SupervisorConfig, ts: f64, q0: Mode, p0: Path) -> Self {
-        Self { cfg, ts, q: q0, p: p0, steps_in_mode: 0, started: false }
+        Self {
+            cfg,
+            ts,
+            q: q0,
+            p: p0,
+            steps_in_mode: 0,
+            started: false,
+        }
     }
     pub fn mode(&self) -> Mode {
         self.q
@@ -321,7 +333,13 @@ impl Supervisor {
     }
 
     /// The mode rule that applies in mode `q` with energies `e` and timer `tau`, in priority order.
-    pub fn applicable_rule(&self, q: Mode, p: Path, tau: f64, e: &Energies) -> Option<(Rule, Mode)> {
+    pub fn applicable_rule(
+        &self,
+        q: Mode,
+        p: Path,
+        tau: f64,
+        e: &Energies,
+    ) -> Option<(Rule, Mode)> {
         use Mode::*;
         let c = &self.cfg.thresholds;
         let t = &self.cfg.timers;
@@ -333,14 +351,22 @@ impl Supervisor {
         };
         let candidates = [
             (4, q != CatchUpright && e.w_u < c.c_u, CatchUpright),
-            (2, matches!(q, Recovery | ThrowDown) && e.w_r < c.c_r, CatchRest),
+            (
+                2,
+                matches!(q, Recovery | ThrowDown) && e.w_r < c.c_r,
+                CatchRest,
+            ),
             (1, q != ThrowDown && (near_ur || near_ru), ThrowDown),
             (3, q == CatchRest && e.w_r < c.c_r_to_u, ThrowUp),
             (8, q == CatchUpright && e.w_u > c.c_u_exit, Recovery),
             (6, q == CatchRest && e.w_r > c.c_r_exit, Recovery),
             (5, q == ThrowDown && tau > throw_down_limit, Recovery),
             (7, q == ThrowUp && tau > t.t_r_to_u, Recovery),
-            (10, matches!(q, Recovery | CatchRest) && tau > t.t_reset, Reset),
+            (
+                10,
+                matches!(q, Recovery | CatchRest) && tau > t.t_reset,
+                Reset,
+            ),
             (9, q == Reset && tau > t.t_calib, Recovery),
         ];
         candidates
@@ -379,7 +405,14 @@ impl Supervisor {
         }
         let tau = self.timer();
         if let Some((rule, to)) = self.applicable_rule(self.q, self.p, tau, e) {
-            out.mode_jump = Some(Jump { t, from: self.q, to, from_path: self.p, to_path: self.p, rule });
+            out.mode_jump = Some(Jump {
+                t,
+                from: self.q,
+                to,
+                from_path: self.p,
+                to_path: self.p,
+                rule,
+            });
             out.rezero = rule.0 == 9;
             self.q = to;
             self.steps_in_mode = 0;
