@@ -22,9 +22,9 @@ supervisor:
     c_ur_to_r: 0.1
     c_ru_to_r: 0.1
   timers:
-    t_r_to_u: 3.2865
+    t_r_to_u: 3.0655
     t_ur_to_r: 2.0
-    t_ru_to_r: 2.0
+    t_ru_to_r: 3.4899999999999998
     t_reset: 8.0
     t_calib: 7.0
 throws:
@@ -16704,7 +16704,7 @@ evidence:
     closed_loop:
       trials: 40
       landed: 40
-      worst_throw_time_s: 2.9865000000000004
+      worst_throw_time_s: 2.744
   - name: alpha_ur_r
     jp: 3.279080056357503
     jd: 2.523402278860777
@@ -16717,7 +16717,7 @@ evidence:
     closed_loop:
       trials: 40
       landed: 40
-      worst_throw_time_s: 1.353
+      worst_throw_time_s: 1.36
   - name: alpha_ru_r
     jp: 185.380741408488
     jd: 0.013661861223647473
@@ -16729,5 +16729,5 @@ evidence:
     landing_time_s: 0.923
     closed_loop:
       trials: 40
-      landed: 29
-      worst_throw_time_s: 1.976
+      landed: 40
+      worst_throw_time_s: 3.19

@@ -4,7 +4,7 @@ name: p1
 description: Seed 002 P-1 pendubot (theta identified by the seed), seed-002 controller settings.
 ts: 0.0005
 plant:
-  model: p1
+  model: { kind: p1 }
   hardware:
     counts_per_rev: 5000
     noise_std: 0.0

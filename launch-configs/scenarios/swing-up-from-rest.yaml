@@ -8,7 +8,7 @@ initial:
   q: 0
   p: 1
 plant:
-  model: p1
+  model: { kind: p1 }
   hardware: { counts_per_rev: 5000, noise_std: 0.0, torque_limit: 10.0 }
 controller:
   design: ../designs/p1.design.yaml

@@ -36,7 +36,7 @@ fn sub(prefix: &str, (key, msg): (String, String)) -> ConfigError {
 
 /// How the plant's parameters are given.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case", deny_unknown_fields)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ModelSpec {
     /// Mechatronic Systems P-1, seed 002's identified θ.
     P1,
@@ -169,7 +169,7 @@ impl Default for ControllerConfig {
             energy_removal_gain: 0.2,
             throw_mode: ThrowMode::default(),
             tracking_weights: LqrWeights {
-                q: [100.0, 10.0, 100.0, 10.0],
+                q: [1000.0, 10.0, 1000.0, 10.0],
                 r: 1.0,
             },
             supervisor: None,

@@ -313,42 +313,28 @@ pub fn design(
     };
 
     progress("closed-loop checks of the throws");
+    // Trials run with doubled throw timers so slow-but-successful throws are seen; the proposed
+    // timers then cover the slowest verified throw with 0.3 s to spare.
+    let mut probe = design.clone();
+    probe.supervisor.timers.t_r_to_u *= 2.0;
+    probe.supervisor.timers.t_ur_to_r *= 2.0;
+    probe.supervisor.timers.t_ru_to_r *= 2.0;
     let mut rng = Rng::new(opts.seed ^ 0xC0FFEE);
-    let up_check = closed_loop_check(
-        &design,
-        plant,
-        c,
-        ts,
-        opts.closed_loop_trials,
-        Transition::Up,
-        &mut rng,
-    );
-    // The timer must cover the slowest verified throw.
-    if up_check.landed > 0 {
-        design.supervisor.timers.t_r_to_u = design
-            .supervisor
-            .timers
-            .t_r_to_u
-            .max(up_check.worst_throw_time_s + 0.3);
+    let trials = opts.closed_loop_trials;
+    let mut check = |which| closed_loop_check(&probe, plant, c, ts, trials, which, &mut rng);
+    let up_check = check(Transition::Up);
+    let ur_check = check(Transition::DownUr);
+    let ru_check = check(Transition::DownRu);
+    let timers = &mut design.supervisor.timers;
+    for (timer, chk) in [
+        (&mut timers.t_r_to_u, &up_check),
+        (&mut timers.t_ur_to_r, &ur_check),
+        (&mut timers.t_ru_to_r, &ru_check),
+    ] {
+        if chk.landed > 0 {
+            *timer = timer.max(chk.worst_throw_time_s + 0.3);
+        }
     }
-    let ur_check = closed_loop_check(
-        &design,
-        plant,
-        c,
-        ts,
-        opts.closed_loop_trials,
-        Transition::DownUr,
-        &mut rng,
-    );
-    let ru_check = closed_loop_check(
-        &design,
-        plant,
-        c,
-        ts,
-        opts.closed_loop_trials,
-        Transition::DownRu,
-        &mut rng,
-    );
     let th = &design.supervisor.thresholds;
     let ev =
         |name: &str, cand: &ThrowCandidate, threshold: f64, check: ClosedLoopCheck| ThrowEvidence {
