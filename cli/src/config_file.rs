@@ -13,7 +13,12 @@ pub fn parse_yaml<T: DeserializeOwned>(text: &str, file: &Path) -> Result<T> {
     let de = serde_yaml::Deserializer::from_str(text);
     serde_path_to_error::deserialize(de).map_err(|e| {
         let path = e.path().to_string();
-        let inner = e.into_inner();
+        let inner = e.into_inner().to_string();
+        // serde_yaml prefixes its message with (part of) the path when it knows it; say it once.
+        let inner = match inner.split_once(": ") {
+            Some((head, rest)) if !head.contains(' ') && path.starts_with(head) => rest.to_string(),
+            _ => inner,
+        };
         let at = if path == "." {
             "(top level)".to_string()
         } else {

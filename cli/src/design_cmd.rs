@@ -30,6 +30,12 @@ pub fn run(a: DesignArgs) -> Result<bool> {
         ..DesignOptions::default()
     };
     let t0 = Instant::now();
+    let label = if pf.name.is_empty() {
+        a.config.display().to_string()
+    } else {
+        format!("{} ({})", pf.name, pf.description)
+    };
+    eprintln!("design: {label}");
     let d = design(&pf.plant, &pf.controller, pf.ts, &opts, |stage| {
         eprintln!("design: {stage} ...")
     })

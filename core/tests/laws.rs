@@ -91,12 +91,12 @@ fn lqr_at_forced_equilibrium_holds_the_torque() {
     }
     // The nonlinear plant is held near the forced equilibrium from a small offset.
     let mut x: State = [phi1 + 0.03, 0.0, phi2 - 0.03, 0.0];
-    for _ in 0..6000 {
+    for _ in 0..20_000 {
         let u = lqr.torque(&x).clamp(-10.0, 10.0);
         x = rk4_step(&p, &x, u, [0.0; 2], TS);
     }
     assert!(
-        (x[0] - phi1).abs() < 1e-4 && (x[2] - phi2).abs() < 1e-4,
+        (x[0] - phi1).abs() < 1e-5 && (x[2] - phi2).abs() < 1e-5,
         "final state {x:?}"
     );
 }
@@ -111,13 +111,15 @@ fn lqr_design_rejects_non_equilibria() {
 fn upright_lqr_stabilizes_the_nonlinear_plant() {
     let p = Params::p1();
     let lqr = Lqr::design(&p, 0.0, 0.0, TS, &LqrWeights::default()).unwrap();
+    // The slowest closed-loop mode has a time constant of about 0.6 s (modulus ≈ 0.9992 at
+    // 0.5 ms), so 10 s shrink a 0.05 rad offset far below 1e-5.
     let mut x: State = [0.05, 0.0, -0.05, 0.1];
-    for _ in 0..6000 {
+    for _ in 0..20_000 {
         let u = lqr.torque(&x).clamp(-10.0, 10.0);
         x = rk4_step(&p, &x, u, [0.0; 2], TS);
     }
     for v in x {
-        assert!(v.abs() < 1e-4, "not stabilized after 3 s: {x:?}");
+        assert!(v.abs() < 1e-5, "not stabilized after 10 s: {x:?}");
     }
 }
 

@@ -223,6 +223,8 @@ impl SimulatedPlant {
     }
     /// Encoder reading of both joints now: quantized, with offset faults and noise.
     pub fn measure(&mut self) -> [f64; 2] {
+        // Disturbances due now act on this sample's reading too (encoder faults, noise level).
+        self.apply_due_disturbances();
         let res = self.rig.resolution();
         let mut y = [self.x[0], self.x[2]];
         for (j, yj) in y.iter_mut().enumerate() {
@@ -241,7 +243,8 @@ impl SimulatedPlant {
     pub fn saturate(&self, u: f64) -> f64 {
         u.clamp(-self.rig.torque_limit, self.rig.torque_limit)
     }
-    /// Disturbances that fire at the current sample are applied; returns how many fired.
+    /// Disturbances due at the current sample that have not fired yet are applied (idempotent
+    /// within a sample); returns how many fired.
     fn apply_due_disturbances(&mut self) -> usize {
         let t = self.time() + 0.5 * self.ts;
         let mut fired = 0;

@@ -37,7 +37,8 @@ pub enum StopRule {
 /// Outcome of a run (the `--json` of `pendubot sim`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunSummary {
-    /// Ends in q = −3, entered at `catch_time_s` and never left, with the true state upright.
+    /// Ends in q = −3, entered at `catch_time_s` and never left, with the true state inside the
+    /// catch entry set (true W_u < c_u).
     pub caught: bool,
     pub catch_time_s: Option<f64>,
     pub jumps: Vec<JumpRecord>,
@@ -139,9 +140,9 @@ impl Run {
         self.catch_since
     }
 
-    pub fn summary(&self, params: &Params, exit_threshold: f64) -> RunSummary {
+    pub fn summary(&self, params: &Params, upright_threshold: f64) -> RunSummary {
         let x = self.plant.state();
-        let upright = crate::model::energy::w(params, Equilibrium::Upright, &x) < exit_threshold;
+        let upright = crate::model::energy::w(params, Equilibrium::Upright, &x) < upright_threshold;
         let caught = self.catch_since.is_some() && upright;
         RunSummary {
             caught,
@@ -172,6 +173,7 @@ pub fn run(
             }
         }
     }
-    let exit = r.stack.supervisor.cfg.thresholds.c_u_exit;
-    r.summary(&scenario.plant.params(), exit)
+    // Caught means physically upright too: the true state inside the catch entry set.
+    let entry = r.stack.supervisor.cfg.thresholds.c_u;
+    r.summary(&scenario.plant.params(), entry)
 }

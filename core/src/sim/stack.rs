@@ -66,6 +66,12 @@ impl ControlStack {
         self.laws.enter(law, x, self.torque_limit);
     }
 
+    /// Length of the end of the calibration over which the rest position is estimated [s]
+    /// (the first half lets the release transient pass).
+    fn rest_window(&self) -> f64 {
+        0.5 * self.supervisor.cfg.timers.t_calib
+    }
+
     /// One sample at time `t` from the raw encoder angles. Jumps are appended to `jumps`
     /// (which allocates only when a jump happens).
     pub fn step(&mut self, t: f64, raw: [f64; 2], jumps: &mut Vec<Jump>) -> ControlSample {
@@ -92,7 +98,8 @@ impl ControlStack {
         if let Some(j) = outcome.mode_jump {
             jumps.push(j);
             if j.to == Mode::Reset {
-                self.rest.clear();
+                self.rest
+                    .start((self.rest_window() / self.ts).round() as u64);
             }
         }
         if outcome.rezero {
@@ -107,8 +114,7 @@ impl ControlStack {
         }
         if self.supervisor.mode() == Mode::Reset {
             // The last part of the calibration window estimates the rest position.
-            let window = self.supervisor.cfg.timers.t_calib * 0.5;
-            if self.supervisor.timer() >= self.supervisor.cfg.timers.t_calib - window {
+            if self.supervisor.timer() >= self.supervisor.cfg.timers.t_calib - self.rest_window() {
                 self.rest.add([x_hat[0], x_hat[2]]);
             }
         }

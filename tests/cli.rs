@@ -1,0 +1,169 @@
+//! The command line as a user meets it: malformed configs are rejected with the file, the key
+//! path and what was expected; a run writes its trajectory and plot; --help explains.
+
+mod common;
+use common::*;
+use std::path::PathBuf;
+
+fn scratch(name: &str, text: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("pendubot-cli-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Runs `pendubot sim FILE`, expects exit 2 and returns stderr.
+fn rejected(name: &str, text: &str) -> (String, String) {
+    let p = scratch(name, text);
+    let ps = p.to_string_lossy().to_string();
+    let out = pendubot(&["sim", &ps, "--no-output"]);
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "expected a config error for {name}, got {:?}: {err}",
+        out.status
+    );
+    assert!(
+        err.contains(&ps),
+        "error does not name the file {ps}: {err}"
+    );
+    (ps, err)
+}
+
+const GOOD: &str = "name: t\nduration: 1.0\ninitial: { state: [3.1, 0.0, 0.0, 0.0] }\ncontroller: { design: DESIGN }\n";
+
+fn good() -> String {
+    let design = repo_root().join("launch-configs/designs/p1.design.yaml");
+    GOOD.replace("DESIGN", &design.to_string_lossy())
+}
+
+#[test]
+fn unknown_key_is_rejected_with_its_path() {
+    let text = good() + "plant: { hardware: { torq_limit: 5.0 } }\n";
+    let (_, err) = rejected("unknown.yaml", &text);
+    assert!(
+        err.contains("plant.hardware")
+            && err.contains("torq_limit")
+            && err.contains("torque_limit"),
+        "{err}"
+    );
+}
+
+#[test]
+fn bad_value_is_rejected_with_its_path_and_expectation() {
+    let text = good() + "plant: { hardware: { torque_limit: -3.0 } }\n";
+    let (_, err) = rejected("negative.yaml", &text);
+    assert!(
+        err.contains("plant.hardware.torque_limit") && err.contains("expected a limit > 0"),
+        "{err}"
+    );
+}
+
+#[test]
+fn wrong_type_is_rejected_with_its_path() {
+    let text = good() + "disturbances:\n  - { kind: torque_pulse, at: 1.0, joint: 2, torque: big, duration: 0.1 }\n";
+    let (_, err) = rejected("type.yaml", &text);
+    // Inside a tagged entry the path stops at the entry; the expectation names the type.
+    assert!(
+        err.contains("disturbances[0]") && err.contains("expected f64"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("disturbances[0]: disturbances:"),
+        "path said twice: {err}"
+    );
+}
+
+#[test]
+fn bad_joint_and_mode_codes_are_explained() {
+    let text =
+        good() + "disturbances:\n  - { kind: velocity_kick, at: 1.0, joint: 3, delta: 1.0 }\n";
+    let (_, err) = rejected("joint.yaml", &text);
+    assert!(err.contains("expected 1 (shoulder) or 2 (elbow)"), "{err}");
+    let text = good().replace(
+        "initial: { state: [3.1, 0.0, 0.0, 0.0] }",
+        "initial: { state: [3.1, 0.0, 0.0, 0.0], q: 3 }",
+    );
+    let (_, err) = rejected("mode.yaml", &text);
+    assert!(
+        err.contains("initial") && err.contains("-3, -2, 0, 1, 2, 4"),
+        "{err}"
+    );
+}
+
+#[test]
+fn hysteresis_violation_is_rejected() {
+    let text = good().replace(
+        "controller: { design:",
+        "controller: { supervisor: { thresholds: { c_u: 0.2, c_u_exit: 0.1, c_r: 0.2, c_r_exit: 2.0, c_r_to_u: 0.01, c_ur_to_r: 0.1, c_ru_to_r: 0.1 } }, design:",
+    );
+    let (_, err) = rejected("hysteresis.yaml", &text);
+    assert!(
+        err.contains("controller.supervisor.thresholds") && err.contains("c_u_exit"),
+        "{err}"
+    );
+}
+
+#[test]
+fn missing_file_names_the_file() {
+    let out = pendubot(&["sim", "no/such/scenario.yaml"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no/such/scenario.yaml"));
+}
+
+#[test]
+fn a_run_writes_its_trajectory_and_plot() {
+    let dir = std::env::temp_dir().join(format!("pendubot-cli-out-{}", std::process::id()));
+    let d = dir.to_string_lossy().to_string();
+    let (v, out) = pendubot_json(&[
+        "sim",
+        "launch-configs/scenarios/seed002-exp2.yaml",
+        "--json",
+        "--out",
+        &d,
+    ]);
+    assert!(out.status.success());
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert!(lines
+        .next()
+        .unwrap()
+        .starts_with("t,phi1,dphi1,phi2,dphi2,"));
+    assert_eq!(
+        lines.count() as u64,
+        v["steps"].as_u64().unwrap(),
+        "one CSV row per sample"
+    );
+    let svg = std::fs::read_to_string(dir.join("plot.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+    // Fig. 6 style: φ1, φ2 and the logic mode q, with the jumps marked.
+    for label in [
+        "φ1 [rad]",
+        "φ2 [rad]",
+        "logic mode q",
+        "caught at the upright",
+    ] {
+        assert!(svg.contains(label), "plot lacks {label}");
+    }
+    assert!(
+        svg.matches("stroke-dasharray").count() >= 4,
+        "jump markers missing"
+    );
+}
+
+#[test]
+fn help_lists_the_commands() {
+    let out = pendubot(&["--help"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    for cmd in ["design", "sim", "bench"] {
+        assert!(text.contains(cmd), "{text}");
+    }
+    let out = pendubot(&["sim", "--help"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("--monte-carlo") && text.contains("--replay") && text.contains("--json"),
+        "{text}"
+    );
+}

@@ -1,0 +1,51 @@
+//! Helpers shared by the system tests: run the real `pendubot` binary from the repository root.
+
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+pub fn repo_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Runs `pendubot ARGS` in the repository root.
+pub fn pendubot(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_pendubot"))
+        .args(args)
+        .current_dir(repo_root())
+        .output()
+        .expect("the pendubot binary runs")
+}
+
+/// Runs and parses stdout as JSON, failing the test with stderr when the command failed to run.
+pub fn pendubot_json(args: &[&str]) -> (serde_json::Value, Output) {
+    let out = pendubot(args);
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    let v = serde_json::from_str(&text).unwrap_or_else(|e| {
+        panic!(
+            "pendubot {args:?} did not print JSON ({e}); status {:?}\nstdout:\n{text}\nstderr:\n{}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    (v, out)
+}
+
+/// `(from, to, rule)` of every jump that changed q (rule-11 path updates left out).
+pub fn mode_jumps(summary: &serde_json::Value) -> Vec<(i64, i64, i64, f64)> {
+    summary["jumps"]
+        .as_array()
+        .expect("jumps array")
+        .iter()
+        .filter(|j| j["rule"].as_i64() != Some(11))
+        .map(|j| {
+            (
+                j["from"].as_i64().unwrap(),
+                j["to"].as_i64().unwrap(),
+                j["rule"].as_i64().unwrap(),
+                j["t"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}

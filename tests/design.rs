@@ -1,0 +1,137 @@
+//! `pendubot design`: the committed design files are exactly what the code computes from the
+//! plant files (compute, don't paste), every throw is verified in closed loop, and the design
+//! also succeeds for a plant given only by physical parameters.
+
+mod common;
+use common::*;
+
+fn committed(path: &str) -> serde_json::Value {
+    let text = std::fs::read_to_string(repo_root().join(path)).expect("committed design file");
+    let yaml: serde_json::Value = serde_yaml_to_json(&text);
+    yaml
+}
+
+fn serde_yaml_to_json(text: &str) -> serde_json::Value {
+    // The design file is YAML; compare as JSON values through the CLI's own schema: parse the
+    // YAML with the pendubot binary's `--json` echo is not available, so use serde_yaml here.
+    let v: serde_yaml::Value = serde_yaml::from_str(text).expect("design YAML parses");
+    serde_json::to_value(v).expect("YAML maps to JSON")
+}
+
+fn assert_close(a: &serde_json::Value, b: &serde_json::Value, path: &str) {
+    match (a, b) {
+        (serde_json::Value::Number(x), serde_json::Value::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            assert!(
+                (x - y).abs() <= 1e-9 * (1.0 + x.abs().max(y.abs())),
+                "{path}: {x} != {y}"
+            );
+        }
+        (serde_json::Value::Array(x), serde_json::Value::Array(y)) => {
+            assert_eq!(x.len(), y.len(), "{path}: lengths differ");
+            for (i, (p, q)) in x.iter().zip(y).enumerate() {
+                assert_close(p, q, &format!("{path}[{i}]"));
+            }
+        }
+        (serde_json::Value::Object(x), serde_json::Value::Object(y)) => {
+            let kx: Vec<_> = x.keys().collect();
+            let ky: Vec<_> = y.keys().collect();
+            assert_eq!(kx, ky, "{path}: keys differ");
+            for (k, p) in x {
+                assert_close(p, &y[k], &format!("{path}.{k}"));
+            }
+        }
+        _ => assert_eq!(a, b, "{path}"),
+    }
+}
+
+fn check_design(plant: &str, design_file: &str) -> serde_json::Value {
+    let (fresh, out) = pendubot_json(&["design", plant, "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stored = committed(design_file);
+    assert_close(&fresh["throws"], &stored["throws"], "throws");
+    assert_close(&fresh["supervisor"], &stored["supervisor"], "supervisor");
+    assert_close(&fresh["plant"], &stored["plant"], "plant");
+    let ev = &fresh["evidence"];
+    for t in ev["throws"].as_array().unwrap() {
+        let cl = &t["closed_loop"];
+        assert_eq!(
+            cl["landed"], cl["trials"],
+            "{}: not every closed-loop trial landed: {t}",
+            t["name"]
+        );
+        assert!(
+            t["peak_torque"].as_f64().unwrap() <= fresh["plant"]["torque_limit"].as_f64().unwrap()
+        );
+    }
+    // The throw up must reach the catch set from the exact start with margin.
+    let up = &ev["throws"][0];
+    assert_eq!(up["name"], "alpha_r_u");
+    assert!(up["margin"].as_f64().unwrap() > 0.0, "{up}");
+    // The proposed timers cover the slowest verified throw.
+    let timers = &fresh["supervisor"]["timers"];
+    assert!(
+        timers["t_r_to_u"].as_f64().unwrap()
+            >= up["closed_loop"]["worst_throw_time_s"].as_f64().unwrap()
+    );
+    fresh
+}
+
+#[test]
+fn p1_design_is_reproduced_and_verified() {
+    let d = check_design(
+        "launch-configs/plants/p1.yaml",
+        "launch-configs/designs/p1.design.yaml",
+    );
+    let ev = &d["evidence"];
+    // The catch gains are the seed's (the 1 % check itself is in core/tests/laws.rs).
+    let ku: Vec<f64> = ev["catch_upright_gain"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let seed = [-88.06, -14.44, -85.46, -10.27];
+    for (k, s) in ku.iter().zip(seed) {
+        assert!(((k - s) / s).abs() < 0.01, "{ku:?}");
+    }
+    // The entry threshold lies inside the verified basin and the exit above it.
+    let th = &d["supervisor"]["thresholds"];
+    let basin = ev["basin"]["c_basin"].as_f64().unwrap();
+    assert!(
+        th["c_u"].as_f64().unwrap() <= basin
+            && th["c_u_exit"].as_f64().unwrap() > th["c_u"].as_f64().unwrap()
+    );
+}
+
+#[test]
+fn physical_parameter_plant_design_is_reproduced_and_verified() {
+    check_design(
+        "launch-configs/plants/lab-arm-physical.yaml",
+        "launch-configs/designs/lab-arm-physical.design.yaml",
+    );
+}
+
+#[test]
+fn a_design_for_another_plant_is_refused() {
+    // The lab arm's design with the P-1 scenario: the fingerprint check names the difference.
+    let out = pendubot(&[
+        "sim",
+        "launch-configs/scenarios/seed002-exp1.yaml",
+        "--design",
+        "launch-configs/designs/lab-arm-physical.design.yaml",
+        "--no-output",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("lab-arm-physical.design.yaml")
+            && err.contains("theta1")
+            && err.contains("pendubot design"),
+        "{err}"
+    );
+}

@@ -1,0 +1,152 @@
+//! Seed 002 experiments 1–4 (SPEC §4 table) through the real CLI: the mode sequences and the
+//! final catch must hold (timings are the hardware's, so only their order and windows are
+//! asserted).
+
+mod common;
+use common::*;
+
+fn run(scenario: &str) -> serde_json::Value {
+    let path = format!("launch-configs/scenarios/{scenario}.yaml");
+    let (v, out) = pendubot_json(&["sim", &path, "--json", "--no-output"]);
+    assert!(
+        out.status.success(),
+        "{scenario}: not caught, exit {:?}: {v}",
+        out.status
+    );
+    assert_eq!(v["caught"], true, "{scenario}: {v}");
+    v
+}
+
+fn transitions(v: &serde_json::Value) -> Vec<(i64, i64, i64)> {
+    mode_jumps(v)
+        .into_iter()
+        .map(|(f, t, r, _)| (f, t, r))
+        .collect()
+}
+
+#[test]
+fn experiment_1_recovery_catch_at_rest_throw_catch_upright() {
+    let v = run("seed002-exp1");
+    assert_eq!(transitions(&v), vec![(0, -2, 2), (-2, 2, 3), (2, -3, 4)]);
+}
+
+#[test]
+fn experiment_2_throw_down_from_a_ur_then_swing_up() {
+    let v = run("seed002-exp2");
+    assert_eq!(
+        transitions(&v),
+        vec![(0, 1, 1), (1, -2, 2), (-2, 2, 3), (2, -3, 4)]
+    );
+    // The throw down lands at rest in about the seed's 1.5 s.
+    let t_rest = mode_jumps(&v)[1].3;
+    assert!((0.8..2.0).contains(&t_rest), "catch at rest at {t_rest} s");
+}
+
+#[test]
+fn experiment_3_small_pushes_rejected_large_push_recovered() {
+    let v = run("seed002-exp3");
+    let jumps = mode_jumps(&v);
+    // First swing-up done before the pushes.
+    let first_catch = jumps
+        .iter()
+        .find(|j| j.1 == -3)
+        .expect("a first catch at the upright");
+    assert!(first_catch.3 < 11.0, "first catch at {} s", first_catch.3);
+    // Pushes at 11, 13 and 15 s are rejected by kappa_u: no jump at all until the large push.
+    assert!(
+        jumps
+            .iter()
+            .all(|j| j.3 < first_catch.3 + 1e-9 || j.3 >= 18.0),
+        "a small push made the supervisor leave the catch: {jumps:?}"
+    );
+    // The large push at 18 s is a lost catch (rule 8), then recovery and a new swing-up.
+    let after: Vec<(i64, i64, i64)> = jumps
+        .iter()
+        .filter(|j| j.3 >= 18.0)
+        .map(|j| (j.0, j.1, j.2))
+        .collect();
+    assert_eq!(after, vec![(-3, 0, 8), (0, -2, 2), (-2, 2, 3), (2, -3, 4)]);
+    let lost = jumps.iter().find(|j| j.2 == 8).unwrap().3;
+    assert!((18.0..18.5).contains(&lost), "catch lost at {lost} s");
+}
+
+#[test]
+fn experiment_4_disturbed_throw_times_out_and_the_retry_succeeds() {
+    let v = run("seed002-exp4");
+    assert_eq!(
+        transitions(&v),
+        vec![
+            (0, -2, 2),
+            (-2, 2, 3),
+            (2, 0, 7),
+            (0, -2, 2),
+            (-2, 2, 3),
+            (2, -3, 4)
+        ]
+    );
+    let jumps = mode_jumps(&v);
+    // The first throw starts before the push at 5 s and its timer expires after it.
+    assert!(jumps[1].3 < 5.0 && jumps[2].3 > 5.0, "{jumps:?}");
+}
+
+#[test]
+fn default_scenario_swings_up_from_rest_and_holds() {
+    let (v, out) = pendubot_json(&["sim", "--json", "--no-output"]);
+    assert!(out.status.success());
+    assert_eq!(v["caught"], true);
+    assert_eq!(transitions(&v), vec![(0, -2, 2), (-2, 2, 3), (2, -3, 4)]);
+    // Held until the end: the final state is upright (angles modulo 2π) and slow.
+    let x: Vec<f64> = v["final_state"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a.as_f64().unwrap())
+        .collect();
+    let wrap = |a: f64| {
+        (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+    };
+    assert!(wrap(x[0]).abs() < 0.05 && wrap(x[2]).abs() < 0.05, "{x:?}");
+    assert!(x[1].abs() < 1.0 && x[3].abs() < 1.0, "{x:?}");
+    assert!(v["max_abs_torque"].as_f64().unwrap() <= 10.0 + 1e-12);
+}
+
+#[test]
+fn physical_parameter_plant_swings_up_with_its_own_design() {
+    let v = run("lab-arm-swing-up");
+    assert_eq!(transitions(&v).last(), Some(&(2, -3, 4)));
+    assert!(v["max_abs_torque"].as_f64().unwrap() <= 8.0 + 1e-12);
+}
+
+#[test]
+fn same_scenario_twice_gives_identical_results() {
+    let a = pendubot(&[
+        "sim",
+        "launch-configs/scenarios/seed002-exp3.yaml",
+        "--json",
+        "--no-output",
+    ]);
+    let b = pendubot(&[
+        "sim",
+        "launch-configs/scenarios/seed002-exp3.yaml",
+        "--json",
+        "--no-output",
+    ]);
+    assert!(!a.stdout.is_empty());
+    assert_eq!(a.stdout, b.stdout);
+}
+
+#[test]
+fn encoder_miscount_is_repaired_by_the_reset_path() {
+    let v = run("encoder-miscount");
+    assert_eq!(
+        transitions(&v),
+        vec![(-2, 4, 10), (4, 0, 9), (0, -2, 2), (-2, 2, 3), (2, -3, 4)],
+        "stuck at the wrong rest -> calibration -> re-zero -> swing-up"
+    );
+    // Stuck detection after T_reset = 8 s in q = -2, calibration for T_calib = 7 s.
+    let j = mode_jumps(&v);
+    assert!(
+        (j[0].3 - 8.0).abs() < 0.01 && (j[1].3 - 15.0).abs() < 0.01,
+        "{j:?}"
+    );
+}
