@@ -48,10 +48,10 @@ pub enum BenchWhat {
         #[arg(long)]
         scenario: Option<PathBuf>,
         /// Simulated seconds per repetition.
-        #[arg(long, default_value_t = 20.0)]
+        #[arg(long, default_value_t = 60.0)]
         seconds: f64,
         /// Repetitions (the best is reported, as well as the median).
-        #[arg(long, default_value_t = 5)]
+        #[arg(long, default_value_t = 7)]
         repeat: usize,
         #[arg(long)]
         json: bool,
@@ -108,7 +108,7 @@ fn sim(scenario: Option<PathBuf>, seconds: f64, repeat: usize, json: bool) -> Re
             black_box(r.step());
         }
         let dt = t0.elapsed().as_secs_f64();
-        allocs += ALLOCATIONS.load(Ordering::Relaxed) - before - r.jumps.len().min(1) as u64 * 0;
+        allocs += ALLOCATIONS.load(Ordering::Relaxed) - before;
         rates.push(n as f64 / dt);
     }
     // Yardstick: the plant's integrator alone.
