@@ -15,4 +15,5 @@ pub mod observers;
 pub mod plant;
 pub mod rng;
 pub mod sim;
+pub mod stages;
 pub mod supervisor;

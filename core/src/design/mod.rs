@@ -483,7 +483,7 @@ fn closed_loop_check(
         let n = (scenario.duration / ts) as usize;
         for _ in 0..n {
             let s = r.step();
-            let q = r.stack.supervisor.mode();
+            let q = r.stack.supervisor().mode();
             if q == start_mode && throw_start.is_none() {
                 throw_start = Some(s.t);
             }

@@ -115,7 +115,7 @@ impl Run {
         let c = self.stack.step(t, y, &mut self.jumps);
         let applied = self.plant.advance(c.u);
         self.max_abs_torque = self.max_abs_torque.max(applied.abs());
-        let sup = &self.stack.supervisor;
+        let sup = self.stack.supervisor();
         if sup.mode() == Mode::CatchUpright {
             if self.catch_since.is_none() {
                 self.catch_since = Some(t);
@@ -174,6 +174,6 @@ pub fn run(
         }
     }
     // Caught means physically upright too: the true state inside the catch entry set.
-    let entry = r.stack.supervisor.cfg.thresholds.c_u;
+    let entry = r.stack.supervisor().cfg.thresholds.c_u;
     r.summary(&scenario.plant.params(), entry)
 }

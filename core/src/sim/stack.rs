@@ -1,13 +1,12 @@
-//! The controller stack of one sample, as the DDS graph splits it across nodes:
-//! calibration offsets + observer (observer node) → supervisor (supervisor node) →
-//! active law (controller nodes) → torque command.
+//! The controller of one sample in one process: the three [`crate::stages`] chained exactly as
+//! the ROS 2 graph chains them across nodes.
 
-use crate::laws::reset::{AngleOffsets, RestEstimator};
 use crate::laws::set::LawSet;
 use crate::laws::Law;
 use crate::model::{Energies, Params, State};
 use crate::observers::Observer;
-use crate::supervisor::{Jump, Mode, Supervisor};
+use crate::stages::{ControllerStage, EstimatorStage, SupervisorStage};
+use crate::supervisor::{Jump, Supervisor};
 
 /// Result of one controller sample.
 #[derive(Debug, Clone, Copy)]
@@ -20,16 +19,10 @@ pub struct ControlSample {
 }
 
 pub struct ControlStack {
-    pub params: Params,
-    pub ts: f64,
-    pub torque_limit: f64,
-    pub observer: Box<dyn Observer>,
-    pub offsets: AngleOffsets,
-    rest: RestEstimator,
-    pub supervisor: Supervisor,
-    pub laws: LawSet,
+    pub estimator: EstimatorStage,
+    pub supervision: SupervisorStage,
+    pub controller: ControllerStage,
     u_prev: f64,
-    started: bool,
 }
 
 impl ControlStack {
@@ -42,98 +35,39 @@ impl ControlStack {
         laws: LawSet,
     ) -> Self {
         Self {
-            params,
-            ts,
-            torque_limit,
-            observer,
-            offsets: AngleOffsets::default(),
-            rest: RestEstimator::default(),
-            supervisor,
-            laws,
+            estimator: EstimatorStage::new(observer, ts),
+            supervision: SupervisorStage::new(params, ts, supervisor),
+            controller: ControllerStage::new(laws, torque_limit),
             u_prev: 0.0,
-            started: false,
         }
     }
 
-    /// Starts the observer at a known state instead of the first measurement (for checks that
-    /// model a transition entered with a converged estimate).
-    pub fn start_estimate_at(&mut self, x: &State) {
-        let y = self.offsets.apply([x[0], x[2]]);
-        self.observer.reset(y);
-        self.observer.initialize(x, self.ts);
-        self.started = true;
-        let law = self.supervisor.law();
-        self.laws.enter(law, x, self.torque_limit);
+    /// The automaton (for its mode, path, timer).
+    pub fn supervisor(&self) -> &Supervisor {
+        &self.supervision.supervisor
     }
 
-    /// Length of the end of the calibration over which the rest position is estimated [s]
-    /// (the first half lets the release transient pass).
-    fn rest_window(&self) -> f64 {
-        0.5 * self.supervisor.cfg.timers.t_calib
+    /// Starts the observer at a known state instead of the first measurement.
+    pub fn start_estimate_at(&mut self, x: &State) {
+        self.estimator.start_at(x);
     }
 
     /// One sample at time `t` from the raw encoder angles. Jumps are appended to `jumps`
     /// (which allocates only when a jump happens).
+    #[inline]
     pub fn step(&mut self, t: f64, raw: [f64; 2], jumps: &mut Vec<Jump>) -> ControlSample {
-        let y = self.offsets.apply(raw);
-        if !self.started {
-            self.observer.reset(y);
-            self.started = true;
-            let x0 = self.observer.update(y, 0.0);
-            let law = self.supervisor.law();
-            self.laws.enter(law, &x0, self.torque_limit);
-            return self.finish(t, x0, jumps);
+        let x_hat = self.estimator.step(raw, self.u_prev);
+        let d = self.supervision.step(t, x_hat);
+        jumps.extend(d.path_jump.iter().chain(d.mode_jump.iter()).copied());
+        let u = self.controller.step(&d);
+        if d.rezeroed {
+            self.estimator.apply_offsets(d.offsets);
         }
-        let x_hat = self.observer.update(y, self.u_prev);
-        self.finish(t, x_hat, jumps)
-    }
-
-    fn finish(&mut self, t: f64, mut x_hat: State, jumps: &mut Vec<Jump>) -> ControlSample {
-        let mut energies = Energies::of(&self.params, &x_hat);
-        let before = self.supervisor.law();
-        let outcome = self.supervisor.step(t, &energies);
-        if let Some(j) = outcome.path_jump {
-            jumps.push(j);
-        }
-        if let Some(j) = outcome.mode_jump {
-            jumps.push(j);
-            if j.to == Mode::Reset {
-                self.rest
-                    .start((self.rest_window() / self.ts).round() as u64);
-            }
-        }
-        if outcome.rezero {
-            if let Some(delta) = self.rest.correction() {
-                self.offsets.0[0] += delta[0];
-                self.offsets.0[1] += delta[1];
-                self.observer.shift_angles(delta);
-                x_hat[0] -= delta[0];
-                x_hat[2] -= delta[1];
-                energies = Energies::of(&self.params, &x_hat);
-            }
-        }
-        if self.supervisor.mode() == Mode::Reset {
-            // The last part of the calibration window estimates the rest position.
-            if self.supervisor.timer() >= self.supervisor.cfg.timers.t_calib - self.rest_window() {
-                self.rest.add([x_hat[0], x_hat[2]]);
-            }
-        }
-        let law = self.supervisor.law();
-        if law != before || outcome.mode_jump.is_some() || outcome.path_jump.is_some() {
-            self.laws.enter(law, &x_hat, self.torque_limit);
-        }
-        let step = self.supervisor.steps_in_mode() as usize;
-        let raw_u = self.laws.torque(law, step, &x_hat);
-        let u = if raw_u.is_finite() {
-            raw_u.clamp(-self.torque_limit, self.torque_limit)
-        } else {
-            0.0
-        };
         self.u_prev = u;
         ControlSample {
-            x_hat,
-            energies,
-            law,
+            x_hat: d.x_hat,
+            energies: d.energies,
+            law: d.law,
             u,
         }
     }

@@ -1,0 +1,191 @@
+//! The three per-sample stages of the controller, as the ROS 2 graph distributes them across
+//! nodes (observer node, supervisor node, controller nodes). The offline [`crate::sim`] chains
+//! the same stages in one process, so a lockstep DDS run and an offline run agree bit for bit.
+//!
+//! Order within sample k:
+//! 1. [`EstimatorStage::step`]: raw angles − calibration offsets → observer → x̂(k);
+//! 2. [`SupervisorStage::step`]: energies → jumps → (rule 9) re-zero, x̂(k) corrected;
+//! 3. [`ControllerStage::step`]: the active law's torque, clipped to the limit;
+//!    then, if the supervisor re-zeroed, [`EstimatorStage::apply_offsets`] before sample k+1.
+
+use crate::laws::reset::{AngleOffsets, RestEstimator};
+use crate::laws::set::LawSet;
+use crate::laws::Law;
+use crate::model::{Energies, Params, State};
+use crate::observers::Observer;
+use crate::supervisor::{Jump, Mode, Path, Supervisor};
+
+/// Observer behind the calibration offsets (the observer node's core).
+pub struct EstimatorStage {
+    observer: Box<dyn Observer>,
+    offsets: AngleOffsets,
+    ts: f64,
+    started: bool,
+}
+
+impl EstimatorStage {
+    pub fn new(observer: Box<dyn Observer>, ts: f64) -> Self {
+        Self {
+            observer,
+            offsets: AngleOffsets::default(),
+            ts,
+            started: false,
+        }
+    }
+    pub fn observer_name(&self) -> &'static str {
+        self.observer.name()
+    }
+    /// Starts from a known state instead of the first measurement (checks that model a
+    /// transition entered with a converged estimate).
+    pub fn start_at(&mut self, x: &State) {
+        self.observer.reset(self.offsets.apply([x[0], x[2]]));
+        self.observer.initialize(x, self.ts);
+        self.started = true;
+    }
+    /// Sample k: raw encoder angles and the torque applied over the previous sample.
+    #[inline]
+    pub fn step(&mut self, raw: [f64; 2], u_prev: f64) -> State {
+        let y = self.offsets.apply(raw);
+        if !self.started {
+            self.observer.reset(y);
+            self.started = true;
+            return self.observer.update(y, 0.0);
+        }
+        self.observer.update(y, u_prev)
+    }
+    /// New cumulative offsets from the supervisor (rule 9): the observer's stored angles move
+    /// with them, so the velocity estimate does not jump.
+    pub fn apply_offsets(&mut self, offsets: [f64; 2]) {
+        let delta = [
+            offsets[0] - self.offsets.0[0],
+            offsets[1] - self.offsets.0[1],
+        ];
+        if delta != [0.0, 0.0] {
+            self.observer.shift_angles(delta);
+            self.offsets = AngleOffsets(offsets);
+        }
+    }
+    pub fn offsets(&self) -> [f64; 2] {
+        self.offsets.0
+    }
+}
+
+/// What the supervisor decided at one sample (the supervisor status message).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    pub t: f64,
+    /// Estimate the laws use (corrected when this sample re-zeroed).
+    pub x_hat: State,
+    pub energies: Energies,
+    pub mode: Mode,
+    pub path: Path,
+    pub law: Law,
+    /// The law (re)starts at this sample: first sample, or a jump of q or p.
+    pub law_entered: bool,
+    pub steps_in_mode: u64,
+    pub path_jump: Option<Jump>,
+    pub mode_jump: Option<Jump>,
+    /// Cumulative calibration offsets after this sample.
+    pub offsets: [f64; 2],
+    pub rezeroed: bool,
+}
+
+/// The hybrid automaton plus the calibration it orders (the supervisor node's core).
+pub struct SupervisorStage {
+    params: Params,
+    ts: f64,
+    pub supervisor: Supervisor,
+    rest: RestEstimator,
+    offsets: [f64; 2],
+    started: bool,
+}
+
+impl SupervisorStage {
+    pub fn new(params: Params, ts: f64, supervisor: Supervisor) -> Self {
+        Self {
+            params,
+            ts,
+            supervisor,
+            rest: RestEstimator::default(),
+            offsets: [0.0; 2],
+            started: false,
+        }
+    }
+
+    /// Length of the end of the calibration over which the rest position is estimated [s]
+    /// (the first half lets the release transient pass).
+    fn rest_window(&self) -> f64 {
+        0.5 * self.supervisor.cfg.timers.t_calib
+    }
+
+    /// Sample at time `t` with the observer's estimate.
+    #[inline]
+    pub fn step(&mut self, t: f64, x_hat: State) -> Decision {
+        let mut x_hat = x_hat;
+        let mut energies = Energies::of(&self.params, &x_hat);
+        let outcome = self.supervisor.step(t, &energies);
+        if let Some(j) = outcome.mode_jump {
+            if j.to == Mode::Reset {
+                self.rest
+                    .start((self.rest_window() / self.ts).round() as u64);
+            }
+        }
+        let mut rezeroed = false;
+        if outcome.rezero {
+            if let Some(delta) = self.rest.correction() {
+                self.offsets[0] += delta[0];
+                self.offsets[1] += delta[1];
+                x_hat[0] -= delta[0];
+                x_hat[2] -= delta[1];
+                energies = Energies::of(&self.params, &x_hat);
+                rezeroed = true;
+            }
+        }
+        let sup = &self.supervisor;
+        if sup.mode() == Mode::Reset && sup.timer() >= sup.cfg.timers.t_calib - self.rest_window() {
+            self.rest.add([x_hat[0], x_hat[2]]);
+        }
+        let law_entered =
+            !self.started || outcome.mode_jump.is_some() || outcome.path_jump.is_some();
+        self.started = true;
+        Decision {
+            t,
+            x_hat,
+            energies,
+            mode: sup.mode(),
+            path: sup.path(),
+            law: sup.law(),
+            law_entered,
+            steps_in_mode: sup.steps_in_mode(),
+            path_jump: outcome.path_jump,
+            mode_jump: outcome.mode_jump,
+            offsets: self.offsets,
+            rezeroed,
+        }
+    }
+}
+
+/// The control laws (a controller node's core; a node may serve only some laws).
+pub struct ControllerStage {
+    pub laws: LawSet,
+    torque_limit: f64,
+}
+
+impl ControllerStage {
+    pub fn new(laws: LawSet, torque_limit: f64) -> Self {
+        Self { laws, torque_limit }
+    }
+    /// Torque command for a decision, clipped to the limit (non-finite → 0).
+    #[inline]
+    pub fn step(&mut self, d: &Decision) -> f64 {
+        if d.law_entered {
+            self.laws.enter(d.law, &d.x_hat, self.torque_limit);
+        }
+        let raw = self.laws.torque(d.law, d.steps_in_mode as usize, &d.x_hat);
+        if raw.is_finite() {
+            raw.clamp(-self.torque_limit, self.torque_limit)
+        } else {
+            0.0
+        }
+    }
+}
