@@ -1,11 +1,10 @@
 //! `pendubot design CONFIG`.
 
-use crate::config_file::{load_design, load_plant_file, resolve};
+use crate::config_file::load_plant_file;
 use anyhow::{anyhow, Context, Result};
 use clap::Args;
-use pendubot_core::config::{ControllerConfig, PlantConfig};
-use pendubot_core::design::{design, Design, DesignOptions, PlantFingerprint};
-use std::path::{Path, PathBuf};
+use pendubot_core::design::{design, Design, DesignOptions};
+use std::path::PathBuf;
 use std::time::Instant;
 
 #[derive(Args)]
@@ -123,43 +122,4 @@ fn max4(v: &[f64; 4]) -> f64 {
     v.iter().cloned().fold(0.0, f64::max)
 }
 
-/// The design a run uses: the file named by `--design` or the scenario, checked against the
-/// plant; computed on the spot when there is none.
-pub fn obtain(
-    explicit: Option<&Path>,
-    named: Option<PathBuf>,
-    plant: &PlantConfig,
-    c: &ControllerConfig,
-    ts: f64,
-    quiet: bool,
-) -> Result<Design> {
-    let path = explicit.map(Path::to_path_buf).or(named);
-    let want = PlantFingerprint::of(&plant.params(), plant.hardware.torque_limit, ts);
-    match path {
-        Some(p) => {
-            let d = load_design(&p)?;
-            if let Some(m) = d.plant.mismatch(&want) {
-                return Err(anyhow!(
-                    "{}: made for a different plant ({m}); rerun `pendubot design`",
-                    p.display()
-                ));
-            }
-            Ok(d)
-        }
-        None => {
-            if !quiet {
-                eprintln!("no design file given: designing for this plant now (save one with `pendubot design -o`)");
-            }
-            let opts = DesignOptions {
-                closed_loop_trials: 0,
-                ..DesignOptions::default()
-            };
-            design(plant, c, ts, &opts, |_| {}).map_err(|e| anyhow!("design: {e}"))
-        }
-    }
-}
-
-#[allow(dead_code)]
-pub fn resolve_design(scenario_path: &Path, d: &str) -> PathBuf {
-    resolve(scenario_path, d)
-}
+pub use crate::config_file::obtain_design as obtain;

@@ -28,6 +28,22 @@ enum Command {
     Design(design_cmd::DesignArgs),
     /// Run the offline closed loop of a scenario at Ts, or a Monte Carlo campaign.
     Sim(sim_cmd::SimArgs),
+    /// Bring up the whole ROS 2 graph of a launch config, each node its own process.
+    ///
+    /// Log lines are prefixed with the node name; SIGINT and SIGTERM stop every node (SIGKILL
+    /// after the config's shutdown_timeout_s); exits non-zero when a node fails.
+    Launch {
+        /// Launch config (YAML). Default: launch-configs/default.yaml.
+        config: Option<PathBuf>,
+    },
+    /// Run one node of a launch config (so nodes can run on different machines).
+    Node {
+        /// Node name as in the launch config's `nodes` (plant, observer, supervisor, ...).
+        name: String,
+        /// Launch config (YAML).
+        #[arg(long)]
+        config: PathBuf,
+    },
     /// Benchmarks.
     Bench(bench::BenchArgs),
 }
@@ -38,6 +54,10 @@ fn main() -> ExitCode {
         Command::Design(a) => design_cmd::run(a),
         Command::Sim(a) => sim_cmd::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Launch { config } => {
+            launch(config.unwrap_or_else(|| PathBuf::from("launch-configs/default.yaml")))
+        }
+        Command::Node { name, config } => pendubot_nodes::run_node(&config, &name),
     };
     match result {
         Ok(true) => ExitCode::SUCCESS,
@@ -47,6 +67,15 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+fn launch(config: PathBuf) -> Result<bool> {
+    let exe = std::env::current_exe()?;
+    let outcome = pendubot_nodes::launch::launch(&config, &exe)?;
+    for (name, why) in &outcome.failures {
+        eprintln!("launch: node {name} failed: {why}");
+    }
+    Ok(outcome.success())
 }
 
 /// Default locations inside the repository (the binary may run from anywhere: paths are

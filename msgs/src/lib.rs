@@ -133,9 +133,10 @@ macro_rules! ros_message {
 pub(crate) use ros_message;
 
 /// Every message type of this crate, for tools that register schemas up front.
-pub fn all_definitions() -> [&'static MsgDef; 13] {
+pub fn all_definitions() -> [&'static MsgDef; 14] {
     use pendubot_msgs::*;
     [
+        Jump::DEF,
         builtin_interfaces::Time::DEF,
         builtin_interfaces::Duration::DEF,
         std_msgs::Header::DEF,

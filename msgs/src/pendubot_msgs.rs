@@ -139,6 +139,26 @@ pub struct DisturbanceAck {
     pub reason: String,
 }
 
+/// `pendubot_msgs/msg/Jump`: one jump of the supervisor, with the rule that fired.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Jump {
+    pub header: Header,
+    pub sample: u64,
+    pub from_q: i8,
+    pub to_q: i8,
+    pub from_p: u8,
+    pub to_p: u8,
+    pub rule: u8,
+    pub reason: String,
+}
+
+ros_message!(
+    Jump,
+    "pendubot_msgs",
+    "Jump",
+    include_str!("../msg/Jump.msg"),
+    [Header]
+);
 ros_message!(
     StateEstimate,
     "pendubot_msgs",

@@ -270,6 +270,35 @@ fn diagnostic_array() {
 }
 
 #[test]
+fn jump() {
+    check(
+        &Jump {
+            header: Header {
+                stamp: stamp_1_5(),
+                frame_id: String::new(),
+            },
+            sample: 3000,
+            from_q: -2,
+            to_q: 2,
+            from_p: 1,
+            to_p: 1,
+            rule: 3,
+            reason: "up".into(),
+        },
+        &[
+            &ENCAP,
+            &HEADER_1_5,                     // @0..13 header
+            &[0, 0, 0],                      // @13 pad to 8 for uint64
+            &[0xb8, 0x0b, 0, 0, 0, 0, 0, 0], // @16 sample uint64 = 3000 = 0x0bb8
+            &[0xfe, 0x02, 0x01, 0x01, 0x03], // @24 from_q -2, to_q 2, from_p 1, to_p 1, rule 3 (1 byte each)
+            &[0, 0, 0],                      // @29 pad to 4 for the string length
+            &[0x03, 0, 0, 0],                // @32 reason length = 2 + NUL
+            b"up\0",                         // @36
+        ],
+    );
+}
+
+#[test]
 fn state_estimate() {
     check(
         &StateEstimate {

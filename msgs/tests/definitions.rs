@@ -317,6 +317,7 @@ fn rust_fields_follow_msg_text() {
         header: h.clone(),
         status: vec![st],
     });
+    fields_of(&Jump::default());
     fields_of(&StateEstimate::default());
     fields_of(&SupervisorStatus::default());
     fields_of(&TorqueCommand::none(h, 0, "c".into()));

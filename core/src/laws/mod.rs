@@ -30,6 +30,19 @@ pub enum Law {
 }
 
 impl Law {
+    pub const ALL: [Law; 7] = [
+        Law::KappaU,
+        Law::KappaR,
+        Law::KappaE,
+        Law::AlphaUrR,
+        Law::AlphaRuR,
+        Law::AlphaRU,
+        Law::Kappa0,
+    ];
+    /// The law named as by [`Law::name`].
+    pub fn from_name(name: &str) -> Option<Law> {
+        Law::ALL.into_iter().find(|l| l.name() == name)
+    }
     pub fn name(self) -> &'static str {
         match self {
             Self::KappaU => "kappa_u",

@@ -238,6 +238,14 @@ impl SimulatedPlant {
         }
         y
     }
+    /// Schedules a disturbance (e.g. requested at run time); one whose time has passed fires
+    /// at the next sample.
+    pub fn schedule(&mut self, d: Disturbance) {
+        let pending = &self.disturbances[self.next_disturbance..];
+        let pos = pending.partition_point(|p| p.at() <= d.at());
+        self.disturbances.insert(self.next_disturbance + pos, d);
+    }
+
     /// Saturates a torque command to the motor limit.
     #[inline]
     pub fn saturate(&self, u: f64) -> f64 {

@@ -1,0 +1,326 @@
+//! The launch configuration: which nodes run, their parameters, namespace, domain, clock mode,
+//! and the scenario (plant, controller, initial state, disturbances) they share.
+
+use anyhow::{anyhow, bail, Context, Result};
+use pendubot_core::laws::Law;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// How time advances.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClockMode {
+    /// The plant advances only when the command for the current sample has arrived:
+    /// deterministic, as fast as the loop allows.
+    Lockstep,
+    /// Wall clock at the configured rate, zero-order hold of the latest command.
+    Realtime,
+}
+
+/// What a node is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NodeKind {
+    Plant,
+    Observer,
+    Supervisor,
+    Controller,
+}
+
+/// When the launcher restarts a node that exited.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum RestartPolicy {
+    #[default]
+    Never,
+    OnFailure,
+}
+
+/// One node of the graph.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NodeSpec {
+    pub kind: NodeKind,
+    /// Controller nodes: the laws this node computes.
+    #[serde(default)]
+    pub laws: Vec<Law>,
+    #[serde(default)]
+    pub restart: RestartPolicy,
+    /// Restarts allowed before the launcher gives up on the node.
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+}
+
+fn default_max_restarts() -> u32 {
+    3
+}
+
+/// Parameters of the plant/driver node.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantParams {
+    /// Lockstep: how long to wait for the command of a sample before applying the safe torque
+    /// (reported, never silent) [s].
+    pub command_timeout_s: f64,
+    /// Lockstep: re-publish the joint states of a sample if no command came within this [s]
+    /// (covers discovery races and lost samples; downstream nodes answer duplicates from cache).
+    pub retry_interval_s: f64,
+    /// Commands older than this many periods are stale: the driver applies the safe torque.
+    pub watchdog_periods: u32,
+    /// Torque applied when there is no valid fresh command [N·m].
+    pub safe_torque: f64,
+    /// Publish the simulated true state on `plant/true_state`.
+    pub publish_true_state: bool,
+    /// Lockstep: wait this long for the graph to answer the first sample before the run starts
+    /// counting timeouts (discovery takes a few hundred ms) [s].
+    pub startup_timeout_s: f64,
+}
+
+impl Default for PlantParams {
+    fn default() -> Self {
+        Self {
+            command_timeout_s: 1.0,
+            retry_interval_s: 0.05,
+            watchdog_periods: 2,
+            safe_torque: 0.0,
+            publish_true_state: true,
+            startup_timeout_s: 20.0,
+        }
+    }
+}
+
+/// The launch file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LaunchConfig {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// ROS namespace of every node and topic.
+    #[serde(default = "default_namespace")]
+    pub namespace: String,
+    /// DDS domain; absent: `ROS_DOMAIN_ID`, else 0.
+    #[serde(default)]
+    pub domain_id: Option<u16>,
+    /// Discovery and traffic on 127.0.0.1 only; absent: from `ROS_AUTOMATIC_DISCOVERY_RANGE`
+    /// (`LOCALHOST`) or `ROS_LOCALHOST_ONLY=1`, else off.
+    #[serde(default)]
+    pub localhost_only: Option<bool>,
+    pub clock: ClockMode,
+    /// Real time: loop rate [Hz]; must equal 1/ts of the scenario (the laws are designed for
+    /// that sample time). Absent: 1/ts.
+    #[serde(default)]
+    pub rate_hz: Option<f64>,
+    /// Scenario file (relative to this file): plant, controller, initial state, disturbances.
+    pub scenario: String,
+    /// Overrides the scenario's duration [s].
+    #[serde(default)]
+    pub duration: Option<f64>,
+    #[serde(default)]
+    pub plant: PlantParams,
+    /// The graph; absent: plant, observer, supervisor, catch_controller (κ_u, κ_r),
+    /// swing_controller (κ_e, α, κ_0).
+    #[serde(default = "default_nodes")]
+    pub nodes: BTreeMap<String, NodeSpec>,
+    /// On shutdown, SIGKILL what has not exited this long after SIGTERM [s].
+    #[serde(default = "default_shutdown_timeout")]
+    pub shutdown_timeout_s: f64,
+}
+
+fn default_namespace() -> String {
+    "/pendubot".into()
+}
+fn default_shutdown_timeout() -> f64 {
+    3.0
+}
+
+pub const CATCH_LAWS: [Law; 2] = [Law::KappaU, Law::KappaR];
+pub const SWING_LAWS: [Law; 5] = [
+    Law::KappaE,
+    Law::AlphaUrR,
+    Law::AlphaRuR,
+    Law::AlphaRU,
+    Law::Kappa0,
+];
+const ALL_LAWS: [Law; 7] = [
+    Law::KappaU,
+    Law::KappaR,
+    Law::KappaE,
+    Law::AlphaUrR,
+    Law::AlphaRuR,
+    Law::AlphaRU,
+    Law::Kappa0,
+];
+
+pub fn default_nodes() -> BTreeMap<String, NodeSpec> {
+    let node = |kind, laws: &[Law]| NodeSpec {
+        kind,
+        laws: laws.to_vec(),
+        restart: RestartPolicy::Never,
+        max_restarts: 3,
+    };
+    BTreeMap::from([
+        ("plant".to_string(), node(NodeKind::Plant, &[])),
+        ("observer".to_string(), node(NodeKind::Observer, &[])),
+        ("supervisor".to_string(), node(NodeKind::Supervisor, &[])),
+        (
+            "catch_controller".to_string(),
+            node(NodeKind::Controller, &CATCH_LAWS),
+        ),
+        (
+            "swing_controller".to_string(),
+            node(NodeKind::Controller, &SWING_LAWS),
+        ),
+    ])
+}
+
+/// A launch file with its location (relative paths resolve against it).
+#[derive(Debug, Clone)]
+pub struct LoadedLaunch {
+    pub config: LaunchConfig,
+    pub path: PathBuf,
+}
+
+impl LoadedLaunch {
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let de = serde_yaml::Deserializer::from_str(&text);
+        let config: LaunchConfig = serde_path_to_error::deserialize(de).map_err(|e| {
+            let at = e.path().to_string();
+            let inner = e.into_inner().to_string();
+            let inner = match inner.split_once(": ") {
+                Some((head, rest)) if !head.contains(' ') && at.starts_with(head) => {
+                    rest.to_string()
+                }
+                _ => inner,
+            };
+            anyhow!("{}: {at}: {inner}", path.display())
+        })?;
+        config
+            .validate()
+            .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        Ok(Self {
+            config,
+            path: path.to_path_buf(),
+        })
+    }
+
+    pub fn scenario_path(&self) -> PathBuf {
+        let p = Path::new(&self.config.scenario);
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.path.parent().unwrap_or(Path::new(".")).join(p)
+        }
+    }
+}
+
+impl LaunchConfig {
+    /// Checks the graph and the values; messages start with the key path.
+    pub fn validate(&self) -> Result<()> {
+        let ns = &self.namespace;
+        let ok_ns = ns.len() > 1
+            && ns.starts_with('/')
+            && !ns.ends_with('/')
+            && !ns.contains("//")
+            && ns
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '/')
+            && ns
+                .split('/')
+                .skip(1)
+                .all(|seg| seg.chars().next().is_some_and(|c| !c.is_ascii_digit()));
+        if !ok_ns {
+            bail!("namespace: {ns:?}: expected an absolute ROS namespace other than \"/\", e.g. /pendubot (letters, digits, _ and /, no segment starting with a digit)");
+        }
+        if let Some(d) = self.domain_id {
+            if d > 232 {
+                bail!("domain_id: {d}: expected 0..=232 (the ROS 2 domain range)");
+            }
+        }
+        if let Some(r) = self.rate_hz {
+            if !(r.is_finite() && (1.0..=20000.0).contains(&r)) {
+                bail!("rate_hz: {r}: expected 1..=20000 Hz");
+            }
+        }
+        if let Some(d) = self.duration {
+            if !(d.is_finite() && d > 0.0 && d <= 3600.0) {
+                bail!("duration: {d}: expected 0 < duration <= 3600 s");
+            }
+        }
+        let p = &self.plant;
+        for (key, v, lo) in [
+            ("plant.command_timeout_s", p.command_timeout_s, 1e-4),
+            ("plant.retry_interval_s", p.retry_interval_s, 1e-4),
+            ("plant.startup_timeout_s", p.startup_timeout_s, 0.1),
+        ] {
+            if !(v.is_finite() && v >= lo && v <= 600.0) {
+                bail!("{key}: {v}: expected {lo} <= value <= 600 s");
+            }
+        }
+        if p.watchdog_periods == 0 {
+            bail!("plant.watchdog_periods: 0: expected at least 1 period");
+        }
+        if !p.safe_torque.is_finite() {
+            bail!("plant.safe_torque: expected a finite torque");
+        }
+        if !(self.shutdown_timeout_s.is_finite() && self.shutdown_timeout_s > 0.0) {
+            bail!(
+                "shutdown_timeout_s: {}: expected > 0",
+                self.shutdown_timeout_s
+            );
+        }
+        for (name, spec) in &self.nodes {
+            let ok_name = name.chars().next().is_some_and(|c| c.is_ascii_alphabetic())
+                && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+            if !ok_name {
+                bail!("nodes.{name}: expected a ROS node name (letter first, then letters, digits, _)");
+            }
+            if spec.kind != NodeKind::Controller && !spec.laws.is_empty() {
+                bail!("nodes.{name}.laws: only controller nodes compute laws");
+            }
+            if spec.kind == NodeKind::Controller && spec.laws.is_empty() {
+                bail!("nodes.{name}.laws: a controller must compute at least one law");
+            }
+        }
+        for kind in [NodeKind::Plant, NodeKind::Observer, NodeKind::Supervisor] {
+            let n = self.nodes.values().filter(|s| s.kind == kind).count();
+            if n != 1 {
+                bail!("nodes: expected exactly one {kind:?} node, found {n}");
+            }
+        }
+        for law in ALL_LAWS {
+            let owners: Vec<&String> = self
+                .nodes
+                .iter()
+                .filter(|(_, s)| s.laws.contains(&law))
+                .map(|(n, _)| n)
+                .collect();
+            if owners.len() != 1 {
+                bail!(
+                    "nodes: law {} must be computed by exactly one controller, found {} ({})",
+                    law.name(),
+                    owners.len(),
+                    owners
+                        .iter()
+                        .map(|s| s.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// Name and spec of a node.
+    pub fn node(&self, name: &str) -> Result<&NodeSpec> {
+        self.nodes.get(name).ok_or_else(|| {
+            anyhow!(
+                "no node named {name:?} in the launch config (nodes: {})",
+                self.nodes.keys().cloned().collect::<Vec<_>>().join(", ")
+            )
+        })
+    }
+}

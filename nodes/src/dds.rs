@@ -1,0 +1,251 @@
+//! DDS plumbing: participant and context (domain, localhost-only), the topic table with each
+//! topic's QoS, typed publishers/subscriptions from our message types, and a reactor that
+//! blocks on several subscriptions at once with a deadline (mio; no async executor, one thread
+//! per node on top of RustDDS's own two).
+
+use anyhow::{anyhow, Context as _, Result};
+use pendubot_msgs::RosMessage;
+use ros2_client::{
+    qos::{Durability, History, WhenFull},
+    Context, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile,
+    Subscription,
+};
+use rustdds::mio1::{Events, Interest, Poll, Token};
+use std::net::Ipv4Addr;
+use std::time::{Duration, Instant};
+
+/// Network settings of the graph, resolved from the launch config and the ROS environment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Network {
+    pub domain_id: u16,
+    pub localhost_only: bool,
+}
+
+impl Network {
+    /// Config values win; otherwise the ROS 2 environment: `ROS_DOMAIN_ID`,
+    /// `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` (Iron and later) or `ROS_LOCALHOST_ONLY=1`.
+    pub fn resolve(domain_id: Option<u16>, localhost_only: Option<bool>) -> Result<Self> {
+        let domain_id = match domain_id {
+            Some(d) => d,
+            None => match std::env::var("ROS_DOMAIN_ID") {
+                Ok(v) if !v.trim().is_empty() => v
+                    .trim()
+                    .parse::<u16>()
+                    .ok()
+                    .filter(|d| *d <= 232)
+                    .ok_or_else(|| anyhow!("ROS_DOMAIN_ID={v:?}: expected an integer 0..=232"))?,
+                _ => 0,
+            },
+        };
+        let env_local = std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE")
+            .is_ok_and(|v| v.eq_ignore_ascii_case("LOCALHOST"))
+            || std::env::var("ROS_LOCALHOST_ONLY").is_ok_and(|v| v.trim() == "1");
+        Ok(Self {
+            domain_id,
+            localhost_only: localhost_only.unwrap_or(env_local),
+        })
+    }
+}
+
+/// A ROS 2 context (one DDS participant) for one node process.
+pub fn context(net: &Network) -> Result<Context> {
+    let mut b = rustdds::DomainParticipantBuilder::new(net.domain_id);
+    if net.localhost_only {
+        // Only 127.0.0.1 is advertised and used; `lo` has no MULTICAST flag on Linux, so
+        // discovery runs over loopback unicast.
+        b = b.with_only_networks([Ipv4Addr::LOCALHOST]);
+    }
+    let dp = b.same_host_loopback(true).build().with_context(|| {
+        format!(
+            "cannot create the DDS participant on domain {}",
+            net.domain_id
+        )
+    })?;
+    Context::from_domain_participant(dp).context("cannot create the ROS 2 context")
+}
+
+/// A node without rosout writer and parameter services (neither is used; both would need a
+/// spinner, and one spinner per context steals the others' events).
+pub fn node(ctx: &Context, namespace: &str, name: &str) -> Result<Node> {
+    let nn = NodeName::new(namespace, name)
+        .map_err(|e| anyhow!("node name {namespace}/{name}: {e:?}"))?;
+    ctx.new_node(
+        nn,
+        NodeOptions::new()
+            .enable_rosout(false)
+            .start_parameter_services(false),
+    )
+    .map_err(|e| anyhow!("cannot create node {namespace}/{name}: {e:?}"))
+}
+
+/// QoS of a topic (documented in docs/topics.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QosClass {
+    /// Control-loop data: best effort, keep last 4, volatile. `publish()` never waits for
+    /// acknowledgements (a reliable writer stalls up to its max blocking time once a dead reader
+    /// fills its window); lockstep recovers the rare loss by re-publishing the sample.
+    Loop,
+    /// Events a late joiner must still see (jumps): reliable, transient local, keep last 100.
+    Latched,
+    /// Requests and acknowledgements: reliable, keep last 16, volatile, 5 ms max blocking.
+    Command,
+    /// Diagnostics: reliable, keep last 10, volatile (ROS's default profile).
+    Diagnostics,
+}
+
+impl QosClass {
+    pub fn profile(self) -> QosProfile {
+        let reliable = |depth, durability| {
+            QosProfile::publisher_default()
+                .reliability_reliable(WhenFull::Wait(Duration::from_millis(5)))
+                .durability(durability)
+                .history(History::KeepLast { depth })
+        };
+        match self {
+            Self::Loop => QosProfile::subscription_default()
+                .reliability_best_effort()
+                .durability(Durability::Volatile)
+                .history(History::KeepLast { depth: 4 }),
+            Self::Latched => reliable(100, Durability::TransientLocal),
+            Self::Command => reliable(16, Durability::Volatile),
+            Self::Diagnostics => reliable(10, Durability::Volatile),
+        }
+    }
+    /// Text for docs, `topic info` and bag metadata.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::Loop => "best_effort, volatile, keep_last(4)",
+            Self::Latched => "reliable, transient_local, keep_last(100)",
+            Self::Command => "reliable, volatile, keep_last(16)",
+            Self::Diagnostics => "reliable, volatile, keep_last(10)",
+        }
+    }
+}
+
+/// Every topic of the graph: relative name (under the namespace; absolute when it starts with
+/// `/`), and QoS class.
+pub mod topics {
+    use super::QosClass;
+    pub const JOINT_STATES: (&str, QosClass) = ("joint_states", QosClass::Loop);
+    pub const STATE_ESTIMATE: (&str, QosClass) = ("state_estimate", QosClass::Loop);
+    pub const STATUS: (&str, QosClass) = ("supervisor/status", QosClass::Loop);
+    pub const JUMPS: (&str, QosClass) = ("supervisor/jumps", QosClass::Latched);
+    pub const TORQUE_COMMAND: (&str, QosClass) = ("torque_command", QosClass::Loop);
+    pub const TRUE_STATE: (&str, QosClass) = ("plant/true_state", QosClass::Loop);
+    pub const DISTURBANCE: (&str, QosClass) = ("plant/disturbance", QosClass::Command);
+    pub const DISTURBANCE_ACK: (&str, QosClass) = ("plant/disturbance_ack", QosClass::Command);
+    pub const CLOCK: (&str, QosClass) = ("/clock", QosClass::Loop);
+    pub const DIAGNOSTICS: (&str, QosClass) = ("/diagnostics", QosClass::Diagnostics);
+}
+
+/// Full ROS name of a topic in `namespace`.
+pub fn topic_name(namespace: &str, relative: &str) -> String {
+    if relative.starts_with('/') {
+        relative.to_string()
+    } else {
+        format!("{namespace}/{relative}")
+    }
+}
+
+fn ros_name(namespace: &str, relative: &str) -> Result<Name> {
+    let full = topic_name(namespace, relative);
+    Name::parse(&full).map_err(|e| anyhow!("topic name {full}: {e:?}"))
+}
+
+/// Typed publisher of message `M` on `(relative name, QoS)` under `namespace`.
+pub fn publisher<M: RosMessage>(
+    node: &mut Node,
+    namespace: &str,
+    t: (&str, QosClass),
+) -> Result<Publisher<M>> {
+    let qos = t.1.profile();
+    let topic = node
+        .create_topic(
+            &ros_name(namespace, t.0)?,
+            MessageTypeName::new(M::PACKAGE, M::NAME),
+            &qos,
+        )
+        .map_err(|e| anyhow!("cannot create topic {}: {e:?}", topic_name(namespace, t.0)))?;
+    node.create_publisher(&topic, None).map_err(|e| {
+        anyhow!(
+            "cannot create a publisher on {}: {e:?}",
+            topic_name(namespace, t.0)
+        )
+    })
+}
+
+/// Typed subscription of message `M` on `(relative name, QoS)` under `namespace`.
+pub fn subscription<M: RosMessage + 'static>(
+    node: &mut Node,
+    namespace: &str,
+    t: (&str, QosClass),
+) -> Result<Subscription<M>> {
+    let qos = t.1.profile();
+    let topic = node
+        .create_topic(
+            &ros_name(namespace, t.0)?,
+            MessageTypeName::new(M::PACKAGE, M::NAME),
+            &qos,
+        )
+        .map_err(|e| anyhow!("cannot create topic {}: {e:?}", topic_name(namespace, t.0)))?;
+    node.create_subscription(&topic, None)
+        .map_err(|e| anyhow!("cannot subscribe to {}: {e:?}", topic_name(namespace, t.0)))
+}
+
+/// Publishes, logging (not failing) on a full best-effort queue: the loop must never stall.
+pub fn send<M: RosMessage>(p: &Publisher<M>, m: M, what: &str) {
+    if let Err(e) = p.publish(m) {
+        let why = match e {
+            ros2_client::WriteError::WouldBlock { .. } => "queue full".to_string(),
+            other => format!("{other}"),
+        };
+        eprintln!("warning: publishing {what} failed: {why}");
+    }
+}
+
+/// Blocks until any registered subscription may have data or a deadline passes.
+pub struct Reactor {
+    poll: Poll,
+    events: Events,
+}
+
+impl Reactor {
+    pub fn new() -> Result<Self> {
+        Ok(Self {
+            poll: Poll::new().context("mio poll")?,
+            events: Events::with_capacity(16),
+        })
+    }
+    /// Registers a subscription; `token` is returned by [`Self::wait`] when it has data.
+    pub fn register<M: RosMessage + 'static>(
+        &self,
+        sub: &mut Subscription<M>,
+        token: usize,
+    ) -> Result<()> {
+        self.poll
+            .registry()
+            .register(sub, Token(token), Interest::READABLE)
+            .context("registering a subscription")
+    }
+    /// Waits until `deadline` (or an event). Registrations are edge-triggered: callers drain
+    /// every subscription with `take()` before waiting again.
+    pub fn wait(&mut self, deadline: Instant) {
+        let now = Instant::now();
+        if deadline <= now {
+            return;
+        }
+        let _ = self.poll.poll(&mut self.events, Some(deadline - now));
+    }
+}
+
+/// Takes the next sample of a subscription, logging read errors.
+pub fn take<M: RosMessage + 'static>(sub: &Subscription<M>, what: &str) -> Option<M> {
+    match sub.take() {
+        Ok(Some((m, _info))) => Some(m),
+        Ok(None) => None,
+        Err(e) => {
+            eprintln!("warning: reading {what}: {e:?}");
+            None
+        }
+    }
+}

@@ -1,0 +1,252 @@
+//! `pendubot launch`: every node of a launch config as its own process (`pendubot node NAME`),
+//! log lines prefixed with the node's name, SIGINT and SIGTERM treated alike (SIGTERM to every
+//! node, SIGKILL after the shutdown timeout), per-node restart policy, children that die with
+//! the launcher (no orphans), and a non-zero exit when a node fails.
+
+use crate::config::{LoadedLaunch, NodeKind, RestartPolicy};
+use anyhow::{Context, Result};
+use std::io::{BufRead, BufReader, Write};
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::Ordering;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+/// How the launch ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaunchOutcome {
+    /// The plant ran the scenario to its end.
+    pub completed: bool,
+    /// Nodes that failed (name, exit description).
+    pub failures: Vec<(String, String)>,
+    /// Stopped by SIGINT/SIGTERM.
+    pub interrupted: bool,
+}
+
+impl LaunchOutcome {
+    pub fn success(&self) -> bool {
+        self.completed && self.failures.is_empty() && !self.interrupted
+    }
+}
+
+struct Running {
+    name: String,
+    child: Child,
+    restarts: u32,
+}
+
+fn spawn(exe: &Path, config: &Path, name: &str, tx: &mpsc::Sender<String>) -> Result<Child> {
+    let mut cmd = Command::new(exe);
+    cmd.arg("node")
+        .arg(name)
+        .arg("--config")
+        .arg(config)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .stdin(Stdio::null());
+    // SAFETY: prctl is async-signal-safe; it makes the child receive SIGTERM when the launcher
+    // dies, so a killed launcher leaves no orphans.
+    unsafe {
+        cmd.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            Ok(())
+        });
+    }
+    let mut child = cmd
+        .spawn()
+        .with_context(|| format!("cannot start node {name} ({})", exe.display()))?;
+    let width = 16;
+    for stream in [
+        child
+            .stdout
+            .take()
+            .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+        child
+            .stderr
+            .take()
+            .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+    ]
+    .into_iter()
+    .flatten()
+    {
+        let tx = tx.clone();
+        let prefix = format!("[{name:<width$}] ");
+        std::thread::spawn(move || {
+            for line in BufReader::new(stream).lines().map_while(Result::ok) {
+                if tx.send(format!("{prefix}{line}")).is_err() {
+                    break;
+                }
+            }
+        });
+    }
+    Ok(child)
+}
+
+fn describe(status: std::process::ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (None, Some(s)) => format!("killed by signal {s}"),
+        _ => "unknown exit".into(),
+    }
+}
+
+/// Runs the graph of `config`; the plant's end of run ends the launch.
+pub fn launch(config: &Path, exe: &Path) -> Result<LaunchOutcome> {
+    let loaded = LoadedLaunch::load(config)?;
+    // Validate the whole setup once here, so a bad scenario fails before anything starts.
+    crate::graph::Setup::load(config)?;
+    let stop = crate::stop_flag()?;
+    let cfg = &loaded.config;
+    let config: PathBuf = config
+        .canonicalize()
+        .unwrap_or_else(|_| config.to_path_buf());
+    let (tx, rx) = mpsc::channel::<String>();
+    let mut running: Vec<Running> = Vec::new();
+    // Plant last: the others are listening when sample 0 goes out.
+    let mut order: Vec<(&String, _)> = cfg.nodes.iter().collect();
+    order.sort_by_key(|(_, s)| s.kind == NodeKind::Plant);
+    for (name, _) in &order {
+        running.push(Running {
+            name: name.to_string(),
+            child: spawn(exe, &config, name, &tx)?,
+            restarts: 0,
+        });
+    }
+    println!(
+        "launch: {} — {} nodes in {} ({:?} clock)",
+        cfg.name,
+        running.len(),
+        cfg.namespace,
+        cfg.clock
+    );
+    let mut outcome = LaunchOutcome {
+        completed: false,
+        failures: vec![],
+        interrupted: false,
+    };
+    let stdout = std::io::stdout();
+    'supervise: loop {
+        while let Ok(line) = rx.recv_timeout(Duration::from_millis(20)) {
+            let _ = writeln!(stdout.lock(), "{line}");
+            if stop.load(Ordering::Relaxed) {
+                break;
+            }
+        }
+        if stop.load(Ordering::Relaxed) {
+            outcome.interrupted = true;
+            println!("launch: signal received, stopping all nodes");
+            break;
+        }
+        let mut i = 0;
+        while i < running.len() {
+            let r = &mut running[i];
+            let status = match r.child.try_wait() {
+                Ok(Some(s)) => s,
+                Ok(None) => {
+                    i += 1;
+                    continue;
+                }
+                Err(e) => {
+                    outcome
+                        .failures
+                        .push((r.name.clone(), format!("cannot wait: {e}")));
+                    break 'supervise;
+                }
+            };
+            let spec = &cfg.nodes[&r.name];
+            if spec.kind == NodeKind::Plant && status.success() {
+                outcome.completed = true;
+                println!("launch: {} finished the scenario", r.name);
+                running.remove(i);
+                break 'supervise;
+            }
+            let why = describe(status);
+            if spec.restart == RestartPolicy::OnFailure
+                && !status.success()
+                && r.restarts < spec.max_restarts
+            {
+                r.restarts += 1;
+                println!(
+                    "launch: node {} failed ({why}); restart {}/{}",
+                    r.name, r.restarts, spec.max_restarts
+                );
+                r.child = spawn(exe, &config, &r.name, &tx)?;
+                i += 1;
+                continue;
+            }
+            println!(
+                "launch: node {} exited ({why}){}",
+                r.name,
+                if status.success() { "" } else { ": FAILED" }
+            );
+            if !status.success() || spec.kind == NodeKind::Plant {
+                outcome.failures.push((r.name.clone(), why));
+            }
+            running.remove(i);
+            if !outcome.failures.is_empty() {
+                break 'supervise;
+            }
+        }
+    }
+    shutdown(
+        &mut running,
+        Duration::from_secs_f64(cfg.shutdown_timeout_s),
+        &rx,
+        &mut outcome,
+    );
+    Ok(outcome)
+}
+
+fn shutdown(
+    running: &mut Vec<Running>,
+    timeout: Duration,
+    rx: &mpsc::Receiver<String>,
+    outcome: &mut LaunchOutcome,
+) {
+    for r in running.iter() {
+        unsafe {
+            libc::kill(r.child.id() as i32, libc::SIGTERM);
+        }
+    }
+    let t0 = Instant::now();
+    let stdout = std::io::stdout();
+    while !running.is_empty() {
+        while let Ok(line) = rx.try_recv() {
+            let _ = writeln!(stdout.lock(), "{line}");
+        }
+        running.retain_mut(|r| match r.child.try_wait() {
+            Ok(Some(s)) => {
+                if !s.success() && !outcome.interrupted {
+                    use std::os::unix::process::ExitStatusExt;
+                    // Exiting through our own SIGTERM is a clean stop.
+                    if s.signal() != Some(libc::SIGTERM) {
+                        outcome.failures.push((r.name.clone(), describe(s)));
+                    }
+                }
+                false
+            }
+            Ok(None) => true,
+            Err(_) => false,
+        });
+        if t0.elapsed() > timeout {
+            for r in running.iter_mut() {
+                println!(
+                    "launch: node {} did not stop within {:.1} s: SIGKILL",
+                    r.name,
+                    timeout.as_secs_f64()
+                );
+                let _ = r.child.kill();
+                let _ = r.child.wait();
+            }
+            running.clear();
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // Drain the last lines.
+    std::thread::sleep(Duration::from_millis(50));
+    while let Ok(line) = rx.try_recv() {
+        let _ = writeln!(stdout.lock(), "{line}");
+    }
+}

@@ -1,0 +1,477 @@
+//! The plant/driver node: reads the rig, publishes joint states (and, simulated, the true state
+//! and /clock), applies the torque command through the safety layer.
+//!
+//! Lockstep: sample k is published, the node waits for the torque command answering k
+//! (re-publishing k every `retry_interval_s`; downstream nodes answer duplicates from cache),
+//! then advances. No command within `command_timeout_s` → the safe torque, reported.
+//! Real time: a tick every Ts; at tick k the interval [k−1, k] is integrated with the newest
+//! command the watchdog accepts (ZOH), then sample k is published. A command for k−1 that has not
+//! arrived by tick k is a missed deadline.
+
+use crate::dds::{self, topics, Reactor};
+use crate::driver::{Driver, Override, Safety, SimDriver};
+use crate::graph::Setup;
+use crate::stats::Latency;
+use anyhow::Result;
+use pendubot_core::plant::{Disturbance, Joint, SimulatedPlant};
+use pendubot_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
+use pendubot_msgs::pendubot_msgs::{DisturbanceAck, DisturbanceRequest, TorqueCommand};
+use pendubot_msgs::rosgraph_msgs::Clock;
+use pendubot_msgs::sensor_msgs::JointState;
+use ros2_client::{Publisher, Subscription};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+const JOINTS: [&str; 2] = ["shoulder", "elbow"];
+/// Publication instants kept for latency matching (real time).
+const RING: usize = 64;
+
+fn wall_nanos() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as i64)
+}
+
+struct Io {
+    js: Publisher<JointState>,
+    clock: Publisher<Clock>,
+    truth: Publisher<JointState>,
+    diag: Publisher<DiagnosticArray>,
+    ack: Publisher<DisturbanceAck>,
+    cmd: Subscription<TorqueCommand>,
+    dist: Subscription<DisturbanceRequest>,
+}
+
+/// Run statistics, reported on /diagnostics and at exit.
+#[derive(Default)]
+struct Report {
+    latency: Latency,
+    missed_deadlines: u64,
+    timeouts: u64,
+    retries: u64,
+    ignored_commands: u64,
+    late_ticks: u64,
+    disturbances: u64,
+}
+
+pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
+    let ns = setup.namespace().to_string();
+    let ctx = dds::context(&setup.network)?;
+    let mut node = dds::node(&ctx, &ns, name)?;
+    let mut io = Io {
+        js: dds::publisher(&mut node, &ns, topics::JOINT_STATES)?,
+        clock: dds::publisher(&mut node, &ns, topics::CLOCK)?,
+        truth: dds::publisher(&mut node, &ns, topics::TRUE_STATE)?,
+        diag: dds::publisher(&mut node, &ns, topics::DIAGNOSTICS)?,
+        ack: dds::publisher(&mut node, &ns, topics::DISTURBANCE_ACK)?,
+        cmd: dds::subscription(&mut node, &ns, topics::TORQUE_COMMAND)?,
+        dist: dds::subscription(&mut node, &ns, topics::DISTURBANCE)?,
+    };
+    let reactor = Reactor::new()?;
+    reactor.register(&mut io.cmd, 0)?;
+    reactor.register(&mut io.dist, 1)?;
+    let sc = &setup.scenario;
+    let plant = SimulatedPlant::new(
+        setup.params,
+        sc.plant.hardware,
+        sc.ts,
+        sc.initial.state,
+        sc.disturbances.clone(),
+        sc.seed,
+    );
+    let mut driver = SimDriver { plant };
+    let p = &setup.launch.config.plant;
+    let mut safety = Safety::new(
+        sc.plant.hardware.torque_limit,
+        p.watchdog_periods,
+        p.safe_torque,
+    );
+    let mut report = Report::default();
+    let mode = if setup.lockstep() {
+        "lockstep"
+    } else {
+        "real time"
+    };
+    eprintln!(
+        "plant: {} samples at Ts = {} s ({mode}), domain {}, {}",
+        setup.samples(),
+        sc.ts,
+        setup.network.domain_id,
+        if setup.network.localhost_only {
+            "localhost only"
+        } else {
+            "all interfaces"
+        }
+    );
+    let finished = if setup.lockstep() {
+        lockstep(
+            setup,
+            &io,
+            reactor,
+            &mut driver,
+            &mut safety,
+            &mut report,
+            stop,
+        )
+    } else {
+        realtime(setup, &io, &mut driver, &mut safety, &mut report, stop)
+    };
+    let summary = summary_line(&report, &safety, setup.lockstep());
+    eprintln!("plant: {summary}");
+    publish_diagnostics(setup, &io, name, &report, &safety, driver.time(), true);
+    // Drop order: endpoints, node, context (disposes the participant).
+    drop(io);
+    drop(node);
+    drop(ctx);
+    Ok(finished)
+}
+
+fn summary_line(r: &Report, s: &Safety, lockstep: bool) -> String {
+    let c = &s.counters;
+    let mut line = format!(
+        "loop latency (joint_states -> torque_command) {}; commands {}, saturated {}, non-finite rejected {}, safe-torque samples {}",
+        r.latency.summary(),
+        c.commands,
+        c.saturated,
+        c.non_finite,
+        c.stale
+    );
+    if lockstep {
+        line += &format!(", timeouts {}, re-publications {}", r.timeouts, r.retries);
+    } else {
+        line += &format!(
+            ", missed deadlines {}, late ticks {}",
+            r.missed_deadlines, r.late_ticks
+        );
+    }
+    line
+}
+
+fn publish_sample(setup: &Setup, io: &Io, driver: &impl Driver, k: u64, y: [f64; 2], effort: f64) {
+    let header = setup.clock.header(k);
+    let js = JointState {
+        header: header.clone(),
+        name: JOINTS.iter().map(|s| s.to_string()).collect(),
+        position: y.to_vec(),
+        velocity: vec![],
+        effort: vec![effort, 0.0],
+    };
+    dds::send(&io.js, js, "joint_states");
+    dds::send(
+        &io.clock,
+        Clock {
+            clock: header.stamp,
+        },
+        "/clock",
+    );
+    if setup.launch.config.plant.publish_true_state {
+        if let Some(x) = driver.true_state() {
+            let truth = JointState {
+                header,
+                name: JOINTS.iter().map(|s| s.to_string()).collect(),
+                position: vec![x[0], x[2]],
+                velocity: vec![x[1], x[3]],
+                effort: vec![effort, 0.0],
+            };
+            dds::send(&io.truth, truth, "plant/true_state");
+        }
+    }
+}
+
+/// Handles pending disturbance requests (simulated plant); each is acknowledged.
+fn serve_disturbances(setup: &Setup, io: &Io, driver: &mut impl Driver, report: &mut Report) {
+    while let Some(req) = dds::take(&io.dist, "plant/disturbance") {
+        let now = driver.time();
+        let at = if req.at < 0.0 { now } else { req.at.max(now) };
+        let joint = Joint::try_from(req.joint);
+        let d = match (req.kind, joint) {
+            (DisturbanceRequest::TORQUE_PULSE, Ok(joint)) => Ok(Disturbance::TorquePulse { at, joint, torque: req.value, duration: req.duration }),
+            (DisturbanceRequest::VELOCITY_KICK, Ok(joint)) => Ok(Disturbance::VelocityKick { at, joint, delta: req.value }),
+            (DisturbanceRequest::ENCODER_OFFSET, Ok(joint)) => {
+                if req.value.fract() != 0.0 || !req.value.is_finite() {
+                    Err(format!("counts: {}: expected a whole number of encoder counts", req.value))
+                } else {
+                    Ok(Disturbance::EncoderOffset { at, joint, counts: req.value as i64 })
+                }
+            }
+            (DisturbanceRequest::SENSOR_NOISE, _) => Ok(Disturbance::SensorNoise { at, std: req.value }),
+            (k, Ok(_)) => Err(format!("kind {k}: expected 0 (torque pulse), 1 (velocity kick), 2 (encoder offset) or 3 (sensor noise)")),
+            (_, Err(e)) => Err(e),
+        };
+        let result = d.and_then(|d| driver.inject(d));
+        // Disturbances fire at the first sample whose time is within half a sample of `at`.
+        let ts = setup.clock.ts;
+        let applied_at = ((at / ts - 0.5).ceil().max(0.0)) * ts;
+        let ack = match &result {
+            Ok(()) => {
+                report.disturbances += 1;
+                eprintln!("plant: disturbance {} (kind {}, joint {}, value {}) scheduled at t = {applied_at:.4} s", req.id, req.kind, req.joint, req.value);
+                DisturbanceAck {
+                    header: setup.clock.header(0),
+                    id: req.id,
+                    applied: true,
+                    applied_at,
+                    reason: String::new(),
+                }
+            }
+            Err(why) => {
+                eprintln!("plant: disturbance {} rejected: {why}", req.id);
+                DisturbanceAck {
+                    header: setup.clock.header(0),
+                    id: req.id,
+                    applied: false,
+                    applied_at: f64::NAN,
+                    reason: why.clone(),
+                }
+            }
+        };
+        dds::send(&io.ack, ack, "plant/disturbance_ack");
+    }
+}
+
+fn lockstep(
+    setup: &Setup,
+    io: &Io,
+    mut reactor: Reactor,
+    driver: &mut SimDriver,
+    safety: &mut Safety,
+    report: &mut Report,
+    stop: &AtomicBool,
+) -> bool {
+    let p = &setup.launch.config.plant;
+    let retry = Duration::from_secs_f64(p.retry_interval_s);
+    let mut effort = 0.0;
+    let n = setup.samples();
+    let mut last_diag = Instant::now();
+    for k in 0..n {
+        if stop.load(Ordering::Relaxed) {
+            return false;
+        }
+        serve_disturbances(setup, io, driver, report);
+        let y = driver.read();
+        let t_pub = Instant::now();
+        let wall_pub = wall_nanos();
+        publish_sample(setup, io, driver, k, y, effort);
+        let timeout = Duration::from_secs_f64(if k == 0 {
+            p.startup_timeout_s
+        } else {
+            p.command_timeout_s
+        });
+        let mut last_send = t_pub;
+        let mut answered = false;
+        loop {
+            while let Ok(Some((c, info))) = io.cmd.take() {
+                if c.sample != k {
+                    report.ignored_commands += 1;
+                    continue;
+                }
+                if !c.torque.is_finite() {
+                    let _ = safety.on_command(k, c.torque);
+                    eprintln!(
+                        "plant: sample {k}: non-finite torque {} from {:?} rejected: safe torque",
+                        c.torque, c.source
+                    );
+                    answered = true;
+                    break;
+                }
+                if safety.on_command(k, c.torque).is_ok() {
+                    let rx = info
+                        .received_timestamp()
+                        .map_or_else(wall_nanos, |t| t.to_nanos());
+                    report.latency.record((rx - wall_pub).max(0) as u64);
+                    answered = true;
+                    break;
+                }
+            }
+            if answered || stop.load(Ordering::Relaxed) {
+                break;
+            }
+            let now = Instant::now();
+            if now - t_pub >= timeout {
+                report.timeouts += 1;
+                eprintln!("plant: WARNING no torque command for sample {k} (t = {:.4} s) within {:.3} s: applying the safe torque {}", setup.clock.t(k), timeout.as_secs_f64(), p.safe_torque);
+                break;
+            }
+            if now - last_send >= retry {
+                publish_sample(setup, io, driver, k, y, effort);
+                report.retries += 1;
+                last_send = now;
+            }
+            reactor.wait((last_send + retry).min(t_pub + timeout));
+        }
+        // Lockstep applies only the command of this very sample.
+        let (u, why) = if answered && safety.latest_sample() == Some(k) {
+            safety.torque_for(k)
+        } else {
+            (p.safe_torque, Some(Override::Stale))
+        };
+        if why.is_some() && answered {
+            safety.counters.stale += 1;
+        }
+        effort = driver.apply(u);
+        if last_diag.elapsed() >= Duration::from_secs(1) {
+            publish_diagnostics(setup, io, "plant", report, safety, driver.time(), false);
+            last_diag = Instant::now();
+        }
+    }
+    true
+}
+
+fn realtime(
+    setup: &Setup,
+    io: &Io,
+    driver: &mut SimDriver,
+    safety: &mut Safety,
+    report: &mut Report,
+    stop: &AtomicBool,
+) -> bool {
+    let p = &setup.launch.config.plant;
+    let n = setup.samples();
+    let period = Duration::from_secs_f64(setup.clock.ts);
+    // Start only once the graph answers: sample 0 is re-published until its command arrives.
+    let y0 = driver.read();
+    let t_start = Instant::now();
+    let mut pub_wall = [0i64; RING];
+    let startup = Duration::from_secs_f64(p.startup_timeout_s);
+    let mut reactor = match Reactor::new() {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("plant: {e:#}");
+            return false;
+        }
+    };
+    let _ = &mut reactor;
+    loop {
+        pub_wall[0] = wall_nanos();
+        publish_sample(setup, io, driver, 0, y0, 0.0);
+        std::thread::sleep(Duration::from_millis(20));
+        let mut got = false;
+        while let Ok(Some((c, _))) = io.cmd.take() {
+            got |= c.sample == 0;
+        }
+        if got {
+            break;
+        }
+        if stop.load(Ordering::Relaxed) {
+            return false;
+        }
+        if t_start.elapsed() > startup {
+            eprintln!("plant: no controller answered within {:.1} s; starting anyway (safe torque until commands arrive)", startup.as_secs_f64());
+            break;
+        }
+    }
+    // Sample 0 was just answered with a command computed from y0; the clock starts now.
+    let t0 = Instant::now();
+    pub_wall[0] = wall_nanos();
+    publish_sample(setup, io, driver, 0, y0, 0.0);
+    let mut effort = 0.0;
+    let mut last_diag = Instant::now();
+    for k in 1..=n {
+        let tick = t0 + period * k as u32;
+        sleep_until(tick);
+        if stop.load(Ordering::Relaxed) {
+            return false;
+        }
+        if Instant::now() > tick + period / 2 {
+            report.late_ticks += 1;
+        }
+        // Everything that arrived during the period.
+        while let Ok(Some((c, info))) = io.cmd.take() {
+            if safety.on_command(c.sample, c.torque).is_err() {
+                eprintln!(
+                    "plant: sample {}: non-finite torque {} from {:?} rejected",
+                    c.sample, c.torque, c.source
+                );
+                continue;
+            }
+            if c.sample + (RING as u64) > k && c.sample < k {
+                let rx = info
+                    .received_timestamp()
+                    .map_or_else(wall_nanos, |t| t.to_nanos());
+                report
+                    .latency
+                    .record((rx - pub_wall[(c.sample as usize) % RING]).max(0) as u64);
+            }
+        }
+        if safety.latest_sample().is_none_or(|s| s < k - 1) {
+            report.missed_deadlines += 1;
+        }
+        serve_disturbances(setup, io, driver, report);
+        let (u, _) = safety.torque_for(k - 1);
+        effort = driver.apply(u);
+        if k == n {
+            break;
+        }
+        let y = driver.read();
+        pub_wall[(k as usize) % RING] = wall_nanos();
+        publish_sample(setup, io, driver, k, y, effort);
+        if last_diag.elapsed() >= Duration::from_secs(1) {
+            publish_diagnostics(setup, io, "plant", report, safety, driver.time(), false);
+            last_diag = Instant::now();
+        }
+    }
+    let _ = effort;
+    true
+}
+
+/// Sleeps until `t` with sub-100 µs precision: the kernel sleep gets close, a short yield loop
+/// finishes (keeps the plant's tick on time without burning a core).
+fn sleep_until(t: Instant) {
+    const SPIN: Duration = Duration::from_micros(80);
+    let now = Instant::now();
+    if t > now + SPIN {
+        std::thread::sleep(t - now - SPIN);
+    }
+    while Instant::now() < t {
+        std::thread::yield_now();
+    }
+}
+
+fn publish_diagnostics(
+    setup: &Setup,
+    io: &Io,
+    name: &str,
+    r: &Report,
+    s: &Safety,
+    t: f64,
+    last: bool,
+) {
+    let c = &s.counters;
+    let kv = |k: &str, v: String| KeyValue {
+        key: k.into(),
+        value: v,
+    };
+    let mut values = r.latency.key_values("loop_latency_");
+    values.extend([
+        kv("sim_time_s", format!("{t:.4}")),
+        kv("commands", c.commands.to_string()),
+        kv("saturated", c.saturated.to_string()),
+        kv("non_finite_rejected", c.non_finite.to_string()),
+        kv("safe_torque_samples", c.stale.to_string()),
+        kv("missed_deadlines", r.missed_deadlines.to_string()),
+        kv("timeouts", r.timeouts.to_string()),
+        kv("republications", r.retries.to_string()),
+        kv("disturbances", r.disturbances.to_string()),
+        kv("final", last.to_string()),
+    ]);
+    let level = if r.timeouts > 0 || r.missed_deadlines > 0 {
+        DiagnosticStatus::WARN
+    } else {
+        DiagnosticStatus::OK
+    };
+    let status = DiagnosticStatus {
+        level,
+        name: format!("{}/{name}", setup.namespace()),
+        message: summary_line(r, s, setup.lockstep()),
+        hardware_id: "simulated_pendubot".into(),
+        values,
+    };
+    dds::send(
+        &io.diag,
+        DiagnosticArray {
+            header: setup.clock.header(0),
+            status: vec![status],
+        },
+        "/diagnostics",
+    );
+}
