@@ -117,6 +117,12 @@ pub struct LaunchConfig {
     /// Overrides the scenario's duration [s].
     #[serde(default)]
     pub duration: Option<f64>,
+    /// Overrides the scenario's sample time [s] (then `design` must be made for it).
+    #[serde(default)]
+    pub ts: Option<f64>,
+    /// Design file (relative to this file) instead of the scenario's `controller.design`.
+    #[serde(default)]
+    pub design: Option<String>,
     #[serde(default)]
     pub plant: PlantParams,
     /// The graph; absent: plant, observer, supervisor, catch_controller (κ_u, κ_r),
@@ -208,7 +214,15 @@ impl LoadedLaunch {
     }
 
     pub fn scenario_path(&self) -> PathBuf {
-        let p = Path::new(&self.config.scenario);
+        self.resolve(&self.config.scenario)
+    }
+
+    pub fn design_path(&self) -> Option<PathBuf> {
+        self.config.design.as_deref().map(|d| self.resolve(d))
+    }
+
+    fn resolve(&self, p: &str) -> PathBuf {
+        let p = Path::new(p);
         if p.is_absolute() {
             p.to_path_buf()
         } else {
@@ -243,6 +257,11 @@ impl LaunchConfig {
         if let Some(r) = self.rate_hz {
             if !(r.is_finite() && (1.0..=20000.0).contains(&r)) {
                 bail!("rate_hz: {r}: expected 1..=20000 Hz");
+            }
+        }
+        if let Some(ts) = self.ts {
+            if !(ts.is_finite() && (1e-5..=0.05).contains(&ts)) {
+                bail!("ts: {ts}: expected a sample time in [1e-5, 0.05] s");
             }
         }
         if let Some(d) = self.duration {

@@ -30,6 +30,9 @@ impl Setup {
         if let Some(d) = launch.config.duration {
             scenario.duration = d;
         }
+        if let Some(ts) = launch.config.ts {
+            scenario.ts = ts;
+        }
         let c = &launch.config;
         if let (ClockMode::Realtime, Some(rate)) = (c.clock, c.rate_hz) {
             let ts_rate = 1.0 / scenario.ts;
@@ -42,9 +45,10 @@ impl Setup {
                 );
             }
         }
+        let design_file = launch.design_path().or_else(|| loaded.design_path());
         let design = obtain_design(
             None,
-            loaded.design_path(),
+            design_file,
             &scenario.plant,
             &scenario.controller,
             scenario.ts,

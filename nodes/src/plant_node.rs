@@ -118,6 +118,18 @@ pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
     };
     let summary = summary_line(&report, &safety, setup.lockstep());
     eprintln!("plant: {summary}");
+    if let Some(x) = driver.true_state() {
+        let w_u = pendubot_core::model::energy::w(
+            &setup.params,
+            pendubot_core::model::Equilibrium::Upright,
+            &x,
+        );
+        // Printed exactly (shortest round-trip form) so a run can be compared with `pendubot sim`.
+        println!(
+            "plant: final true state {x:?} after {} samples, W_u = {w_u:.6}",
+            driver.plant.steps()
+        );
+    }
     publish_diagnostics(setup, &io, name, &report, &safety, driver.time(), true);
     // Drop order: endpoints, node, context (disposes the participant).
     drop(io);
@@ -278,7 +290,11 @@ fn lockstep(
                     let rx = info
                         .received_timestamp()
                         .map_or_else(wall_nanos, |t| t.to_nanos());
-                    report.latency.record((rx - wall_pub).max(0) as u64);
+                    // Sample 0 waits for discovery and re-sent samples wait for a retry: neither
+                    // is a loop latency.
+                    if k > 0 && last_send == t_pub {
+                        report.latency.record((rx - wall_pub).max(0) as u64);
+                    }
                     answered = true;
                     break;
                 }
@@ -333,14 +349,6 @@ fn realtime(
     let t_start = Instant::now();
     let mut pub_wall = [0i64; RING];
     let startup = Duration::from_secs_f64(p.startup_timeout_s);
-    let mut reactor = match Reactor::new() {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("plant: {e:#}");
-            return false;
-        }
-    };
-    let _ = &mut reactor;
     loop {
         pub_wall[0] = wall_nanos();
         publish_sample(setup, io, driver, 0, y0, 0.0);
@@ -365,6 +373,7 @@ fn realtime(
     pub_wall[0] = wall_nanos();
     publish_sample(setup, io, driver, 0, y0, 0.0);
     let mut effort = 0.0;
+    let mut in_watchdog = false;
     let mut last_diag = Instant::now();
     for k in 1..=n {
         let tick = t0 + period * k as u32;
@@ -397,7 +406,23 @@ fn realtime(
             report.missed_deadlines += 1;
         }
         serve_disturbances(setup, io, driver, report);
-        let (u, _) = safety.torque_for(k - 1);
+        let (u, why) = safety.torque_for(k - 1);
+        match (why, in_watchdog) {
+            (Some(_), false) => {
+                in_watchdog = true;
+                eprintln!(
+                    "plant: WARNING watchdog: at tick {k} the newest command answers sample {}: applying the safe torque {} (held at most {} periods)",
+                    safety.latest_sample().map_or("none".to_string(), |s| s.to_string()),
+                    p.safe_torque,
+                    p.watchdog_periods
+                );
+            }
+            (None, true) => {
+                in_watchdog = false;
+                eprintln!("plant: commands resumed at tick {k}");
+            }
+            _ => {}
+        }
         effort = driver.apply(u);
         if k == n {
             break;

@@ -26,7 +26,21 @@ pub enum Law {
     /// α_{r→u} — throw up.
     AlphaRU,
     /// κ_0 — reset / calibration (zero torque).
+    #[serde(rename = "kappa_0")]
     Kappa0,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Law;
+    #[test]
+    fn serde_names_are_the_law_names() {
+        for law in Law::ALL {
+            let yaml = serde_yaml::to_string(&law).unwrap();
+            assert_eq!(yaml.trim(), law.name());
+            assert_eq!(Law::from_name(law.name()), Some(law));
+        }
+    }
 }
 
 impl Law {

@@ -1,0 +1,313 @@
+//! The ROS 2 graph over DDS, each node its own process, always inside a private loopback-only
+//! network namespace (tools/netns-run) and in localhost-only mode:
+//! lockstep runs equal the offline simulator bit for bit (and each other), real-time runs swing
+//! up and hold, a killed controller makes the driver fall back to the safe torque after exactly
+//! the watchdog's two periods, and the launcher cleans up.
+
+mod common;
+use common::*;
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+/// Graph tests run one at a time: five processes each, and the real-time ones measure timing on
+/// a 2-core machine.
+static ONE_GRAPH_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_GRAPH_AT_A_TIME
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+}
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn scratch_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pendubot-graph-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Writes a launch config (scenario and design paths made absolute).
+fn launch_config(tag: &str, body: &str) -> PathBuf {
+    let root = repo_root().canonicalize().unwrap();
+    let text = body.replace("ROOT", &root.to_string_lossy());
+    let p = scratch_dir(tag).join("launch.yaml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn netns_launch(config: &PathBuf) -> Command {
+    let mut c = Command::new(repo_root().join("tools/netns-run"));
+    c.arg(env!("CARGO_BIN_EXE_pendubot"))
+        .arg("launch")
+        .arg(config)
+        .current_dir(repo_root());
+    c
+}
+
+fn run_launch(config: &PathBuf) -> (String, Output) {
+    let out = netns_launch(config).output().expect("launch runs");
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    (text, out)
+}
+
+/// `(t, from, to, rule)` of the supervisor's q-jumps as printed in the launch log.
+fn logged_jumps(log: &str) -> Vec<(String, i64, i64, i64)> {
+    log.lines()
+        .filter_map(|l| l.split_once("supervisor: t=").map(|(_, r)| r))
+        .filter(|r| r.contains(" q: "))
+        .map(|r| {
+            let t = r.split_whitespace().next().unwrap().to_string();
+            let q = r.split_once(" q: ").unwrap().1;
+            let mut it = q.split_whitespace();
+            let from = it.next().unwrap().parse().unwrap();
+            it.next();
+            let to = it.next().unwrap().parse().unwrap();
+            let rule = r
+                .split_once("(rule ")
+                .unwrap()
+                .1
+                .split(':')
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap();
+            (t, from, to, rule)
+        })
+        .collect()
+}
+
+fn logged_final_state(log: &str) -> Vec<f64> {
+    let line = log
+        .lines()
+        .find(|l| l.contains("plant: final true state"))
+        .unwrap_or_else(|| panic!("no final state in:\n{log}"));
+    let inner = line
+        .split_once("final true state [")
+        .unwrap()
+        .1
+        .split_once(']')
+        .unwrap()
+        .0;
+    inner.split(", ").map(|v| v.parse().unwrap()).collect()
+}
+
+fn offline(scenario: &str, extra: &[&str]) -> serde_json::Value {
+    let path = format!("launch-configs/scenarios/{scenario}.yaml");
+    let mut args = vec!["sim", path.as_str(), "--json", "--no-output"];
+    args.extend_from_slice(extra);
+    pendubot_json(&args).0
+}
+
+fn offline_jumps(v: &serde_json::Value) -> Vec<(String, i64, i64, i64)> {
+    mode_jumps(v)
+        .into_iter()
+        .map(|(f, t, r, time)| (format!("{time:.4}"), f, t, r))
+        .collect()
+}
+
+fn lockstep_equals_offline(scenario: &str) {
+    let cfg = launch_config(
+        &format!("ls-{scenario}"),
+        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nscenario: ROOT/launch-configs/scenarios/{scenario}.yaml\n"),
+    );
+    let (log_a, out_a) = run_launch(&cfg);
+    assert!(out_a.status.success(), "launch failed:\n{log_a}");
+    let (log_b, out_b) = run_launch(&cfg);
+    assert!(out_b.status.success(), "second launch failed:\n{log_b}");
+    let off = offline(scenario, &[]);
+    let (ja, jb) = (logged_jumps(&log_a), logged_jumps(&log_b));
+    assert!(!ja.is_empty(), "no jumps logged:\n{log_a}");
+    assert_eq!(
+        ja,
+        offline_jumps(&off),
+        "lockstep jumps differ from the offline run"
+    );
+    assert_eq!(ja, jb, "two lockstep runs differ");
+    let (fa, fb) = (logged_final_state(&log_a), logged_final_state(&log_b));
+    let foff: Vec<f64> = off["final_state"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(
+        fa, foff,
+        "final state differs from the offline run (bit for bit)"
+    );
+    assert_eq!(fa, fb);
+    assert_eq!(off["caught"], true);
+    assert!(
+        log_a.contains("timeouts 0"),
+        "a lockstep sample timed out:\n{log_a}"
+    );
+}
+
+#[test]
+fn lockstep_experiment_1_equals_offline_and_itself() {
+    let _g = serial();
+    lockstep_equals_offline("seed002-exp1");
+}
+
+#[test]
+fn lockstep_experiment_2_equals_offline_and_itself() {
+    let _g = serial();
+    lockstep_equals_offline("seed002-exp2");
+}
+
+fn realtime_1khz_reaches_upright(scenario: &str) {
+    let cfg = launch_config(
+        &format!("rt-{scenario}"),
+        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nrate_hz: 1000\nts: 0.001\ndesign: ROOT/launch-configs/designs/p1-1khz.design.yaml\nscenario: ROOT/launch-configs/scenarios/{scenario}.yaml\n"),
+    );
+    let (log, out) = run_launch(&cfg);
+    assert!(out.status.success(), "launch failed:\n{log}");
+    let jumps = logged_jumps(&log);
+    let last = jumps.last().unwrap_or_else(|| panic!("no jumps:\n{log}"));
+    assert_eq!(
+        (last.1, last.2, last.3),
+        (2, -3, 4),
+        "does not end caught at the upright:\n{log}"
+    );
+    // Held: the true state at the end is upright (angles modulo 2π) and slow.
+    let x = logged_final_state(&log);
+    let wrap = |a: f64| {
+        (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+    };
+    assert!(
+        wrap(x[0]).abs() < 0.1 && wrap(x[0] + x[2]).abs() < 0.1 && x[1].abs() < 1.0,
+        "{x:?}\n{log}"
+    );
+    assert!(log.contains("loop latency"), "no latency report:\n{log}");
+}
+
+#[test]
+fn realtime_1khz_experiment_1_swings_up_and_holds() {
+    let _g = serial();
+    realtime_1khz_reaches_upright("seed002-exp1");
+}
+
+#[test]
+fn realtime_1khz_experiment_2_swings_up_and_holds() {
+    let _g = serial();
+    realtime_1khz_reaches_upright("seed002-exp2");
+}
+
+fn pkill(pattern: &str, signal: &str) {
+    let _ = Command::new("pkill").args([signal, "-f", pattern]).status();
+}
+
+fn still_running(pattern: &str) -> bool {
+    Command::new("pgrep")
+        .args(["-f", pattern])
+        .stdout(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+#[test]
+fn killed_controller_gets_the_safe_torque_after_two_periods_and_is_restarted() {
+    let _g = serial();
+    let cfg = launch_config(
+        "kill",
+        "name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nduration: 9.0\nscenario: ROOT/launch-configs/scenarios/swing-up-from-rest.yaml\nnodes:\n  plant: { kind: plant }\n  observer: { kind: observer }\n  supervisor: { kind: supervisor }\n  catch_controller: { kind: controller, laws: [kappa_u, kappa_r], restart: on_failure }\n  swing_controller: { kind: controller, laws: [kappa_e, alpha_ur_r, alpha_ru_r, alpha_r_u, kappa_0] }\n",
+    );
+    let child = netns_launch(&cfg)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The arm is caught at the upright after ~3 s (plus discovery); kill κ_u's node while it holds.
+    std::thread::sleep(Duration::from_secs(6));
+    let pattern = format!("node catch_controller --config {}", cfg.display());
+    assert!(
+        still_running(&pattern),
+        "the catch controller is not running"
+    );
+    pkill(&pattern, "-KILL");
+    let out = child.wait_with_output().unwrap();
+    let log =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    let line = log
+        .lines()
+        .find(|l| l.contains("watchdog: at tick"))
+        .unwrap_or_else(|| panic!("no watchdog report:\n{log}"));
+    let tick: u64 = line
+        .split_once("at tick ")
+        .unwrap()
+        .1
+        .split_whitespace()
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    let answered: u64 = line
+        .split_once("answers sample ")
+        .unwrap()
+        .1
+        .split(':')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    // The last command (sample s) covers its own period and is held for two more; the interval
+    // integrated at tick s + 4 is the first with the safe torque.
+    assert_eq!(tick - answered, 4, "{line}");
+    assert!(log.contains("restart 1/3"), "no restart:\n{log}");
+    assert!(
+        log.contains("commands resumed"),
+        "commands did not resume after the restart:\n{log}"
+    );
+    assert!(
+        out.status.success(),
+        "the launch should complete after the restart:\n{log}"
+    );
+}
+
+#[test]
+fn failing_node_fails_the_launch_and_sigterm_leaves_no_orphans() {
+    let _g = serial();
+    // A node that dies (no restart policy) fails the launch with a non-zero exit.
+    let cfg = launch_config("fail", "name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nduration: 60.0\nscenario: ROOT/launch-configs/scenarios/swing-up-from-rest.yaml\n");
+    let child = netns_launch(&cfg)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(2));
+    let pattern = format!("--config {}", cfg.display());
+    pkill(&format!("node observer {pattern}"), "-KILL");
+    let out = child.wait_with_output().unwrap();
+    let log = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        !out.status.success(),
+        "launch succeeded although a node died:\n{log}"
+    );
+    assert!(
+        log.contains("node observer exited (killed by signal 9): FAILED"),
+        "{log}"
+    );
+    assert!(
+        !still_running(&pattern),
+        "orphaned nodes after a failed launch"
+    );
+
+    // SIGTERM to the launcher stops every node, like SIGINT.
+    let cfg2 = launch_config("term", "name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nduration: 60.0\nscenario: ROOT/launch-configs/scenarios/swing-up-from-rest.yaml\n");
+    let mut child = netns_launch(&cfg2)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(2));
+    let pattern2 = format!("--config {}", cfg2.display());
+    assert!(still_running(&format!("node plant {pattern2}")));
+    pkill(&format!("pendubot launch {}", cfg2.display()), "-TERM");
+    let t0 = Instant::now();
+    let status = child.wait().unwrap();
+    assert!(t0.elapsed() < Duration::from_secs(10));
+    assert!(!status.success(), "an interrupted launch reports it");
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(!still_running(&pattern2), "orphaned nodes after SIGTERM");
+}
