@@ -42,6 +42,32 @@ pub struct BenchArgs {
 
 #[derive(Subcommand)]
 pub enum BenchWhat {
+    /// The real-time DDS graph (5 processes) at each rate: loop latency percentiles and missed
+    /// deadlines, beside one-hop DDS yardsticks measured in the same run (RustDDS ping-pong with
+    /// the loop's QoS; Cyclone DDS `ddsperf` ping-pong when installed). Run it inside a private
+    /// network namespace: `tools/netns-run target/release/pendubot bench loop`.
+    Loop {
+        /// Loop rates [Hz] (designs exist for 1000 and 2000; others are designed at start-up).
+        #[arg(long, value_delimiter = ',', default_values_t = vec![1000.0, 2000.0])]
+        rates: Vec<f64>,
+        /// Wall-clock seconds per rate.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Skip the yardsticks.
+        #[arg(long)]
+        no_yardstick: bool,
+        /// Run the graph's nodes with SCHED_FIFO at this priority (needs CAP_SYS_NICE).
+        #[arg(long)]
+        priority: Option<u8>,
+        /// Run even if the network namespace has interfaces other than loopback.
+        #[arg(long)]
+        allow_network: bool,
+        #[arg(long)]
+        json: bool,
+    },
+    /// One side of the RustDDS ping-pong yardstick (used by `bench loop`).
+    #[command(hide = true)]
+    Pong,
     /// Offline closed loop (plant + observer + supervisor + laws) throughput.
     Sim {
         /// Scenario to run (default: the swing-up from rest).
@@ -81,6 +107,30 @@ pub fn run(a: BenchArgs) -> Result<bool> {
             repeat,
             json,
         } => sim(scenario, seconds, repeat, json),
+        BenchWhat::Loop {
+            rates,
+            seconds,
+            no_yardstick,
+            priority,
+            allow_network,
+            json,
+        } => crate::bench_loop::run(
+            &rates,
+            seconds,
+            !no_yardstick,
+            priority,
+            allow_network,
+            json,
+        ),
+        BenchWhat::Pong => {
+            let stop = pendubot_nodes::stop_flag()?;
+            let net = pendubot_nodes::dds::Network {
+                domain_id: crate::bench_loop::BENCH_DOMAIN,
+                localhost_only: true,
+            };
+            pendubot_nodes::pingpong::pong(&net, &stop)?;
+            Ok(true)
+        }
     }
 }
 

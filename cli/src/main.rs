@@ -1,6 +1,7 @@
 //! `pendubot` — one command for the Pendubot throw-and-catch stack.
 
 mod bench;
+mod bench_loop;
 mod config_file;
 mod design_cmd;
 mod monte_carlo;

@@ -57,7 +57,7 @@ fn default_max_restarts() -> u32 {
 }
 
 /// Parameters of the plant/driver node.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlantParams {
     /// Lockstep: how long to wait for the command of a sample before applying the safe torque
@@ -75,6 +75,8 @@ pub struct PlantParams {
     /// Lockstep: wait this long for the graph to answer the first sample before the run starts
     /// counting timeouts (discovery takes a few hundred ms) [s].
     pub startup_timeout_s: f64,
+    /// Write the run's loop statistics as JSON here at exit (relative to the launch file).
+    pub report_file: Option<String>,
 }
 
 impl Default for PlantParams {
@@ -86,6 +88,7 @@ impl Default for PlantParams {
             safe_torque: 0.0,
             publish_true_state: true,
             startup_timeout_s: 20.0,
+            report_file: None,
         }
     }
 }
@@ -129,6 +132,11 @@ pub struct LaunchConfig {
     /// swing_controller (κ_e, α, κ_0).
     #[serde(default = "default_nodes")]
     pub nodes: BTreeMap<String, NodeSpec>,
+    /// Run every node with SCHED_FIFO at this priority (1..=99; needs CAP_SYS_NICE, otherwise
+    /// a warning and the default scheduler). Set before the DDS participant exists, so its
+    /// threads inherit it.
+    #[serde(default)]
+    pub realtime_priority: Option<u8>,
     /// On shutdown, SIGKILL what has not exited this long after SIGTERM [s].
     #[serde(default = "default_shutdown_timeout")]
     pub shutdown_timeout_s: f64,
@@ -217,6 +225,14 @@ impl LoadedLaunch {
         self.resolve(&self.config.scenario)
     }
 
+    pub fn report_path(&self) -> Option<PathBuf> {
+        self.config
+            .plant
+            .report_file
+            .as_deref()
+            .map(|d| self.resolve(d))
+    }
+
     pub fn design_path(&self) -> Option<PathBuf> {
         self.config.design.as_deref().map(|d| self.resolve(d))
     }
@@ -284,6 +300,11 @@ impl LaunchConfig {
         }
         if !p.safe_torque.is_finite() {
             bail!("plant.safe_torque: expected a finite torque");
+        }
+        if let Some(p) = self.realtime_priority {
+            if !(1..=99).contains(&p) {
+                bail!("realtime_priority: {p}: expected a SCHED_FIFO priority 1..=99");
+            }
         }
         if !(self.shutdown_timeout_s.is_finite() && self.shutdown_timeout_s > 0.0) {
             bail!(

@@ -5,7 +5,7 @@
 
 use crate::config::{LoadedLaunch, NodeKind, RestartPolicy};
 use anyhow::{Context, Result};
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufRead, BufReader};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -92,8 +92,14 @@ fn describe(status: std::process::ExitStatus) -> String {
     }
 }
 
-/// Runs the graph of `config`; the plant's end of run ends the launch.
+/// Runs the graph of `config`; the plant's end of run ends the launch. Node log lines are
+/// printed with their prefix.
 pub fn launch(config: &Path, exe: &Path) -> Result<LaunchOutcome> {
+    launch_with(config, exe, &mut |line| println!("{line}"))
+}
+
+/// As [`launch`], handing every log line to `sink`.
+pub fn launch_with(config: &Path, exe: &Path, sink: &mut dyn FnMut(&str)) -> Result<LaunchOutcome> {
     let loaded = LoadedLaunch::load(config)?;
     // Validate the whole setup once here, so a bad scenario fails before anything starts.
     crate::graph::Setup::load(config)?;
@@ -114,29 +120,28 @@ pub fn launch(config: &Path, exe: &Path) -> Result<LaunchOutcome> {
             restarts: 0,
         });
     }
-    println!(
+    sink(&format!(
         "launch: {} — {} nodes in {} ({:?} clock)",
         cfg.name,
         running.len(),
         cfg.namespace,
         cfg.clock
-    );
+    ));
     let mut outcome = LaunchOutcome {
         completed: false,
         failures: vec![],
         interrupted: false,
     };
-    let stdout = std::io::stdout();
     'supervise: loop {
         while let Ok(line) = rx.recv_timeout(Duration::from_millis(20)) {
-            let _ = writeln!(stdout.lock(), "{line}");
+            sink(&line);
             if stop.load(Ordering::Relaxed) {
                 break;
             }
         }
         if stop.load(Ordering::Relaxed) {
             outcome.interrupted = true;
-            println!("launch: signal received, stopping all nodes");
+            sink("launch: signal received, stopping all nodes");
             break;
         }
         let mut i = 0;
@@ -158,7 +163,7 @@ pub fn launch(config: &Path, exe: &Path) -> Result<LaunchOutcome> {
             let spec = &cfg.nodes[&r.name];
             if spec.kind == NodeKind::Plant && status.success() {
                 outcome.completed = true;
-                println!("launch: {} finished the scenario", r.name);
+                sink(&format!("launch: {} finished the scenario", r.name));
                 running.remove(i);
                 break 'supervise;
             }
@@ -168,19 +173,19 @@ pub fn launch(config: &Path, exe: &Path) -> Result<LaunchOutcome> {
                 && r.restarts < spec.max_restarts
             {
                 r.restarts += 1;
-                println!(
+                sink(&format!(
                     "launch: node {} failed ({why}); restart {}/{}",
                     r.name, r.restarts, spec.max_restarts
-                );
+                ));
                 r.child = spawn(exe, &config, &r.name, &tx)?;
                 i += 1;
                 continue;
             }
-            println!(
+            sink(&format!(
                 "launch: node {} exited ({why}){}",
                 r.name,
                 if status.success() { "" } else { ": FAILED" }
-            );
+            ));
             if !status.success() || spec.kind == NodeKind::Plant {
                 outcome.failures.push((r.name.clone(), why));
             }
@@ -195,6 +200,7 @@ pub fn launch(config: &Path, exe: &Path) -> Result<LaunchOutcome> {
         Duration::from_secs_f64(cfg.shutdown_timeout_s),
         &rx,
         &mut outcome,
+        sink,
     );
     Ok(outcome)
 }
@@ -204,6 +210,7 @@ fn shutdown(
     timeout: Duration,
     rx: &mpsc::Receiver<String>,
     outcome: &mut LaunchOutcome,
+    sink: &mut dyn FnMut(&str),
 ) {
     for r in running.iter() {
         unsafe {
@@ -211,10 +218,9 @@ fn shutdown(
         }
     }
     let t0 = Instant::now();
-    let stdout = std::io::stdout();
     while !running.is_empty() {
         while let Ok(line) = rx.try_recv() {
-            let _ = writeln!(stdout.lock(), "{line}");
+            sink(&line);
         }
         running.retain_mut(|r| match r.child.try_wait() {
             Ok(Some(s)) => {
@@ -232,11 +238,11 @@ fn shutdown(
         });
         if t0.elapsed() > timeout {
             for r in running.iter_mut() {
-                println!(
+                sink(&format!(
                     "launch: node {} did not stop within {:.1} s: SIGKILL",
                     r.name,
                     timeout.as_secs_f64()
-                );
+                ));
                 let _ = r.child.kill();
                 let _ = r.child.wait();
             }
@@ -247,6 +253,6 @@ fn shutdown(
     // Drain the last lines.
     std::thread::sleep(Duration::from_millis(50));
     while let Ok(line) = rx.try_recv() {
-        let _ = writeln!(stdout.lock(), "{line}");
+        sink(&line);
     }
 }

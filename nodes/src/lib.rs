@@ -13,6 +13,7 @@ pub mod files;
 pub mod graph;
 pub mod launch;
 mod loop_nodes;
+pub mod pingpong;
 mod plant_node;
 pub mod stats;
 
@@ -38,10 +39,25 @@ pub fn run_node(config: &Path, name: &str) -> Result<bool> {
     let setup = graph::Setup::load(config)?;
     let spec = setup.launch.config.node(name)?.clone();
     let stop = stop_flag()?;
+    if let Some(prio) = setup.launch.config.realtime_priority {
+        set_fifo(prio, name);
+    }
     match spec.kind {
         NodeKind::Plant => plant_node::run(&setup, name, &stop),
         NodeKind::Observer => loop_nodes::observer(&setup, name, &stop),
         NodeKind::Supervisor => loop_nodes::supervisor(&setup, name, &stop),
         NodeKind::Controller => loop_nodes::controller(&setup, name, &spec.laws, &stop),
+    }
+}
+
+/// SCHED_FIFO for this process (threads created afterwards inherit it).
+fn set_fifo(priority: u8, name: &str) {
+    let param = libc::sched_param {
+        sched_priority: priority as i32,
+    };
+    // SAFETY: plain syscall on the calling process with a valid parameter struct.
+    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+    if rc != 0 {
+        eprintln!("{name}: WARNING cannot set SCHED_FIFO priority {priority}: {} (running with the default scheduler)", std::io::Error::last_os_error());
     }
 }

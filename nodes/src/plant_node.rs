@@ -131,11 +131,48 @@ pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
         );
     }
     publish_diagnostics(setup, &io, name, &report, &safety, driver.time(), true);
+    if let Some(path) = setup.launch.report_path() {
+        let json = report_json(setup, &report, &safety, driver.plant.steps(), finished);
+        if let Err(e) = std::fs::write(&path, json) {
+            eprintln!("plant: cannot write the report {}: {e}", path.display());
+        }
+    }
     // Drop order: endpoints, node, context (disposes the participant).
     drop(io);
     drop(node);
     drop(ctx);
     Ok(finished)
+}
+
+/// The run's statistics as JSON (for `pendubot bench loop`).
+fn report_json(setup: &Setup, r: &Report, s: &Safety, steps: u64, finished: bool) -> String {
+    let l = &r.latency;
+    let c = &s.counters;
+    let num = |v: f64| {
+        if v.is_finite() {
+            format!("{v:.1}")
+        } else {
+            "null".into()
+        }
+    };
+    format!(
+        "{{\"clock\": \"{}\", \"ts\": {}, \"samples\": {steps}, \"finished\": {finished}, \"latency_samples\": {}, \"latency_p50_us\": {}, \"latency_p99_us\": {}, \"latency_p999_us\": {}, \"latency_max_us\": {}, \"latency_mean_us\": {}, \"missed_deadlines\": {}, \"late_ticks\": {}, \"timeouts\": {}, \"republications\": {}, \"safe_torque_samples\": {}, \"non_finite_rejected\": {}, \"saturated\": {}}}\n",
+        if setup.lockstep() { "lockstep" } else { "realtime" },
+        setup.clock.ts,
+        l.count(),
+        num(l.percentile_us(0.5)),
+        num(l.percentile_us(0.99)),
+        num(l.percentile_us(0.999)),
+        num(l.max_us()),
+        num(l.mean_us()),
+        r.missed_deadlines,
+        r.late_ticks,
+        r.timeouts,
+        r.retries,
+        c.stale,
+        c.non_finite,
+        c.saturated
+    )
 }
 
 fn summary_line(r: &Report, s: &Safety, lockstep: bool) -> String {
@@ -441,7 +478,7 @@ fn realtime(
 
 /// Sleeps until `t` with sub-100 µs precision: the kernel sleep gets close, a short yield loop
 /// finishes (keeps the plant's tick on time without burning a core).
-fn sleep_until(t: Instant) {
+pub(crate) fn sleep_until(t: Instant) {
     const SPIN: Duration = Duration::from_micros(80);
     let now = Instant::now();
     if t > now + SPIN {
