@@ -195,15 +195,25 @@ fn realtime_1khz_experiment_2_swings_up_and_holds() {
 }
 
 fn pkill(pattern: &str, signal: &str) {
-    let _ = Command::new("pkill").args([signal, "-f", pattern]).status();
+    let _ = Command::new("pkill")
+        .args([signal, "-f", "--", pattern])
+        .status();
 }
 
 fn still_running(pattern: &str) -> bool {
-    Command::new("pgrep")
-        .args(["-f", pattern])
-        .stdout(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success())
+    let out = Command::new("pgrep")
+        .args(["-f", "--", pattern])
+        .output()
+        .expect("pgrep runs");
+    // pgrep: 0 = found, 1 = none; anything else is a usage error that must not pass as "none".
+    match out.status.code() {
+        Some(0) => true,
+        Some(1) => false,
+        other => panic!(
+            "pgrep failed ({other:?}): {}",
+            String::from_utf8_lossy(&out.stderr)
+        ),
+    }
 }
 
 #[test]

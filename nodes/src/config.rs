@@ -364,3 +364,49 @@ impl LaunchConfig {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<LaunchConfig> {
+        let c: LaunchConfig = serde_yaml::from_str(text)?;
+        c.validate()?;
+        Ok(c)
+    }
+    const BASE: &str = "name: t\nclock: lockstep\nscenario: s.yaml\n";
+
+    #[test]
+    fn defaults_give_the_five_node_graph() {
+        let c = parse(BASE).unwrap();
+        assert_eq!(c.namespace, "/pendubot");
+        assert_eq!(c.nodes.len(), 5);
+        assert_eq!(
+            c.node("catch_controller").unwrap().laws,
+            CATCH_LAWS.to_vec()
+        );
+        assert!(c.node("nope").unwrap_err().to_string().contains("plant, "));
+    }
+
+    #[test]
+    fn bad_graphs_and_values_are_explained() {
+        let err = |extra: &str| parse(&format!("{BASE}{extra}")).unwrap_err().to_string();
+        assert!(err("namespace: /\n").starts_with("namespace:"));
+        assert!(err("namespace: pendubot\n").contains("absolute"));
+        assert!(err("domain_id: 300\n").contains("0..=232"));
+        assert!(err("plant: { watchdog_periods: 0 }\n").starts_with("plant.watchdog_periods"));
+        assert!(err("realtime_priority: 0\n").starts_with("realtime_priority"));
+        let two_owners = "nodes:\n  plant: {kind: plant}\n  observer: {kind: observer}\n  supervisor: {kind: supervisor}\n  a: {kind: controller, laws: [kappa_u, kappa_r, kappa_e, alpha_ur_r, alpha_ru_r, alpha_r_u, kappa_0]}\n  b: {kind: controller, laws: [kappa_u]}\n";
+        assert!(err(two_owners)
+            .contains("law kappa_u must be computed by exactly one controller, found 2 (a, b)"));
+        let unowned = "nodes:\n  plant: {kind: plant}\n  observer: {kind: observer}\n  supervisor: {kind: supervisor}\n  a: {kind: controller, laws: [kappa_u]}\n";
+        assert!(err(unowned)
+            .contains("law kappa_r must be computed by exactly one controller, found 0"));
+        let no_plant = "nodes:\n  observer: {kind: observer}\n  supervisor: {kind: supervisor}\n";
+        assert!(err(no_plant).contains("exactly one Plant node"));
+        assert!(
+            serde_yaml::from_str::<LaunchConfig>(&format!("{BASE}colck: realtime\n")).is_err(),
+            "unknown keys rejected"
+        );
+    }
+}

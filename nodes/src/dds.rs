@@ -249,3 +249,84 @@ pub fn take<M: RosMessage + 'static>(sub: &Subscription<M>, what: &str) -> Optio
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One test touches the process environment (tests run in threads).
+    #[test]
+    fn network_settings_from_config_and_ros_environment() {
+        let vars = [
+            "ROS_DOMAIN_ID",
+            "ROS_AUTOMATIC_DISCOVERY_RANGE",
+            "ROS_LOCALHOST_ONLY",
+        ];
+        let saved: Vec<_> = vars.iter().map(|v| std::env::var(v).ok()).collect();
+        let set = |k: &str, v: Option<&str>| match v {
+            // SAFETY: only this test reads or writes these variables.
+            Some(v) => unsafe { std::env::set_var(k, v) },
+            None => unsafe { std::env::remove_var(k) },
+        };
+        for v in vars {
+            set(v, None);
+        }
+        assert_eq!(
+            Network::resolve(None, None).unwrap(),
+            Network {
+                domain_id: 0,
+                localhost_only: false
+            }
+        );
+        set("ROS_DOMAIN_ID", Some("17"));
+        assert_eq!(
+            Network::resolve(None, None).unwrap().domain_id,
+            17,
+            "ROS_DOMAIN_ID honoured"
+        );
+        assert_eq!(
+            Network::resolve(Some(3), None).unwrap().domain_id,
+            3,
+            "the config wins"
+        );
+        set("ROS_DOMAIN_ID", Some("999"));
+        assert!(Network::resolve(None, None)
+            .unwrap_err()
+            .to_string()
+            .contains("0..=232"));
+        set("ROS_DOMAIN_ID", None);
+        set("ROS_AUTOMATIC_DISCOVERY_RANGE", Some("LOCALHOST"));
+        assert!(Network::resolve(None, None).unwrap().localhost_only);
+        assert!(
+            !Network::resolve(None, Some(false)).unwrap().localhost_only,
+            "the config wins"
+        );
+        set("ROS_AUTOMATIC_DISCOVERY_RANGE", Some("SUBNET"));
+        assert!(!Network::resolve(None, None).unwrap().localhost_only);
+        set("ROS_LOCALHOST_ONLY", Some("1"));
+        assert!(
+            Network::resolve(None, None).unwrap().localhost_only,
+            "the older variable"
+        );
+        for (v, s) in vars.iter().zip(saved) {
+            set(v, s.as_deref());
+        }
+    }
+
+    #[test]
+    fn topic_names_live_in_the_namespace_unless_absolute() {
+        assert_eq!(
+            topic_name("/pendubot", topics::JOINT_STATES.0),
+            "/pendubot/joint_states"
+        );
+        assert_eq!(
+            topic_name("/lab/arm1", topics::STATUS.0),
+            "/lab/arm1/supervisor/status"
+        );
+        assert_eq!(topic_name("/pendubot", topics::CLOCK.0), "/clock");
+        assert_eq!(
+            topic_name("/pendubot", topics::DIAGNOSTICS.0),
+            "/diagnostics"
+        );
+    }
+}
