@@ -238,6 +238,28 @@ impl Reactor {
     }
 }
 
+/// Takes the next sample with its one-way DDS latency (source → reception timestamps, ns),
+/// logging read errors.
+pub fn take_timed<M: RosMessage + 'static>(
+    sub: &Subscription<M>,
+    what: &str,
+) -> Option<(M, Option<u64>)> {
+    match sub.take() {
+        Ok(Some((m, info))) => {
+            let hop = match (info.source_timestamp(), info.received_timestamp()) {
+                (Some(s), Some(r)) => Some((r.to_nanos() - s.to_nanos()).max(0) as u64),
+                _ => None,
+            };
+            Some((m, hop))
+        }
+        Ok(None) => None,
+        Err(e) => {
+            eprintln!("warning: reading {what}: {e:?}");
+            None
+        }
+    }
+}
+
 /// Takes the next sample of a subscription, logging read errors.
 pub fn take<M: RosMessage + 'static>(sub: &Subscription<M>, what: &str) -> Option<M> {
     match sub.take() {

@@ -10,12 +10,100 @@ use anyhow::Result;
 use pendubot_core::laws::Law;
 use pendubot_core::stages::{ControllerStage, EstimatorStage, SupervisorStage};
 use pendubot_core::supervisor::Supervisor;
+use pendubot_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use pendubot_msgs::pendubot_msgs::{Jump, StateEstimate, SupervisorStatus, TorqueCommand};
 use pendubot_msgs::sensor_msgs::JointState;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 const IDLE_WAKE: Duration = Duration::from_millis(100);
+
+/// What every loop node reports on /diagnostics (1 Hz and at exit) and on stderr at exit.
+struct NodeStats {
+    name: String,
+    namespace: String,
+    /// One-way DDS latency of the input topic (writer's source timestamp → reception).
+    hop: Latency,
+    /// Time spent in the core stage per sample.
+    cost: Latency,
+    processed: u64,
+    /// Input samples that never arrived (gaps in k; real time only, lockstep re-sends).
+    skipped: u64,
+    duplicates: u64,
+    last_diag: Instant,
+    diag: ros2_client::Publisher<DiagnosticArray>,
+}
+
+impl NodeStats {
+    fn new(node: &mut ros2_client::Node, namespace: &str, name: &str) -> Result<Self> {
+        Ok(Self {
+            name: name.to_string(),
+            namespace: namespace.to_string(),
+            hop: Latency::default(),
+            cost: Latency::default(),
+            processed: 0,
+            skipped: 0,
+            duplicates: 0,
+            last_diag: Instant::now(),
+            diag: dds::publisher(node, namespace, topics::DIAGNOSTICS)?,
+        })
+    }
+    fn input(&mut self, hop: Option<u64>, k: u64, last: Option<u64>) {
+        if let Some(h) = hop {
+            self.hop.record(h);
+        }
+        if let Some(l) = last {
+            self.skipped += k.saturating_sub(l + 1);
+        }
+    }
+    fn summary(&self) -> String {
+        format!(
+            "{} samples, input hop latency {}, stage cost {}, skipped {}, duplicates answered {}",
+            self.processed,
+            self.hop.summary(),
+            self.cost.summary(),
+            self.skipped,
+            self.duplicates
+        )
+    }
+    fn publish(&mut self, last: bool) {
+        if !last && self.last_diag.elapsed() < Duration::from_secs(1) {
+            return;
+        }
+        self.last_diag = Instant::now();
+        let kv = |k: &str, v: String| KeyValue {
+            key: k.into(),
+            value: v,
+        };
+        let mut values = self.hop.key_values("input_hop_");
+        values.extend(self.cost.key_values("stage_cost_"));
+        values.extend([
+            kv("processed", self.processed.to_string()),
+            kv("skipped", self.skipped.to_string()),
+            kv("duplicates_answered", self.duplicates.to_string()),
+            kv("final", last.to_string()),
+        ]);
+        let status = DiagnosticStatus {
+            level: if self.skipped > 0 {
+                DiagnosticStatus::WARN
+            } else {
+                DiagnosticStatus::OK
+            },
+            name: format!("{}/{}", self.namespace, self.name),
+            message: self.summary(),
+            hardware_id: String::new(),
+            values,
+        };
+        dds::send(
+            &self.diag,
+            DiagnosticArray {
+                header: Default::default(),
+                status: vec![status],
+            },
+            "/diagnostics",
+        );
+    }
+}
 
 /// How a node reacts to input sample k, given the last sample it processed.
 enum Step {
@@ -54,8 +142,8 @@ pub fn observer(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
     let mut last: Option<u64> = None;
     let mut cached: Option<StateEstimate> = None;
     let mut status_k: Option<u64> = None;
-    let mut pending: Option<(u64, JointState, Instant)> = None;
-    let mut cost = Latency::default();
+    let mut pending: Option<(u64, JointState, Instant, Option<u64>)> = None;
+    let mut stats = NodeStats::new(&mut node, &ns, name)?;
     let mut waited_warned = false;
     while !stop.load(Ordering::Relaxed) {
         while let Some(s) = dds::take(&status_sub, "supervisor/status") {
@@ -65,17 +153,18 @@ pub fn observer(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
                 stage.apply_offsets(s.angle_offsets);
             }
         }
-        while let Some(js) = dds::take(&js_sub, "joint_states") {
+        while let Some((js, hop)) = dds::take_timed(&js_sub, "joint_states") {
             let k = setup.clock.sample_of(js.header.stamp);
-            if pending.as_ref().is_none_or(|(pk, _, _)| k >= *pk) {
-                pending = Some((k, js, Instant::now()));
+            if pending.as_ref().is_none_or(|(pk, _, _, _)| k >= *pk) {
+                pending = Some((k, js, Instant::now(), hop));
             }
         }
-        if let Some((k, js, since)) = pending.take() {
+        if let Some((k, js, since, hop)) = pending.take() {
             match classify(k, last) {
                 Step::Duplicate => {
                     if let Some(c) = &cached {
                         dds::send(&est_pub, c.clone(), "state_estimate");
+                        stats.duplicates += 1;
                     }
                 }
                 Step::Old => {}
@@ -84,7 +173,7 @@ pub fn observer(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
                     let need = k.checked_sub(1);
                     let have = need.is_none() || status_k.is_some_and(|s| Some(s) >= need);
                     if lockstep && !have && since.elapsed() < Duration::from_secs(1) {
-                        pending = Some((k, js, since));
+                        pending = Some((k, js, since, hop));
                     } else {
                         if lockstep && !have && !waited_warned {
                             eprintln!("observer: WARNING no supervisor status for sample {} within 1 s; estimating sample {k} without it", k.saturating_sub(1));
@@ -93,10 +182,12 @@ pub fn observer(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
                         if js.position.len() < 2 {
                             eprintln!("observer: joint_states sample {k} has {} positions, expected 2: ignored", js.position.len());
                         } else {
+                            stats.input(hop, k, last);
                             let t0 = Instant::now();
                             let u_prev = js.effort.first().copied().unwrap_or(0.0);
                             let x_hat = stage.step([js.position[0], js.position[1]], u_prev);
-                            cost.record(t0.elapsed().as_nanos() as u64);
+                            stats.cost.record(t0.elapsed().as_nanos() as u64);
+                            stats.processed += 1;
                             let msg = StateEstimate {
                                 header: js.header.clone(),
                                 sample: k,
@@ -111,6 +202,7 @@ pub fn observer(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
                 }
             }
         }
+        stats.publish(false);
         let deadline = if pending.is_some() {
             Instant::now() + Duration::from_millis(1)
         } else {
@@ -118,11 +210,8 @@ pub fn observer(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
         };
         reactor.wait(deadline);
     }
-    eprintln!(
-        "observer: {} samples, update cost {}",
-        cost.count(),
-        cost.summary()
-    );
+    stats.publish(true);
+    eprintln!("observer ({observer_name}): {}", stats.summary());
     Ok(true)
 }
 
@@ -150,18 +239,24 @@ pub fn supervisor(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> 
     let mut cached: Option<SupervisorStatus> = None;
     let mut last_jump = None;
     let mut jumps = 0usize;
+    let mut stats = NodeStats::new(&mut node, &ns, name)?;
     while !stop.load(Ordering::Relaxed) {
-        while let Some(est) = dds::take(&est_sub, "state_estimate") {
+        while let Some((est, hop)) = dds::take_timed(&est_sub, "state_estimate") {
             let k = est.sample;
             match classify(k, last) {
                 Step::Duplicate => {
                     if let Some(c) = &cached {
                         dds::send(&status_pub, c.clone(), "supervisor/status");
+                        stats.duplicates += 1;
                     }
                 }
                 Step::Old => {}
                 Step::New => {
+                    stats.input(hop, k, last);
+                    let t0 = Instant::now();
                     let d = stage.step(setup.clock.t(k), est.x_hat);
+                    stats.cost.record(t0.elapsed().as_nanos() as u64);
+                    stats.processed += 1;
                     for j in d.path_jump.iter().chain(d.mode_jump.iter()) {
                         println!("supervisor: {}", convert::jump_line(j));
                         dds::send(
@@ -179,8 +274,11 @@ pub fn supervisor(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> 
                 }
             }
         }
+        stats.publish(false);
         reactor.wait(Instant::now() + IDLE_WAKE);
     }
+    stats.publish(true);
+    eprintln!("supervisor: {}", stats.summary());
     let s = &stage.supervisor;
     println!(
         "supervisor: {jumps} jumps; final q = {} ({}), p = {}, tau = {:.3} s",
@@ -212,9 +310,9 @@ pub fn controller(setup: &Setup, name: &str, laws: &[Law], stop: &AtomicBool) ->
     let mut cached: Option<TorqueCommand> = None;
     let mut last_law: Option<Law> = None;
     let mut last_steps = 0u64;
-    let mut cost = Latency::default();
+    let mut stats = NodeStats::new(&mut node, &ns, name)?;
     while !stop.load(Ordering::Relaxed) {
-        while let Some(status) = dds::take(&status_sub, "supervisor/status") {
+        while let Some((status, hop)) = dds::take_timed(&status_sub, "supervisor/status") {
             let k = status.sample;
             let mut d = match convert::decision(&status, &setup.clock) {
                 Ok(d) => d,
@@ -231,6 +329,7 @@ pub fn controller(setup: &Setup, name: &str, laws: &[Law], stop: &AtomicBool) ->
                 Step::Duplicate => {
                     if let Some(c) = &cached {
                         dds::send(&cmd_pub, c.clone(), "torque_command");
+                        stats.duplicates += 1;
                     }
                 }
                 Step::Old => {}
@@ -239,9 +338,12 @@ pub fn controller(setup: &Setup, name: &str, laws: &[Law], stop: &AtomicBool) ->
                     if last_law != Some(d.law) || d.steps_in_mode < last_steps {
                         d.law_entered = true;
                     }
+                    // Gaps count only within this node's own laws' stretches.
+                    stats.input(hop, k, if last_law.is_some() { last } else { None });
                     let t0 = Instant::now();
                     let u = stage.step(&d);
-                    cost.record(t0.elapsed().as_nanos() as u64);
+                    stats.cost.record(t0.elapsed().as_nanos() as u64);
+                    stats.processed += 1;
                     let cmd = TorqueCommand {
                         header: status.header.clone(),
                         sample: k,
@@ -257,12 +359,10 @@ pub fn controller(setup: &Setup, name: &str, laws: &[Law], stop: &AtomicBool) ->
                 }
             }
         }
+        stats.publish(false);
         reactor.wait(Instant::now() + IDLE_WAKE);
     }
-    eprintln!(
-        "{name}: {} commands, compute cost {}",
-        cost.count(),
-        cost.summary()
-    );
+    stats.publish(true);
+    eprintln!("{name}: {}", stats.summary());
     Ok(true)
 }
