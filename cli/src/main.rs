@@ -4,6 +4,7 @@ mod bench;
 mod bench_loop;
 mod config_file;
 mod design_cmd;
+mod inject_cmd;
 mod monte_carlo;
 mod plot;
 mod sim_cmd;
@@ -37,6 +38,9 @@ enum Command {
         /// Launch config (YAML). Default: launch-configs/default.yaml.
         config: Option<PathBuf>,
     },
+    /// Inject a disturbance into the running graph's plant (acknowledged with the time it
+    /// takes effect; exit 0 applied, 1 rejected, 2 no answer or bad arguments).
+    Inject(inject_cmd::InjectArgs),
     /// Run one node of a launch config (so nodes can run on different machines).
     Node {
         /// Node name as in the launch config's `nodes` (plant, observer, supervisor, ...).
@@ -59,6 +63,7 @@ fn main() -> ExitCode {
             launch(config.unwrap_or_else(|| PathBuf::from("launch-configs/default.yaml")))
         }
         Command::Node { name, config } => pendubot_nodes::run_node(&config, &name),
+        Command::Inject(a) => inject_cmd::run(a),
     };
     match result {
         Ok(true) => ExitCode::SUCCESS,

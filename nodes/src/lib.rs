@@ -11,6 +11,7 @@ pub mod dds;
 pub mod driver;
 pub mod files;
 pub mod graph;
+pub mod inject;
 pub mod launch;
 mod loop_nodes;
 pub mod pingpong;

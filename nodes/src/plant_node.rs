@@ -52,6 +52,8 @@ struct Report {
     ignored_commands: u64,
     late_ticks: u64,
     disturbances: u64,
+    /// Acknowledgements sent (requests are few; a repeated id is answered from here).
+    answered: Vec<DisturbanceAck>,
 }
 
 pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
@@ -230,6 +232,11 @@ fn publish_sample(setup: &Setup, io: &Io, driver: &impl Driver, k: u64, y: [f64;
 /// Handles pending disturbance requests (simulated plant); each is acknowledged.
 fn serve_disturbances(setup: &Setup, io: &Io, driver: &mut impl Driver, report: &mut Report) {
     while let Some(req) = dds::take(&io.dist, "plant/disturbance") {
+        // Requesters re-send until acknowledged: a repeated id is answered, not re-applied.
+        if let Some(ack) = report.answered.iter().find(|a| a.id == req.id) {
+            dds::send(&io.ack, ack.clone(), "plant/disturbance_ack");
+            continue;
+        }
         let now = driver.time();
         let at = if req.at < 0.0 { now } else { req.at.max(now) };
         let joint = Joint::try_from(req.joint);
@@ -274,7 +281,8 @@ fn serve_disturbances(setup: &Setup, io: &Io, driver: &mut impl Driver, report: 
                 }
             }
         };
-        dds::send(&io.ack, ack, "plant/disturbance_ack");
+        dds::send(&io.ack, ack.clone(), "plant/disturbance_ack");
+        report.answered.push(ack);
     }
 }
 
