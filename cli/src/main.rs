@@ -8,6 +8,7 @@ mod inject_cmd;
 mod monte_carlo;
 mod plot;
 mod sim_cmd;
+mod topic_cmd;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -41,6 +42,8 @@ enum Command {
     /// Inject a disturbance into the running graph's plant (acknowledged with the time it
     /// takes effect; exit 0 applied, 1 rejected, 2 no answer or bad arguments).
     Inject(inject_cmd::InjectArgs),
+    /// Topics of any ROS 2 graph on the domain: list, info (QoS), echo, hz.
+    Topic(topic_cmd::TopicArgs),
     /// Run one node of a launch config (so nodes can run on different machines).
     Node {
         /// Node name as in the launch config's `nodes` (plant, observer, supervisor, ...).
@@ -64,6 +67,7 @@ fn main() -> ExitCode {
         }
         Command::Node { name, config } => pendubot_nodes::run_node(&config, &name),
         Command::Inject(a) => inject_cmd::run(a),
+        Command::Topic(a) => topic_cmd::run(a),
     };
     match result {
         Ok(true) => ExitCode::SUCCESS,

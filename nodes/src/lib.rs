@@ -17,6 +17,7 @@ mod loop_nodes;
 pub mod pingpong;
 mod plant_node;
 pub mod stats;
+pub mod topic_tools;
 
 use anyhow::{Context, Result};
 use config::NodeKind;

@@ -1,0 +1,163 @@
+//! `pendubot topic list | info | echo | hz`.
+
+use anyhow::Result;
+use clap::{Args, Subcommand};
+use pendubot_nodes::config::LoadedLaunch;
+use pendubot_nodes::dds::Network;
+use pendubot_nodes::topic_tools::{discover, run_on_topic, Action};
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Args)]
+pub struct TopicArgs {
+    #[command(subcommand)]
+    pub what: What,
+    /// DDS domain (default: the launch config's, else $ROS_DOMAIN_ID, else 0).
+    #[arg(long, global = true)]
+    pub domain: Option<u16>,
+    /// Launch config whose domain and localhost-only setting to use.
+    #[arg(long, global = true, default_value = "launch-configs/default.yaml")]
+    pub config: PathBuf,
+    /// Discovery time before answering [s].
+    #[arg(long, global = true, default_value_t = 1.5)]
+    pub wait: f64,
+}
+
+#[derive(Subcommand)]
+pub enum What {
+    /// Topics with their types and publisher/subscriber counts.
+    List {
+        #[arg(long)]
+        json: bool,
+    },
+    /// A topic's type and every publisher and subscriber with its QoS.
+    Info { topic: String },
+    /// Print the samples of a topic (YAML like `ros2 topic echo`, or JSON lines).
+    Echo {
+        topic: String,
+        /// One sample, then exit.
+        #[arg(long)]
+        once: bool,
+        /// One JSON object per line.
+        #[arg(long)]
+        json: bool,
+        /// Only this field (dotted path, indices allowed: `position.0`, `status.0.message`).
+        #[arg(long)]
+        field: Option<String>,
+        /// Arrays longer than this are cut to a preview and their length.
+        #[arg(long, default_value_t = 16)]
+        max_array: usize,
+    },
+    /// Rate from the writers' source timestamps, period jitter, dropped samples.
+    Hz {
+        topic: String,
+        /// Samples in the rate window.
+        #[arg(long, default_value_t = 1000)]
+        window: usize,
+        /// Stop after this many seconds (default: until Ctrl-C).
+        #[arg(long)]
+        duration: Option<f64>,
+    },
+}
+
+pub fn run(a: TopicArgs) -> Result<bool> {
+    let (domain, local) = match LoadedLaunch::load(&a.config) {
+        Ok(l) => (a.domain.or(l.config.domain_id), l.config.localhost_only),
+        Err(_) if a.config == PathBuf::from("launch-configs/default.yaml") => (a.domain, None),
+        Err(e) => return Err(e),
+    };
+    let net = Network::resolve(domain, local)?;
+    let wait = Duration::from_secs_f64(a.wait.max(0.0));
+    let stop = pendubot_nodes::stop_flag()?;
+    match a.what {
+        What::List { json } => {
+            let (_ctx, topics) = discover(&net, wait)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&topics)?);
+            } else {
+                let w = topics
+                    .iter()
+                    .map(|t| t.name.len())
+                    .max()
+                    .unwrap_or(5)
+                    .max(5);
+                println!(
+                    "{:<w$}  {:<38} {:>4} {:>4}",
+                    "topic", "type", "pubs", "subs"
+                );
+                for t in &topics {
+                    println!(
+                        "{:<w$}  {:<38} {:>4} {:>4}",
+                        t.name,
+                        t.type_name,
+                        t.publishers.len(),
+                        t.subscribers.len()
+                    );
+                }
+                if topics.is_empty() {
+                    println!(
+                        "(nothing discovered on domain {} within {:.1} s)",
+                        net.domain_id,
+                        wait.as_secs_f64()
+                    );
+                }
+            }
+        }
+        What::Info { topic } => {
+            let (_ctx, topics) = discover(&net, wait)?;
+            let Some(t) = topics.iter().find(|t| t.name == topic) else {
+                anyhow::bail!("topic {topic} not found on domain {}", net.domain_id);
+            };
+            println!(
+                "Topic: {}\nType: {}\nPublisher count: {}",
+                t.name,
+                t.type_name,
+                t.publishers.len()
+            );
+            for p in &t.publishers {
+                println!("  publisher {}  QoS: {}", p.guid, p.qos);
+            }
+            println!("Subscription count: {}", t.subscribers.len());
+            for s in &t.subscribers {
+                println!("  subscriber {}  QoS: {}", s.guid, s.qos);
+            }
+        }
+        What::Echo {
+            topic,
+            once,
+            json,
+            field,
+            max_array,
+        } => {
+            run_on_topic(
+                &net,
+                &topic,
+                Action::Echo {
+                    json,
+                    once,
+                    field,
+                    max_array,
+                },
+                wait,
+                &stop,
+            )?;
+        }
+        What::Hz {
+            topic,
+            window,
+            duration,
+        } => {
+            run_on_topic(
+                &net,
+                &topic,
+                Action::Hz {
+                    window: window.max(2),
+                    duration,
+                },
+                wait,
+                &stop,
+            )?;
+        }
+    }
+    Ok(true)
+}
