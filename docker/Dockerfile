@@ -56,6 +56,6 @@ COPY --from=builder /build/target/release/pendubot /usr/local/bin/pendubot
 COPY launch-configs/ /opt/pendubot/launch-configs/
 
 WORKDIR /opt/pendubot
-USER pendubot:pendubot
+USER 10001:10001
 ENTRYPOINT ["pendubot"]
 CMD ["launch", "launch-configs/default.yaml"]
