@@ -1,5 +1,6 @@
 //! `pendubot` — one command for the Pendubot throw-and-catch stack.
 
+mod bag_cmd;
 mod bench;
 mod bench_loop;
 mod config_file;
@@ -7,6 +8,7 @@ mod design_cmd;
 mod inject_cmd;
 mod monte_carlo;
 mod plot;
+mod plot_cmd;
 mod sim_cmd;
 mod topic_cmd;
 
@@ -42,6 +44,9 @@ enum Command {
     /// Inject a disturbance into the running graph's plant (acknowledged with the time it
     /// takes effect; exit 0 applied, 1 rejected, 2 no answer or bad arguments).
     Inject(inject_cmd::InjectArgs),
+    /// Figures of a run or a bag: angles and mode vs time, the (φ1, φ2) plane by mode,
+    /// energies against thresholds (SVG).
+    Plot(plot_cmd::PlotArgs),
     /// Topics of any ROS 2 graph on the domain: list, info (QoS), echo, hz.
     Topic(topic_cmd::TopicArgs),
     /// Run one node of a launch config (so nodes can run on different machines).
@@ -68,6 +73,7 @@ fn main() -> ExitCode {
         Command::Node { name, config } => pendubot_nodes::run_node(&config, &name),
         Command::Inject(a) => inject_cmd::run(a),
         Command::Topic(a) => topic_cmd::run(a),
+        Command::Plot(a) => plot_cmd::run(a),
     };
     match result {
         Ok(true) => ExitCode::SUCCESS,

@@ -87,7 +87,12 @@ pub fn run(a: &SimArgs, loaded: &LoadedScenario, design: &Design) -> Result<bool
         let s = campaign_scenario(base, a.seed, i, a.max_time);
         let mut samples = Vec::new();
         let summary = run_sim(&s, design, StopRule::HeldFor(a.hold), |x| samples.push(*x));
-        return finish(a, &s.name, &summary, &samples, !a.no_output);
+        let th = s
+            .controller
+            .supervisor
+            .unwrap_or(design.supervisor)
+            .thresholds;
+        return finish(a, &s.name, &summary, &samples, !a.no_output, Some(&th));
     }
     let n = a.monte_carlo.unwrap_or(0);
     if let Some(j) = a.jobs {

@@ -6,6 +6,7 @@ use crate::plot;
 use anyhow::{Context, Result};
 use clap::Args;
 use pendubot_core::sim::{run as run_sim, RunSummary, Sample, StopRule};
+use pendubot_core::supervisor::Thresholds;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -67,7 +68,12 @@ pub fn run(a: SimArgs) -> Result<bool> {
             samples.push(*s)
         }
     });
-    finish(&a, &sc.name, &summary, &samples, keep)
+    let th = sc
+        .controller
+        .supervisor
+        .unwrap_or(design.supervisor)
+        .thresholds;
+    finish(&a, &sc.name, &summary, &samples, keep, Some(&th))
 }
 
 /// Prints the summary (JSON or text) and writes the outputs of a single run.
@@ -77,6 +83,7 @@ pub fn finish(
     summary: &RunSummary,
     samples: &[Sample],
     write: bool,
+    th: Option<&Thresholds>,
 ) -> Result<bool> {
     if write {
         let dir = a
@@ -87,10 +94,23 @@ pub fn finish(
             .with_context(|| format!("cannot create {}", dir.display()))?;
         let csv = dir.join("trajectory.csv");
         write_csv(&csv, samples)?;
-        let svg = dir.join("plot.svg");
-        std::fs::write(&svg, plot::run_figure(name, samples, summary))
-            .with_context(|| format!("cannot write {}", svg.display()))?;
-        eprintln!("wrote {} and {}", csv.display(), svg.display());
+        let run = serde_json::json!({ "name": name, "summary": summary, "thresholds": th });
+        std::fs::write(dir.join("run.json"), serde_json::to_string_pretty(&run)?)
+            .with_context(|| format!("cannot write {}", dir.display()))?;
+        let suffix = match summary.catch_time_s {
+            Some(t) => format!(": caught at the upright at {t:.2} s"),
+            None => ": not caught".to_string(),
+        };
+        let figs =
+            plot::write_figures(&dir, name, &plot::Trace::from_samples(samples), th, &suffix)?;
+        eprintln!(
+            "wrote {} and {}",
+            csv.display(),
+            figs.iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(summary)?);
