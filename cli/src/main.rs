@@ -11,6 +11,7 @@ mod plot;
 mod plot_cmd;
 mod sim_cmd;
 mod topic_cmd;
+mod watch_cmd;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -47,6 +48,9 @@ enum Command {
     /// Figures of a run or a bag: angles and mode vs time, the (φ1, φ2) plane by mode,
     /// energies against thresholds (SVG).
     Plot(plot_cmd::PlotArgs),
+    /// Live terminal dashboard of a running graph (mode, energies vs thresholds, angles,
+    /// torque, topic rates, jump log).
+    Watch(watch_cmd::WatchArgs),
     /// Topics of any ROS 2 graph on the domain: list, info (QoS), echo, hz.
     Topic(topic_cmd::TopicArgs),
     /// Run one node of a launch config (so nodes can run on different machines).
@@ -74,6 +78,7 @@ fn main() -> ExitCode {
         Command::Inject(a) => inject_cmd::run(a),
         Command::Topic(a) => topic_cmd::run(a),
         Command::Plot(a) => plot_cmd::run(a),
+        Command::Watch(a) => watch_cmd::run(a),
     };
     match result {
         Ok(true) => ExitCode::SUCCESS,
