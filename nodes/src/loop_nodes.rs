@@ -133,7 +133,11 @@ pub fn observer(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
     reactor.register(&mut js_sub, 0)?;
     reactor.register(&mut status_sub, 1)?;
     let mut stage = EstimatorStage::new(
-        setup.scenario.controller.observer.build(setup.clock.ts),
+        setup
+            .scenario
+            .controller
+            .observer
+            .build(&setup.params, setup.clock.ts),
         setup.clock.ts,
     );
     let observer_name = stage.observer_name().to_string();

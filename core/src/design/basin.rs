@@ -51,7 +51,7 @@ pub fn estimate(
         for _ in 0..opts.basin_samples {
             let x0 = state_on_level(params, Equilibrium::Upright, level, &mut rng);
             let mut plant = SimulatedPlant::new(*params, *rig, ts, x0, vec![], rng.next_u64());
-            let mut obs = c.observer.build(ts);
+            let mut obs = c.observer.build(params, ts);
             // The observer starts at the true state: a catch follows a throw during which the
             // estimate has converged.
             obs.initialize(&x0, ts);

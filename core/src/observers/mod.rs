@@ -1,13 +1,37 @@
 //! State observers: estimate the velocities from the two encoder angles (SPEC §5).
 //!
-//! Every observer implements [`Observer`]; the offline simulator and the observer node call the
-//! same implementation. Only the seed's baseline exists so far: [`FiniteDifference`].
+//! Every observer implements [`Observer`]; the offline simulator and the observer node build the
+//! same implementation from [`ObserverConfig`] and run it once per sample at the loop rate:
+//!
+//! | kind | file | estimates from |
+//! | --- | --- | --- |
+//! | `finite_difference` (default) | [`finite_difference`] | seed 002's filtered difference |
+//! | `high_gain` | [`high_gain`] | HGO, linear or with the model term (seed 000 §4.2) |
+//! | `sliding_mode` | [`sliding_mode`] | SMO with the model term, optional boundary layer (seed 000 §4.3) |
+//! | `luenberger` | [`luenberger`] | full-order observer on the linearization, poles placed (seed 001 §3.3) |
+//! | `luenberger_reduced` (alias `reduced_luenberger`) | [`luenberger`] | reduced-order (velocity) observer on the linearization |
+//! | `ekf` (alias `lqg`) | [`ekf`] | extended Kalman filter on the nonlinear model (seeds 001, 003) |
+//!
+//! Model-based observers take the torque applied over the previous sample (`u_prev`) and the
+//! plant parameters ([`ObserverConfig::build`]); none allocates in `update`.
+//!
+//! **LQG.** The catch laws act on whatever the configured observer estimates, so LQR on the
+//! Kalman estimate (seed 003) is selected by `controller.observer: { kind: ekf }` (or its alias
+//! `lqg`; [`ObserverConfig::lqg`] is the same preset in code).
 
+pub mod ekf;
 pub mod finite_difference;
+pub mod high_gain;
+pub mod luenberger;
+pub mod sliding_mode;
 
+pub use ekf::{Ekf, EkfNoise};
 pub use finite_difference::FiniteDifference;
+pub use high_gain::{HgoStart, HighGain, HighGainGains};
+pub use luenberger::{Luenberger, LuenbergerReduced};
+pub use sliding_mode::{SlidingMode, SlidingModeGains};
 
-use crate::model::State;
+use crate::model::{Equilibrium, Params, State};
 use serde::{Deserialize, Serialize};
 
 /// An observer of the Pendubot state from angle measurements.
@@ -17,7 +41,8 @@ pub trait Observer: Send {
     /// Starts from the first measurement (velocities unknown).
     fn reset(&mut self, y: [f64; 2]);
     /// Starts from a known state (used where the estimate is known to have converged, e.g. the
-    /// basin estimate that models a catch following a throw).
+    /// basin estimate that models a catch following a throw). `x` is taken as the state one
+    /// sample before the measurement of the next `update` (the finite difference's reading).
     fn initialize(&mut self, x: &State, ts: f64);
     /// Sample k: angle measurement `y(k)` and the torque applied over the previous sample
     /// `u_prev = u(k−1)` (for model-based observers). Returns x̂(k).
@@ -27,7 +52,9 @@ pub trait Observer: Send {
     fn shift_angles(&mut self, delta: [f64; 2]);
 }
 
-/// Observer selection in configuration.
+/// Observer selection in configuration (`controller.observer`, selected by `kind`).
+///
+/// Defaults are tuned for the P-1 at Ts = 0.5 ms with 5000-count encoders (see each field).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ObserverConfig {
@@ -36,10 +63,150 @@ pub enum ObserverConfig {
         #[serde(default = "default_fd_pole")]
         pole: f64,
     },
+    /// High-gain observer ([`high_gain`]).
+    HighGain {
+        /// ε (default 0.01: error poles at λ/ε with λ² + h_p λ + h_v = 0, a double pole at
+        /// 100 rad/s with the default h).
+        #[serde(default = "default_hgo_epsilon")]
+        epsilon: f64,
+        /// h_p per joint, > 0 (default 2).
+        #[serde(default = "default_hgo_hp")]
+        h_p: [f64; 2],
+        /// h_v per joint, > 0 (default 1).
+        #[serde(default = "default_hgo_hv")]
+        h_v: [f64; 2],
+        /// Use the model acceleration φ̂ (default true); false: the linear, decoupled form.
+        #[serde(default = "default_true")]
+        model_term: bool,
+        /// Start at the measured angles (`measured`, default) or at 0 (`zero`, shows peaking).
+        #[serde(default)]
+        start: HgoStart,
+        /// Saturation of the velocity estimate [rad/s] against peaking (default 40: above any
+        /// velocity of the P-1's swing-up, which peaks near 20 rad/s); `null` for none.
+        #[serde(default = "default_hgo_vlim")]
+        velocity_limit: Option<f64>,
+        /// Minimum RK4 sub-steps per sample (default 1; raised automatically for small ε).
+        #[serde(default = "default_one")]
+        substeps: u32,
+    },
+    /// Sliding-mode observer ([`sliding_mode`]).
+    SlidingMode {
+        /// Γ1 per joint [1/s] (default 20).
+        #[serde(default = "default_smo_gamma1")]
+        gamma1: [f64; 2],
+        /// Γ2 per joint [1/s²] (default 100).
+        #[serde(default = "default_smo_gamma2")]
+        gamma2: [f64; 2],
+        /// Λ1 per joint [rad/s], must exceed the velocity error (default 10).
+        #[serde(default = "default_smo_lambda1")]
+        lambda1: [f64; 2],
+        /// Λ2 per joint [rad/s²]; Λ2/Λ1 is the sliding convergence rate (default 500: 50 /s).
+        #[serde(default = "default_smo_lambda2")]
+        lambda2: [f64; 2],
+        /// Boundary-layer width φ [rad] (default 0.02); 0: discontinuous sign function.
+        #[serde(default = "default_smo_layer")]
+        boundary_layer: f64,
+        /// Minimum Euler sub-steps per sample (default 4).
+        #[serde(default = "default_smo_substeps")]
+        substeps: u32,
+    },
+    /// Full-order Luenberger observer on the linearization at `equilibrium` ([`luenberger`]).
+    Luenberger {
+        /// Linearization point (default `upright`).
+        #[serde(default = "default_equilibrium")]
+        equilibrium: Equilibrium,
+        /// Natural frequency ω of each joint's error poles [rad/s] (default 100).
+        #[serde(default = "default_luenberger_omega")]
+        omega: [f64; 2],
+        /// Damping ζ of each joint's error poles (default 1: a double real pole).
+        #[serde(default = "default_luenberger_zeta")]
+        zeta: [f64; 2],
+    },
+    /// Reduced-order Luenberger observer of the velocities ([`luenberger`]).
+    #[serde(alias = "reduced_luenberger")]
+    LuenbergerReduced {
+        /// Linearization point (default `upright`).
+        #[serde(default = "default_equilibrium")]
+        equilibrium: Equilibrium,
+        /// Pole of each joint's velocity error [rad/s] (default 100).
+        #[serde(default = "default_luenberger_omega")]
+        omega: [f64; 2],
+    },
+    /// Extended Kalman filter ([`ekf`]); with the catch law κ_u this is the LQG catch.
+    #[serde(alias = "lqg")]
+    Ekf {
+        /// Acceleration noise spectral density per joint [(rad/s²)²·s] (default 0.01: a
+        /// bandwidth of ≈ 110 rad/s with the default quantization).
+        #[serde(default = "default_ekf_q")]
+        process_noise: [f64; 2],
+        /// Encoder counts per revolution for the quantization noise Δ²/12 (default 5000).
+        #[serde(default = "default_ekf_counts")]
+        counts_per_rev: u32,
+        /// Additional white angle noise σ [rad] (default 0).
+        #[serde(default)]
+        measurement_noise_std: f64,
+        /// Velocity standard deviation at the first measurement [rad/s] (default 5).
+        #[serde(default = "default_ekf_v0")]
+        initial_velocity_std: f64,
+    },
 }
 
 fn default_fd_pole() -> f64 {
     100.0
+}
+fn default_true() -> bool {
+    true
+}
+fn default_one() -> u32 {
+    1
+}
+fn default_hgo_epsilon() -> f64 {
+    0.01
+}
+fn default_hgo_hp() -> [f64; 2] {
+    [2.0, 2.0]
+}
+fn default_hgo_hv() -> [f64; 2] {
+    [1.0, 1.0]
+}
+fn default_hgo_vlim() -> Option<f64> {
+    Some(40.0)
+}
+fn default_smo_gamma1() -> [f64; 2] {
+    [20.0, 20.0]
+}
+fn default_smo_gamma2() -> [f64; 2] {
+    [100.0, 100.0]
+}
+fn default_smo_lambda1() -> [f64; 2] {
+    [10.0, 10.0]
+}
+fn default_smo_lambda2() -> [f64; 2] {
+    [500.0, 500.0]
+}
+fn default_smo_layer() -> f64 {
+    0.02
+}
+fn default_smo_substeps() -> u32 {
+    4
+}
+fn default_equilibrium() -> Equilibrium {
+    Equilibrium::Upright
+}
+fn default_luenberger_omega() -> [f64; 2] {
+    [100.0, 100.0]
+}
+fn default_luenberger_zeta() -> [f64; 2] {
+    [1.0, 1.0]
+}
+fn default_ekf_q() -> [f64; 2] {
+    [0.01, 0.01]
+}
+fn default_ekf_counts() -> u32 {
+    5000
+}
+fn default_ekf_v0() -> f64 {
+    5.0
 }
 
 impl Default for ObserverConfig {
@@ -50,25 +217,244 @@ impl Default for ObserverConfig {
     }
 }
 
+type CheckResult = Result<(), (String, String)>;
+
+fn positive(key: &str, v: f64, what: &str) -> CheckResult {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err((key.into(), format!("{v}: expected {what} > 0")))
+    }
+}
+
+fn positive_pair(key: &str, v: [f64; 2], what: &str) -> CheckResult {
+    for (i, x) in v.iter().enumerate() {
+        positive(&format!("{key}[{i}]"), *x, what)?;
+    }
+    Ok(())
+}
+
+fn in_range(key: &str, v: f64, lo: f64, hi: f64, what: &str) -> CheckResult {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err((key.into(), format!("{v}: expected {what} in [{lo}, {hi}]")))
+    }
+}
+
+fn substeps_ok(n: u32) -> CheckResult {
+    if (1..=1000).contains(&n) {
+        Ok(())
+    } else {
+        Err((
+            "substeps".into(),
+            format!("{n}: expected 1..=1000 sub-steps per sample"),
+        ))
+    }
+}
+
 impl ObserverConfig {
+    /// The EKF preset used for the LQG catch (LQR on the Kalman estimate): the `ekf` defaults.
+    pub fn lqg() -> Self {
+        Self::Ekf {
+            process_noise: default_ekf_q(),
+            counts_per_rev: default_ekf_counts(),
+            measurement_noise_std: 0.0,
+            initial_velocity_std: default_ekf_v0(),
+        }
+    }
+
+    /// The high-gain observer with its defaults.
+    pub fn high_gain() -> Self {
+        Self::HighGain {
+            epsilon: default_hgo_epsilon(),
+            h_p: default_hgo_hp(),
+            h_v: default_hgo_hv(),
+            model_term: true,
+            start: HgoStart::Measured,
+            velocity_limit: default_hgo_vlim(),
+            substeps: 1,
+        }
+    }
+
+    /// The sliding-mode observer with its defaults.
+    pub fn sliding_mode() -> Self {
+        Self::SlidingMode {
+            gamma1: default_smo_gamma1(),
+            gamma2: default_smo_gamma2(),
+            lambda1: default_smo_lambda1(),
+            lambda2: default_smo_lambda2(),
+            boundary_layer: default_smo_layer(),
+            substeps: default_smo_substeps(),
+        }
+    }
+
+    /// Value checks; the error is `(key, message)` relative to the observer's table.
     pub fn check(&self) -> Result<(), (String, String)> {
-        match self {
+        match *self {
             Self::FiniteDifference { pole } => {
-                if !(pole.is_finite() && *pole > 0.0) {
+                if !(pole.is_finite() && pole > 0.0) {
                     return Err((
                         "pole".into(),
                         format!("{pole}: expected a pole > 0 [rad/s]"),
                     ));
                 }
             }
+            Self::HighGain {
+                epsilon,
+                h_p,
+                h_v,
+                velocity_limit,
+                substeps,
+                ..
+            } => {
+                if !(epsilon.is_finite() && epsilon > 0.0 && epsilon <= 1.0) {
+                    return Err((
+                        "epsilon".into(),
+                        format!("{epsilon}: expected 0 < epsilon <= 1"),
+                    ));
+                }
+                // Error polynomial s² + h_p s + h_v is Hurwitz iff both are positive.
+                positive_pair("h_p", h_p, "h_p")?;
+                positive_pair("h_v", h_v, "h_v")?;
+                if let Some(l) = velocity_limit {
+                    positive("velocity_limit", l, "a limit [rad/s]")?;
+                }
+                substeps_ok(substeps)?;
+            }
+            Self::SlidingMode {
+                gamma1,
+                gamma2,
+                lambda1,
+                lambda2,
+                boundary_layer,
+                substeps,
+            } => {
+                for (key, v) in [("gamma1", gamma1), ("gamma2", gamma2)] {
+                    for (i, x) in v.iter().enumerate() {
+                        in_range(&format!("{key}[{i}]"), *x, 0.0, 1e6, "a gain")?;
+                    }
+                }
+                positive_pair("lambda1", lambda1, "Lambda1 [rad/s]")?;
+                positive_pair("lambda2", lambda2, "Lambda2 [rad/s^2]")?;
+                in_range("boundary_layer", boundary_layer, 0.0, 1.0, "a width [rad]")?;
+                substeps_ok(substeps)?;
+            }
+            Self::Luenberger { omega, zeta, .. } => {
+                for (i, w) in omega.iter().enumerate() {
+                    in_range(&format!("omega[{i}]"), *w, 1e-3, 1e4, "a frequency [rad/s]")?;
+                }
+                for (i, z) in zeta.iter().enumerate() {
+                    in_range(&format!("zeta[{i}]"), *z, 1e-3, 100.0, "a damping")?;
+                }
+            }
+            Self::LuenbergerReduced { omega, .. } => {
+                for (i, w) in omega.iter().enumerate() {
+                    in_range(&format!("omega[{i}]"), *w, 1e-3, 1e4, "a pole [rad/s]")?;
+                }
+            }
+            Self::Ekf {
+                process_noise,
+                counts_per_rev,
+                measurement_noise_std,
+                initial_velocity_std,
+            } => {
+                positive_pair(
+                    "process_noise",
+                    process_noise,
+                    "a spectral density [(rad/s^2)^2 s]",
+                )?;
+                in_range(
+                    "measurement_noise_std",
+                    measurement_noise_std,
+                    0.0,
+                    0.5,
+                    "a standard deviation [rad]",
+                )?;
+                if counts_per_rev == 0 && measurement_noise_std == 0.0 {
+                    return Err((
+                        "measurement_noise_std".into(),
+                        "0: with counts_per_rev = 0 (no quantization) the measurement noise must be > 0".into(),
+                    ));
+                }
+                positive(
+                    "initial_velocity_std",
+                    initial_velocity_std,
+                    "a standard deviation [rad/s]",
+                )?;
+            }
         }
         Ok(())
     }
 
-    /// Builds the observer for sample time `ts`.
-    pub fn build(&self, ts: f64) -> Box<dyn Observer> {
+    /// Builds the observer for the plant `params` at sample time `ts` (the configuration must
+    /// have passed [`Self::check`]).
+    pub fn build(&self, params: &Params, ts: f64) -> Box<dyn Observer> {
         match *self {
             Self::FiniteDifference { pole } => Box::new(FiniteDifference::new(pole, ts)),
+            Self::HighGain {
+                epsilon,
+                h_p,
+                h_v,
+                model_term,
+                start,
+                velocity_limit,
+                substeps,
+            } => Box::new(HighGain::new(
+                params,
+                &HighGainGains {
+                    epsilon,
+                    h_p,
+                    h_v,
+                    model_term,
+                    start,
+                    velocity_limit,
+                    substeps,
+                },
+                ts,
+            )),
+            Self::SlidingMode {
+                gamma1,
+                gamma2,
+                lambda1,
+                lambda2,
+                boundary_layer,
+                substeps,
+            } => Box::new(SlidingMode::new(
+                params,
+                &SlidingModeGains {
+                    gamma1,
+                    gamma2,
+                    lambda1,
+                    lambda2,
+                    boundary_layer,
+                    substeps,
+                },
+                ts,
+            )),
+            Self::Luenberger {
+                equilibrium,
+                omega,
+                zeta,
+            } => Box::new(Luenberger::new(params, equilibrium, omega, zeta, ts)),
+            Self::LuenbergerReduced { equilibrium, omega } => {
+                Box::new(LuenbergerReduced::new(params, equilibrium, omega, ts))
+            }
+            Self::Ekf {
+                process_noise,
+                counts_per_rev,
+                measurement_noise_std,
+                initial_velocity_std,
+            } => Box::new(Ekf::new(
+                params,
+                &EkfNoise {
+                    process_noise,
+                    counts_per_rev,
+                    measurement_noise_std,
+                    initial_velocity_std,
+                },
+                ts,
+            )),
         }
     }
 }

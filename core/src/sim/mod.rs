@@ -85,7 +85,7 @@ pub fn build(scenario: &Scenario, design: &Design) -> Run {
     let laws = design.law_set(&params, c);
     let sup_cfg = c.supervisor.unwrap_or(design.supervisor);
     let supervisor = Supervisor::new(sup_cfg, scenario.ts, scenario.initial.q, scenario.initial.p);
-    let observer = c.observer.build(scenario.ts);
+    let observer = c.observer.build(&params, scenario.ts);
     let limit = scenario.plant.hardware.torque_limit;
     let stack = ControlStack::new(params, scenario.ts, limit, observer, supervisor, laws);
     let plant = SimulatedPlant::new(
