@@ -65,6 +65,20 @@ pub enum BenchWhat {
         #[arg(long)]
         json: bool,
     },
+    /// Every observer on a recorded swing-up (quantized, two noise levels): velocity RMS/max
+    /// error, lag, ns per update, and the Monte Carlo success rate with it in the loop.
+    Observers {
+        /// Scenario whose swing-up is recorded (default: the swing-up from rest).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Campaign runs per observer (0 skips the campaign).
+        #[arg(long, default_value_t = 100)]
+        runs: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
     /// One side of the RustDDS ping-pong yardstick (used by `bench loop`).
     #[command(hide = true)]
     Pong,
@@ -122,6 +136,12 @@ pub fn run(a: BenchArgs) -> Result<bool> {
             allow_network,
             json,
         ),
+        BenchWhat::Observers {
+            scenario,
+            runs,
+            seed,
+            json,
+        } => crate::bench_observers::run(scenario, runs, seed, json),
         BenchWhat::Pong => {
             let stop = pendubot_nodes::stop_flag()?;
             let net = pendubot_nodes::dds::Network {
