@@ -39,7 +39,11 @@ pub fn fresh_dir(name: &str) -> PathBuf {
 /// Runs tests/read_bag.py on `dir` with `expected` if `PENDUBOT_PYTHON` is set and has the
 /// modules. Returns whether it ran (it panics if a check failed).
 pub fn run_python_readers(dir: &Path, expected: &Value) -> bool {
+    // In CI the independent readers are installed by .ci/run (tools/test): a skip there would
+    // hide an interop regression, so it fails instead.
+    let in_ci = std::env::var_os("CI").is_some();
     let Some(python) = std::env::var_os("PENDUBOT_PYTHON") else {
+        assert!(!in_ci, "CI is set but PENDUBOT_PYTHON is not: the independent bag readers did not run");
         println!(
             "SKIPPED python readers: set PENDUBOT_PYTHON to a python with mcap, \
              mcap-ros2-support and rosbags (python3 -m venv /tmp/bagvenv && \
@@ -61,6 +65,7 @@ pub fn run_python_readers(dir: &Path, expected: &Value) -> bool {
     print!("{stdout}");
     eprint!("{stderr}");
     if out.status.code() == Some(77) {
+        assert!(!in_ci, "CI: the Python bag readers are missing modules: {}", stdout.trim());
         println!("SKIPPED python readers: {}", stdout.trim());
         return false;
     }
