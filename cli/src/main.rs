@@ -49,6 +49,8 @@ enum Command {
     /// Figures of a run or a bag: angles and mode vs time, the (φ1, φ2) plane by mode,
     /// energies against thresholds (SVG).
     Plot(plot_cmd::PlotArgs),
+    /// rosbag2 MCAP bags: record topics, show info, play back with the original timing.
+    Bag(bag_cmd::BagArgs),
     /// Live terminal dashboard of a running graph (mode, energies vs thresholds, angles,
     /// torque, topic rates, jump log).
     Watch(watch_cmd::WatchArgs),
@@ -80,6 +82,7 @@ fn main() -> ExitCode {
         Command::Topic(a) => topic_cmd::run(a),
         Command::Plot(a) => plot_cmd::run(a),
         Command::Watch(a) => watch_cmd::run(a),
+        Command::Bag(a) => bag_cmd::run(a),
     };
     match result {
         Ok(true) => ExitCode::SUCCESS,

@@ -77,6 +77,9 @@ pub struct PlantParams {
     pub startup_timeout_s: f64,
     /// Write the run's loop statistics as JSON here at exit (relative to the launch file).
     pub report_file: Option<String>,
+    /// Wait this long after start-up before the first sample, so that subscribers started
+    /// beforehand (a `bag record`) have matched the plant's writers and miss nothing [s].
+    pub startup_delay_s: f64,
 }
 
 impl Default for PlantParams {
@@ -89,6 +92,7 @@ impl Default for PlantParams {
             publish_true_state: true,
             startup_timeout_s: 20.0,
             report_file: None,
+            startup_delay_s: 0.0,
         }
     }
 }
@@ -294,6 +298,12 @@ impl LaunchConfig {
             if !(v.is_finite() && v >= lo && v <= 600.0) {
                 bail!("{key}: {v}: expected {lo} <= value <= 600 s");
             }
+        }
+        if !(p.startup_delay_s.is_finite() && (0.0..=60.0).contains(&p.startup_delay_s)) {
+            bail!(
+                "plant.startup_delay_s: {}: expected 0..=60 s",
+                p.startup_delay_s
+            );
         }
         if p.watchdog_periods == 0 {
             bail!("plant.watchdog_periods: 0: expected at least 1 period");

@@ -5,6 +5,7 @@
 //! Nodes: `plant` (driver + safety layer + simulated rig), `observer`, `supervisor`, and
 //! controller nodes that each compute a set of laws. [`launch`] starts them as processes.
 
+pub mod bagging;
 pub mod config;
 pub mod convert;
 pub mod dds;

@@ -52,6 +52,8 @@ struct Report {
     ignored_commands: u64,
     late_ticks: u64,
     disturbances: u64,
+    /// joint_states samples published (re-publications included).
+    published: u64,
     /// Acknowledgements sent (requests are few; a repeated id is answered from here).
     answered: Vec<DisturbanceAck>,
 }
@@ -105,6 +107,9 @@ pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
             "all interfaces"
         }
     );
+    if p.startup_delay_s > 0.0 {
+        std::thread::sleep(Duration::from_secs_f64(p.startup_delay_s));
+    }
     let finished = if setup.lockstep() {
         lockstep(
             setup,
@@ -188,7 +193,10 @@ fn summary_line(r: &Report, s: &Safety, lockstep: bool) -> String {
         c.stale
     );
     if lockstep {
-        line += &format!(", timeouts {}, re-publications {}", r.timeouts, r.retries);
+        line += &format!(
+            ", timeouts {}, re-publications {}, joint_states published {}",
+            r.timeouts, r.retries, r.published
+        );
     } else {
         line += &format!(
             ", missed deadlines {}, late ticks {}",
@@ -198,7 +206,16 @@ fn summary_line(r: &Report, s: &Safety, lockstep: bool) -> String {
     line
 }
 
-fn publish_sample(setup: &Setup, io: &Io, driver: &impl Driver, k: u64, y: [f64; 2], effort: f64) {
+fn publish_sample(
+    setup: &Setup,
+    io: &Io,
+    driver: &impl Driver,
+    k: u64,
+    y: [f64; 2],
+    effort: f64,
+    report: &mut Report,
+) {
+    report.published += 1;
     let header = setup.clock.header(k);
     let js = JointState {
         header: header.clone(),
@@ -308,7 +325,7 @@ fn lockstep(
         let y = driver.read();
         let t_pub = Instant::now();
         let wall_pub = wall_nanos();
-        publish_sample(setup, io, driver, k, y, effort);
+        publish_sample(setup, io, driver, k, y, effort, report);
         let timeout = Duration::from_secs_f64(if k == 0 {
             p.startup_timeout_s
         } else {
@@ -354,7 +371,7 @@ fn lockstep(
                 break;
             }
             if now - last_send >= retry {
-                publish_sample(setup, io, driver, k, y, effort);
+                publish_sample(setup, io, driver, k, y, effort, report);
                 report.retries += 1;
                 last_send = now;
             }
@@ -396,7 +413,7 @@ fn realtime(
     let startup = Duration::from_secs_f64(p.startup_timeout_s);
     loop {
         pub_wall[0] = wall_nanos();
-        publish_sample(setup, io, driver, 0, y0, 0.0);
+        publish_sample(setup, io, driver, 0, y0, 0.0, report);
         std::thread::sleep(Duration::from_millis(20));
         let mut got = false;
         while let Ok(Some((c, _))) = io.cmd.take() {
@@ -416,7 +433,7 @@ fn realtime(
     // Sample 0 was just answered with a command computed from y0; the clock starts now.
     let t0 = Instant::now();
     pub_wall[0] = wall_nanos();
-    publish_sample(setup, io, driver, 0, y0, 0.0);
+    publish_sample(setup, io, driver, 0, y0, 0.0, report);
     let mut effort = 0.0;
     let mut in_watchdog = false;
     let mut last_diag = Instant::now();
@@ -474,7 +491,7 @@ fn realtime(
         }
         let y = driver.read();
         pub_wall[(k as usize) % RING] = wall_nanos();
-        publish_sample(setup, io, driver, k, y, effort);
+        publish_sample(setup, io, driver, k, y, effort, report);
         if last_diag.elapsed() >= Duration::from_secs(1) {
             publish_diagnostics(setup, io, "plant", report, safety, driver.time(), false);
             last_diag = Instant::now();

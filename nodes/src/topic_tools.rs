@@ -73,6 +73,12 @@ fn describe_qos(q: &rustdds::QosPolicies) -> String {
 pub fn discover(net: &Network, wait: Duration) -> Result<(Context, Vec<TopicInfo>)> {
     let ctx = dds::context(net)?;
     std::thread::sleep(wait);
+    let list = discover_in(&ctx);
+    Ok((ctx, list))
+}
+
+/// Topics discovered so far by an existing context.
+pub fn discover_in(ctx: &Context) -> Vec<TopicInfo> {
     let dp = ctx.domain_participant();
     let mut topics: BTreeMap<String, TopicInfo> = BTreeMap::new();
     fn entry<'a>(
@@ -110,11 +116,10 @@ pub fn discover(net: &Network, wait: Duration) -> Result<(Context, Vec<TopicInfo
             .push(e);
     }
     // Our own discovery machinery is not part of the graph.
-    let list = topics
+    topics
         .into_values()
         .filter(|t| !t.name.starts_with("DCPS") && t.name != "ros_discovery_info")
-        .collect();
-    Ok((ctx, list))
+        .collect()
 }
 
 /// Subscription QoS that matches what the topic's writers offer: reliable + transient local

@@ -1,0 +1,382 @@
+//! `pendubot bag record` and `bag play` over DDS, for the message types this build knows
+//! (the pendubot_msgs types and the standard ones the graph uses). Samples are written as their
+//! CDR bytes (re-serialized, identical to the wire), log time = reception, publish time = the
+//! writer's source timestamp; drops are counted from each writer's sequence numbers.
+
+use crate::dds::{self, Network, Reactor};
+use crate::topic_tools::{discover_in, TopicInfo};
+use anyhow::{anyhow, Context as _, Result};
+use pendubot_bag::{BagReader, BagWriter, Qos, TopicId, WriterOptions};
+use pendubot_msgs::RosMessage;
+use ros2_client::{
+    qos::{Durability, History, WhenFull},
+    MessageTypeName, Name, Node, Publisher, QosProfile, Subscription,
+};
+use std::collections::BTreeMap;
+use std::marker::PhantomData;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+/// One received sample, type-erased.
+pub struct Taken {
+    pub cdr: Vec<u8>,
+    pub source_ns: Option<i64>,
+    pub received_ns: Option<i64>,
+    pub writer: String,
+    pub sequence: i64,
+}
+
+pub trait DynSub {
+    fn register(&mut self, reactor: &Reactor, token: usize) -> Result<()>;
+    fn take(&self) -> Option<Taken>;
+}
+
+pub trait DynPub {
+    fn publish_cdr(&self, bytes: &[u8]) -> Result<()>;
+}
+
+/// A message type known at compile time, behind a type-erased interface.
+pub trait DynType {
+    fn full_name(&self) -> String;
+    fn schema_text(&self) -> String;
+    fn subscribe(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynSub>>;
+    fn publisher(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynPub>>;
+}
+
+struct Typed<M>(PhantomData<M>);
+struct TypedSub<M: 'static>(Subscription<M>);
+struct TypedPub<M: serde::Serialize>(Publisher<M>);
+
+impl<M: RosMessage + 'static> DynSub for TypedSub<M> {
+    fn register(&mut self, reactor: &Reactor, token: usize) -> Result<()> {
+        reactor.register(&mut self.0, token)
+    }
+    fn take(&self) -> Option<Taken> {
+        match self.0.take() {
+            Ok(Some((m, info))) => {
+                let cdr = pendubot_bag::to_cdr(&m).ok()?;
+                Some(Taken {
+                    cdr,
+                    source_ns: info.source_timestamp().map(|t| t.to_nanos()),
+                    received_ns: info.received_timestamp().map(|t| t.to_nanos()),
+                    writer: format!("{:?}", info.publisher_gid()),
+                    sequence: info.sequence_number(),
+                })
+            }
+            _ => None,
+        }
+    }
+}
+
+impl<M: RosMessage + 'static> DynPub for TypedPub<M> {
+    fn publish_cdr(&self, bytes: &[u8]) -> Result<()> {
+        let m: M = pendubot_bag::from_cdr(bytes)?;
+        self.0
+            .publish(m)
+            .map_err(|e| anyhow!("publish failed: {e}"))
+    }
+}
+
+impl<M: RosMessage + 'static> DynType for Typed<M> {
+    fn full_name(&self) -> String {
+        M::full_name()
+    }
+    fn schema_text(&self) -> String {
+        M::schema_text()
+    }
+    fn subscribe(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynSub>> {
+        let name = Name::parse(topic).map_err(|e| anyhow!("topic name {topic}: {e:?}"))?;
+        let t = node
+            .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), qos)
+            .map_err(|e| anyhow!("{topic}: {e:?}"))?;
+        Ok(Box::new(TypedSub(
+            node.create_subscription::<M>(&t, None)
+                .map_err(|e| anyhow!("{topic}: {e:?}"))?,
+        )))
+    }
+    fn publisher(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynPub>> {
+        let name = Name::parse(topic).map_err(|e| anyhow!("topic name {topic}: {e:?}"))?;
+        let t = node
+            .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), qos)
+            .map_err(|e| anyhow!("{topic}: {e:?}"))?;
+        Ok(Box::new(TypedPub(
+            node.create_publisher::<M>(&t, None)
+                .map_err(|e| anyhow!("{topic}: {e:?}"))?,
+        )))
+    }
+}
+
+/// The type named `pkg/msg/T`, if this build knows it.
+pub fn known_type(full_name: &str) -> Option<Box<dyn DynType>> {
+    use pendubot_msgs::{diagnostic_msgs::*, pendubot_msgs::*, rosgraph_msgs::*, sensor_msgs::*};
+    macro_rules! find {
+        ($($ty:ty),*) => {
+            $(if full_name == <$ty as RosMessage>::full_name() {
+                return Some(Box::new(Typed::<$ty>(PhantomData)));
+            })*
+        };
+    }
+    find!(
+        JointState,
+        Clock,
+        DiagnosticArray,
+        StateEstimate,
+        SupervisorStatus,
+        Jump,
+        TorqueCommand,
+        DisturbanceRequest,
+        DisturbanceAck
+    );
+    None
+}
+
+/// Subscription QoS that matches every writer of a topic (and gets a latched writer's history).
+fn reader_qos(t: &TopicInfo) -> QosProfile {
+    let latched = t
+        .publishers
+        .iter()
+        .any(|p| p.qos.contains("transient_local"));
+    let base = QosProfile::subscription_default().history(History::KeepLast { depth: 5000 });
+    if latched {
+        base.reliability_reliable(WhenFull::Wait(Duration::from_millis(5)))
+            .durability(Durability::TransientLocal)
+    } else {
+        base.reliability_best_effort()
+            .durability(Durability::Volatile)
+    }
+}
+
+/// The offered QoS of a topic as rosbag2 records it (from the first writer's description).
+fn offered(t: &TopicInfo) -> Vec<Qos> {
+    t.publishers
+        .iter()
+        .filter_map(|p| {
+            Qos::from_description(&p.qos.replace("history unset", "keep_last(10)")).ok()
+        })
+        .collect()
+}
+
+fn now_ns() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as i64)
+}
+
+/// What a recording ended with.
+#[derive(Debug, Clone)]
+pub struct RecordReport {
+    pub topics: Vec<(String, String, u64, u64)>,
+    pub messages: u64,
+    pub dropped: u64,
+    pub skipped_types: Vec<(String, String)>,
+}
+
+/// Records `wanted` topics (all when empty) into `out` until `stop`; new topics are picked up
+/// as they are discovered. SIGINT and SIGTERM (the `stop` flag) finalize the bag identically.
+pub fn record(
+    net: &Network,
+    wanted: &[String],
+    out: &Path,
+    stop: &AtomicBool,
+    log: &mut dyn FnMut(&str),
+) -> Result<RecordReport> {
+    let ctx = dds::context(net)?;
+    let mut node = dds::node(
+        &ctx,
+        "/pendubot_tools",
+        &format!("bag_record_{}", std::process::id()),
+    )?;
+    let mut writer = BagWriter::create(out, WriterOptions::default())
+        .with_context(|| format!("cannot create the bag {}", out.display()))?;
+    let mut reactor = Reactor::new()?;
+    struct Rec {
+        sub: Box<dyn DynSub>,
+        id: TopicId,
+        name: String,
+        type_name: String,
+        count: u64,
+        dropped: u64,
+        last_seq: BTreeMap<String, i64>,
+    }
+    let mut recs: Vec<Rec> = Vec::new();
+    let mut skipped: BTreeMap<String, String> = BTreeMap::new();
+    let mut last_discovery = Instant::now() - Duration::from_secs(10);
+    let self_prefix = "/pendubot_tools";
+    loop {
+        let stopping = stop.load(Ordering::Relaxed);
+        if !stopping && last_discovery.elapsed() >= Duration::from_millis(500) {
+            last_discovery = Instant::now();
+            for t in discover_in(&ctx) {
+                let want = if wanted.is_empty() {
+                    !t.name.starts_with(self_prefix)
+                        && !t.name.starts_with("/rosout")
+                        && t.name != "/parameter_events"
+                } else {
+                    wanted.contains(&t.name)
+                };
+                if !want
+                    || t.publishers.is_empty()
+                    || recs.iter().any(|r| r.name == t.name)
+                    || skipped.contains_key(&t.name)
+                {
+                    continue;
+                }
+                let Some(ty) = known_type(&t.type_name) else {
+                    log(&format!(
+                        "bag record: skipping {} (type {} unknown to this build)",
+                        t.name, t.type_name
+                    ));
+                    skipped.insert(t.name.clone(), t.type_name.clone());
+                    continue;
+                };
+                let mut sub = ty.subscribe(&mut node, &t.name, &reader_qos(&t))?;
+                sub.register(&reactor, recs.len())?;
+                let qos = offered(&t);
+                let id = writer.add_topic_with_hash(
+                    &t.name,
+                    &ty.full_name(),
+                    &ty.schema_text(),
+                    &qos,
+                    "",
+                )?;
+                log(&format!(
+                    "bag record: recording {} ({}; offered {})",
+                    t.name,
+                    t.type_name,
+                    t.publishers
+                        .iter()
+                        .map(|p| p.qos.as_str())
+                        .collect::<Vec<_>>()
+                        .join(" | ")
+                ));
+                recs.push(Rec {
+                    sub,
+                    id,
+                    name: t.name.clone(),
+                    type_name: t.type_name.clone(),
+                    count: 0,
+                    dropped: 0,
+                    last_seq: BTreeMap::new(),
+                });
+            }
+        }
+        // Drain everything that arrived (also once more after the stop signal).
+        for r in recs.iter_mut() {
+            while let Some(s) = r.sub.take() {
+                let rx = s.received_ns.unwrap_or_else(now_ns);
+                let tx = s.source_ns.unwrap_or(rx);
+                writer.write(r.id, rx.max(0) as u64, tx.max(0) as u64, &s.cdr)?;
+                r.count += 1;
+                if let Some(prev) = r.last_seq.insert(s.writer, s.sequence) {
+                    let gap = (s.sequence - prev - 1).max(0) as u64;
+                    if gap > 0 {
+                        r.dropped += gap;
+                        writer.note_dropped(r.id, gap);
+                    }
+                }
+            }
+        }
+        if stopping {
+            break;
+        }
+        writer.flush_due(now_ns().max(0) as u64)?;
+        reactor.wait(Instant::now() + Duration::from_millis(20));
+    }
+    let summary = writer.finish()?;
+    let topics = recs
+        .iter()
+        .map(|r| (r.name.clone(), r.type_name.clone(), r.count, r.dropped))
+        .collect();
+    let _ = summary;
+    Ok(RecordReport {
+        topics,
+        messages: recs.iter().map(|r| r.count).sum(),
+        dropped: recs.iter().map(|r| r.dropped).sum(),
+        skipped_types: skipped.into_iter().collect(),
+    })
+}
+
+fn profile_of(q: &[Qos]) -> QosProfile {
+    use pendubot_bag::qos::{Durability as BD, History as BH, Reliability as BR};
+    let Some(q) = q.first() else {
+        return QosProfile::publisher_default()
+            .reliability_reliable(WhenFull::Wait(Duration::from_millis(5)));
+    };
+    let mut p = QosProfile::publisher_default();
+    p = match q.reliability {
+        BR::BestEffort => p.reliability_best_effort(),
+        _ => p.reliability_reliable(WhenFull::Wait(Duration::from_millis(5))),
+    };
+    p = p.durability(if matches!(q.durability, BD::TransientLocal) {
+        Durability::TransientLocal
+    } else {
+        Durability::Volatile
+    });
+    p.history(match q.history {
+        BH::KeepAll => History::KeepAll,
+        _ => History::KeepLast {
+            depth: q.depth.max(1) as usize,
+        },
+    })
+}
+
+/// Re-publishes a bag with its original timing scaled by `rate` (2 = twice as fast), each topic
+/// with the QoS it was recorded with; `looping` starts over at the end.
+pub fn play(
+    net: &Network,
+    dir: &Path,
+    rate: f64,
+    looping: bool,
+    stop: &AtomicBool,
+    log: &mut dyn FnMut(&str),
+) -> Result<u64> {
+    let reader =
+        BagReader::open(dir).with_context(|| format!("cannot open the bag {}", dir.display()))?;
+    let ctx = dds::context(net)?;
+    let mut node = dds::node(
+        &ctx,
+        "/pendubot_tools",
+        &format!("bag_play_{}", std::process::id()),
+    )?;
+    let mut pubs: BTreeMap<String, Box<dyn DynPub>> = BTreeMap::new();
+    for t in reader.topics() {
+        match known_type(&t.type_name) {
+            Some(ty) => {
+                pubs.insert(
+                    t.name.clone(),
+                    ty.publisher(&mut node, &t.name, &profile_of(&t.qos))?,
+                );
+            }
+            None => log(&format!(
+                "bag play: skipping {} (type {} unknown to this build)",
+                t.name, t.type_name
+            )),
+        }
+    }
+    // Give subscribers a moment to discover the new writers.
+    std::thread::sleep(Duration::from_millis(500));
+    let mut sent = 0u64;
+    loop {
+        let mut first: Option<u64> = None;
+        let t0 = Instant::now();
+        for m in reader.messages() {
+            let m = m?;
+            if stop.load(Ordering::Relaxed) {
+                return Ok(sent);
+            }
+            let f = *first.get_or_insert(m.log_time_ns);
+            let due = t0 + Duration::from_nanos(((m.log_time_ns - f) as f64 / rate) as u64);
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+            if let Some(p) = pubs.get(&*m.topic) {
+                p.publish_cdr(&m.data)?;
+                sent += 1;
+            }
+        }
+        if !looping || stop.load(Ordering::Relaxed) {
+            return Ok(sent);
+        }
+    }
+}
