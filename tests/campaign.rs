@@ -47,3 +47,35 @@ fn a_campaign_run_replays_identically() {
     assert_eq!(a, b);
     assert_eq!(a["caught"], true);
 }
+
+/// The campaign with model-based observers in the loop (issue 5): high-gain and EKF (= LQG with
+/// the catch law), 30 random starts each.
+#[test]
+fn campaign_succeeds_with_high_gain_and_ekf_observers() {
+    let base = std::fs::read_to_string(
+        repo_root().join("launch-configs/scenarios/swing-up-from-rest.yaml"),
+    )
+    .unwrap();
+    let design = repo_root()
+        .join("launch-configs/designs/p1.design.yaml")
+        .canonicalize()
+        .unwrap();
+    for kind in ["high_gain", "ekf"] {
+        let text = base.replace(
+            "  design: ../designs/p1.design.yaml",
+            &format!(
+                "  design: {}\n  observer: {{ kind: {kind} }}",
+                design.display()
+            ),
+        );
+        assert!(text.contains(&format!("kind: {kind}")));
+        let dir =
+            std::env::temp_dir().join(format!("pendubot-campaign-{kind}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("scenario.yaml");
+        std::fs::write(&path, text).unwrap();
+        let p = path.to_string_lossy().to_string();
+        let (v, _) = pendubot_json(&["sim", &p, "--monte-carlo", "30", "--seed", "5", "--json"]);
+        assert_eq!(v["success_rate"], 1.0, "{kind}: {}", v["failures"]);
+    }
+}

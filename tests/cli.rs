@@ -151,6 +151,32 @@ fn a_run_writes_its_trajectory_and_plot() {
         svg.matches("stroke-dasharray").count() >= 4,
         "jump markers missing"
     );
+    for f in ["phase.svg", "energies.svg", "run.json"] {
+        assert!(dir.join(f).exists(), "{f} not written");
+    }
+    // The run as a bag with the graph's topics: `bag info` reads it back with one message per
+    // sample on the loop topics and every jump.
+    let info = pendubot(&["bag", "info", &format!("{d}/bag")]);
+    let info = String::from_utf8_lossy(&info.stdout).to_string();
+    let steps = v["steps"].as_u64().unwrap();
+    for topic in [
+        "/pendubot/plant/true_state",
+        "/pendubot/supervisor/status",
+        "/pendubot/torque_command",
+    ] {
+        assert!(
+            info.contains(&format!("Topic: {topic} |"))
+                && info.contains(&format!("Count: {steps} |")),
+            "{topic}:\n{info}"
+        );
+    }
+    let n_jumps = v["jumps"].as_array().unwrap().len();
+    assert!(
+        info.contains(&format!(
+            "Topic: /pendubot/supervisor/jumps | Type: pendubot_msgs/msg/Jump | Count: {n_jumps} |"
+        )),
+        "{info}"
+    );
 }
 
 #[test]

@@ -103,9 +103,13 @@ pub fn finish(
         };
         let figs =
             plot::write_figures(&dir, name, &plot::Trace::from_samples(samples), th, &suffix)?;
+        let bag = dir.join("bag");
+        let ts = samples.get(1).map_or(5e-4, |s| s.t);
+        write_bag(&bag, summary, samples, ts)?;
         eprintln!(
-            "wrote {} and {}",
+            "wrote {}, {} and {}",
             csv.display(),
+            bag.display(),
             figs.iter()
                 .map(|p| p.display().to_string())
                 .collect::<Vec<_>>()
@@ -148,6 +152,105 @@ pub fn print_text(name: &str, s: &RunSummary) {
         "final state [phi1, dphi1, phi2, dphi2] = [{:.4}, {:.4}, {:.4}, {:.4}]",
         x[0], x[1], x[2], x[3]
     );
+}
+
+/// The run as a rosbag2 MCAP bag with the graph's topic names and types (true state, supervisor
+/// status, torque command, jumps), so offline and live runs share `bag info`, `plot`, Foxglove.
+fn write_bag(dir: &Path, summary: &RunSummary, samples: &[Sample], ts: f64) -> Result<()> {
+    use pendubot_bag::{BagWriter, Qos, WriterOptions};
+    use pendubot_msgs::builtin_interfaces::Time;
+    use pendubot_msgs::pendubot_msgs::{Jump, SupervisorStatus, TorqueCommand};
+    use pendubot_msgs::sensor_msgs::JointState;
+    use pendubot_msgs::std_msgs::Header;
+    if dir.exists() {
+        std::fs::remove_dir_all(dir)
+            .with_context(|| format!("cannot replace {}", dir.display()))?;
+    }
+    let mut w = BagWriter::create(dir, WriterOptions::default())
+        .with_context(|| format!("cannot create {}", dir.display()))?;
+    let loop_qos = [Qos::keep_last(4).best_effort()];
+    let truth = w.add_msg_topic::<JointState>("/pendubot/plant/true_state", &loop_qos)?;
+    let status = w.add_msg_topic::<SupervisorStatus>("/pendubot/supervisor/status", &loop_qos)?;
+    let cmd = w.add_msg_topic::<TorqueCommand>("/pendubot/torque_command", &loop_qos)?;
+    let jumps = w.add_msg_topic::<Jump>(
+        "/pendubot/supervisor/jumps",
+        &[Qos::keep_last(100).reliable().transient_local()],
+    )?;
+    let ts_ns = (ts * 1e9).round() as i64;
+    let mut last_jump: Option<&pendubot_core::sim::JumpRecord> = None;
+    let mut next_jump = 0;
+    for (k, s) in samples.iter().enumerate() {
+        let t_ns = k as i64 * ts_ns;
+        let header = Header {
+            stamp: Time::from_nanos(t_ns),
+            frame_id: String::new(),
+        };
+        let log = t_ns as u64;
+        let x = s.x;
+        let js = JointState {
+            header: header.clone(),
+            name: vec!["shoulder".into(), "elbow".into()],
+            position: vec![x[0], x[2]],
+            velocity: vec![x[1], x[3]],
+            effort: vec![s.u, 0.0],
+        };
+        w.write_msg(truth, log, log, &js)?;
+        let mut jumped = false;
+        while let Some(j) = summary
+            .jumps
+            .get(next_jump)
+            .filter(|j| (j.t - s.t).abs() < 0.25 * ts)
+        {
+            let jm = Jump {
+                header: header.clone(),
+                sample: k as u64,
+                from_q: j.from,
+                to_q: j.to,
+                from_p: j.p,
+                to_p: j.p,
+                rule: j.rule,
+                reason: pendubot_core::supervisor::Rule(j.rule).description().into(),
+            };
+            w.write_msg(jumps, log, log, &jm)?;
+            last_jump = Some(j);
+            jumped = true;
+            next_jump += 1;
+        }
+        let e = &s.energies;
+        let st = SupervisorStatus {
+            header: header.clone(),
+            sample: k as u64,
+            x_hat: s.x_hat,
+            q: s.q,
+            p: s.p,
+            tau: last_jump.map_or(s.t, |j| s.t - j.t),
+            steps_in_mode: last_jump.map_or(k as u64, |j| ((s.t - j.t) / ts).round() as u64),
+            active_law: s.law.name().into(),
+            law_entered: jumped,
+            w_u: e.w_u,
+            w_r: e.w_r,
+            w_ur: e.w_ur,
+            w_ru: e.w_ru,
+            last_jump_time: last_jump.map_or(0.0, |j| j.t),
+            last_jump_from: last_jump.map_or(0, |j| j.from),
+            last_jump_to: last_jump.map_or(0, |j| j.to),
+            last_jump_rule: last_jump.map_or(0, |j| j.rule),
+            jumped,
+            angle_offsets: [0.0; 2],
+            rezeroed: false,
+        };
+        w.write_msg(status, log, log, &st)?;
+        let c = TorqueCommand {
+            header,
+            sample: k as u64,
+            torque: s.u,
+            source: "sim".into(),
+            law: s.law.name().into(),
+        };
+        w.write_msg(cmd, log, log, &c)?;
+    }
+    w.finish()?;
+    Ok(())
 }
 
 fn write_csv(path: &Path, samples: &[Sample]) -> Result<()> {
