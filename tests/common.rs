@@ -49,3 +49,37 @@ pub fn mode_jumps(summary: &serde_json::Value) -> Vec<(i64, i64, i64, f64)> {
         })
         .collect()
 }
+
+/// `(t, from, to, rule)` of the supervisor's q-jumps as printed in a launch log.
+pub fn logged_jumps(log: &str) -> Vec<(String, i64, i64, i64)> {
+    log.lines()
+        .filter_map(|l| l.split_once("supervisor: t=").map(|(_, r)| r))
+        .filter(|r| r.contains(" q: "))
+        .map(|r| {
+            let t = r.split_whitespace().next().unwrap().to_string();
+            let q = r.split_once(" q: ").unwrap().1;
+            let mut it = q.split_whitespace();
+            let from = it.next().unwrap().parse().unwrap();
+            it.next();
+            let to = it.next().unwrap().parse().unwrap();
+            let rule = r
+                .split_once("(rule ")
+                .unwrap()
+                .1
+                .split(':')
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap();
+            (t, from, to, rule)
+        })
+        .collect()
+}
+
+/// The offline run's q-jumps in the same form (time printed as the supervisor prints it).
+pub fn offline_jumps(v: &serde_json::Value) -> Vec<(String, i64, i64, i64)> {
+    mode_jumps(v)
+        .into_iter()
+        .map(|(f, t, r, time)| (format!("{time:.4}"), f, t, r))
+        .collect()
+}

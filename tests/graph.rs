@@ -52,32 +52,6 @@ fn run_launch(config: &PathBuf) -> (String, Output) {
     (text, out)
 }
 
-/// `(t, from, to, rule)` of the supervisor's q-jumps as printed in the launch log.
-fn logged_jumps(log: &str) -> Vec<(String, i64, i64, i64)> {
-    log.lines()
-        .filter_map(|l| l.split_once("supervisor: t=").map(|(_, r)| r))
-        .filter(|r| r.contains(" q: "))
-        .map(|r| {
-            let t = r.split_whitespace().next().unwrap().to_string();
-            let q = r.split_once(" q: ").unwrap().1;
-            let mut it = q.split_whitespace();
-            let from = it.next().unwrap().parse().unwrap();
-            it.next();
-            let to = it.next().unwrap().parse().unwrap();
-            let rule = r
-                .split_once("(rule ")
-                .unwrap()
-                .1
-                .split(':')
-                .next()
-                .unwrap()
-                .parse()
-                .unwrap();
-            (t, from, to, rule)
-        })
-        .collect()
-}
-
 fn logged_final_state(log: &str) -> Vec<f64> {
     let line = log
         .lines()
@@ -98,13 +72,6 @@ fn offline(scenario: &str, extra: &[&str]) -> serde_json::Value {
     let mut args = vec!["sim", path.as_str(), "--json", "--no-output"];
     args.extend_from_slice(extra);
     pendubot_json(&args).0
-}
-
-fn offline_jumps(v: &serde_json::Value) -> Vec<(String, i64, i64, i64)> {
-    mode_jumps(v)
-        .into_iter()
-        .map(|(f, t, r, time)| (format!("{time:.4}"), f, t, r))
-        .collect()
 }
 
 fn lockstep_equals_offline(scenario: &str) {

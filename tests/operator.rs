@@ -80,29 +80,7 @@ fn experiment_3_live_with_inject_record_watch_and_plot() {
         "{ctx}"
     );
     // The recovery: small pushes rejected, the large one loses the catch, a second swing-up.
-    let jumps: Vec<(String, i64, i64, i64)> = launch
-        .lines()
-        .filter_map(|l| l.split_once("supervisor: t=").map(|(_, r)| r))
-        .filter(|r| r.contains(" q: "))
-        .map(|r| {
-            let t = r.split_whitespace().next().unwrap().to_string();
-            let q = r.split_once(" q: ").unwrap().1;
-            let mut it = q.split_whitespace();
-            let from = it.next().unwrap().parse().unwrap();
-            it.next();
-            let to = it.next().unwrap().parse().unwrap();
-            let rule = r
-                .split_once("(rule ")
-                .unwrap()
-                .1
-                .split(':')
-                .next()
-                .unwrap()
-                .parse()
-                .unwrap();
-            (t, from, to, rule)
-        })
-        .collect();
+    let jumps = logged_jumps(&launch);
     // Live and scheduled pushes are the same disturbances: the run equals the offline one.
     let (off, _) = pendubot_json(&[
         "sim",
@@ -110,10 +88,7 @@ fn experiment_3_live_with_inject_record_watch_and_plot() {
         "--json",
         "--no-output",
     ]);
-    let expected: Vec<(String, i64, i64, i64)> = mode_jumps(&off)
-        .into_iter()
-        .map(|(f, t, r, time)| (format!("{time:.4}"), f, t, r))
-        .collect();
+    let expected = offline_jumps(&off);
     assert_eq!(
         jumps, expected,
         "live run differs from the offline experiment 3\n{ctx}"

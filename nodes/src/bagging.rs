@@ -4,7 +4,7 @@
 //! writer's source timestamp; drops are counted from each writer's sequence numbers.
 
 use crate::dds::{self, Network, Reactor};
-use crate::topic_tools::{discover_in, TopicInfo};
+use crate::topic_tools::{discover_in, matching_qos, TopicInfo};
 use anyhow::{anyhow, Context as _, Result};
 use pendubot_bag::{BagReader, BagWriter, Qos, TopicId, WriterOptions};
 use pendubot_msgs::RosMessage;
@@ -131,22 +131,6 @@ pub fn known_type(full_name: &str) -> Option<Box<dyn DynType>> {
     None
 }
 
-/// Subscription QoS that matches every writer of a topic (and gets a latched writer's history).
-fn reader_qos(t: &TopicInfo) -> QosProfile {
-    let latched = t
-        .publishers
-        .iter()
-        .any(|p| p.qos.contains("transient_local"));
-    let base = QosProfile::subscription_default().history(History::KeepLast { depth: 5000 });
-    if latched {
-        base.reliability_reliable(WhenFull::Wait(Duration::from_millis(5)))
-            .durability(Durability::TransientLocal)
-    } else {
-        base.reliability_best_effort()
-            .durability(Durability::Volatile)
-    }
-}
-
 /// The offered QoS of a topic as rosbag2 records it (from the first writer's description).
 fn offered(t: &TopicInfo) -> Vec<Qos> {
     t.publishers
@@ -230,7 +214,7 @@ pub fn record(
                     skipped.insert(t.name.clone(), t.type_name.clone());
                     continue;
                 };
-                let mut sub = ty.subscribe(&mut node, &t.name, &reader_qos(&t))?;
+                let mut sub = ty.subscribe(&mut node, &t.name, &matching_qos(&t, 5000))?;
                 sub.register(&reactor, recs.len())?;
                 let qos = offered(&t);
                 let id = writer.add_topic_with_hash(

@@ -161,15 +161,6 @@ pub const SWING_LAWS: [Law; 5] = [
     Law::AlphaRU,
     Law::Kappa0,
 ];
-const ALL_LAWS: [Law; 7] = [
-    Law::KappaU,
-    Law::KappaR,
-    Law::KappaE,
-    Law::AlphaUrR,
-    Law::AlphaRuR,
-    Law::AlphaRU,
-    Law::Kappa0,
-];
 
 pub fn default_nodes() -> BTreeMap<String, NodeSpec> {
     let node = |kind, laws: &[Law]| NodeSpec {
@@ -341,7 +332,7 @@ impl LaunchConfig {
                 bail!("nodes: expected exactly one {kind:?} node, found {n}");
             }
         }
-        for law in ALL_LAWS {
+        for law in Law::ALL {
             let owners: Vec<&String> = self
                 .nodes
                 .iter()

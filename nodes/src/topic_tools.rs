@@ -123,22 +123,20 @@ pub fn discover_in(ctx: &Context) -> Vec<TopicInfo> {
 }
 
 /// Subscription QoS that matches what the topic's writers offer: reliable + transient local
-/// when any writer latches (to get its history), best effort otherwise (matches every writer).
-fn matching_qos(t: &TopicInfo) -> QosProfile {
+/// when any writer latches (to get its history), best effort otherwise (matches every writer);
+/// `depth` samples are buffered.
+pub fn matching_qos(t: &TopicInfo, depth: usize) -> QosProfile {
     let latched = t
         .publishers
         .iter()
         .any(|p| p.qos.contains("transient_local"));
+    let base = QosProfile::subscription_default().history(History::KeepLast { depth });
     if latched {
-        QosProfile::subscription_default()
-            .reliability_reliable(WhenFull::Wait(Duration::from_millis(5)))
+        base.reliability_reliable(WhenFull::Wait(Duration::from_millis(5)))
             .durability(Durability::TransientLocal)
-            .history(History::KeepLast { depth: 100 })
     } else {
-        QosProfile::subscription_default()
-            .reliability_best_effort()
+        base.reliability_best_effort()
             .durability(Durability::Volatile)
-            .history(History::KeepLast { depth: 1000 })
     }
 }
 
@@ -230,7 +228,7 @@ fn typed<M: RosMessage + Serialize + 'static>(
         "/pendubot_tools",
         &format!("topic_{}", std::process::id()),
     )?;
-    let qos = matching_qos(t);
+    let qos = matching_qos(t, 1000);
     let name = Name::parse(&t.name).map_err(|e| anyhow!("topic name {}: {e:?}", t.name))?;
     let topic = node
         .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos)
