@@ -206,10 +206,18 @@ fn killed_controller_gets_the_safe_torque_after_two_periods_and_is_restarted() {
     let out = child.wait_with_output().unwrap();
     let log =
         String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
-    let line = log
-        .lines()
-        .find(|l| l.contains("watchdog: at tick"))
-        .unwrap_or_else(|| panic!("no watchdog report:\n{log}"));
+    // The watchdog report caused by the kill: the last one before the launcher noticed the
+    // failure (a loaded machine may trip the watchdog briefly earlier, which is fine).
+    let lines: Vec<&str> = log.lines().collect();
+    let failed_at = lines
+        .iter()
+        .position(|l| l.contains("launch: node catch_controller failed"))
+        .unwrap_or_else(|| panic!("the launcher did not see the kill:\n{log}"));
+    let line = lines[..failed_at]
+        .iter()
+        .rev()
+        .find(|l| l.contains("watchdog: at tick") && !l.contains("answers sample none"))
+        .unwrap_or_else(|| panic!("no watchdog report before the failure:\n{log}"));
     let tick: u64 = line
         .split_once("at tick ")
         .unwrap()
