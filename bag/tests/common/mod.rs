@@ -43,7 +43,10 @@ pub fn run_python_readers(dir: &Path, expected: &Value) -> bool {
     // hide an interop regression, so it fails instead.
     let in_ci = std::env::var_os("CI").is_some();
     let Some(python) = std::env::var_os("PENDUBOT_PYTHON") else {
-        assert!(!in_ci, "CI is set but PENDUBOT_PYTHON is not: the independent bag readers did not run");
+        assert!(
+            !in_ci,
+            "CI is set but PENDUBOT_PYTHON is not: the independent bag readers did not run"
+        );
         println!(
             "SKIPPED python readers: set PENDUBOT_PYTHON to a python with mcap, \
              mcap-ros2-support and rosbags (python3 -m venv /tmp/bagvenv && \
@@ -65,7 +68,11 @@ pub fn run_python_readers(dir: &Path, expected: &Value) -> bool {
     print!("{stdout}");
     eprint!("{stderr}");
     if out.status.code() == Some(77) {
-        assert!(!in_ci, "CI: the Python bag readers are missing modules: {}", stdout.trim());
+        assert!(
+            !in_ci,
+            "CI: the Python bag readers are missing modules: {}",
+            stdout.trim()
+        );
         println!("SKIPPED python readers: {}", stdout.trim());
         return false;
     }
