@@ -10,7 +10,7 @@ use pendubot_bag::{BagReader, BagWriter, Qos, TopicId, WriterOptions};
 use pendubot_msgs::RosMessage;
 use ros2_client::{
     qos::{Durability, History, WhenFull},
-    MessageTypeName, Name, Node, Publisher, QosProfile, Subscription,
+    Node, Publisher, QosProfile, Subscription,
 };
 use std::collections::BTreeMap;
 use std::marker::PhantomData;
@@ -42,6 +42,8 @@ pub trait DynType {
     fn schema_text(&self) -> String;
     fn subscribe(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynSub>>;
     fn publisher(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynPub>>;
+    /// Decodes a sample to JSON (for `topic echo`).
+    fn to_json(&self, cdr: &[u8]) -> Result<serde_json::Value>;
 }
 
 struct Typed<M>(PhantomData<M>);
@@ -86,24 +88,18 @@ impl<M: RosMessage + 'static> DynType for Typed<M> {
         M::schema_text()
     }
     fn subscribe(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynSub>> {
-        let name = Name::parse(topic).map_err(|e| anyhow!("topic name {topic}: {e:?}"))?;
-        let t = node
-            .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), qos)
-            .map_err(|e| anyhow!("{topic}: {e:?}"))?;
-        Ok(Box::new(TypedSub(
-            node.create_subscription::<M>(&t, None)
-                .map_err(|e| anyhow!("{topic}: {e:?}"))?,
-        )))
+        Ok(Box::new(TypedSub(dds::subscription_at::<M>(
+            node, topic, qos,
+        )?)))
     }
     fn publisher(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynPub>> {
-        let name = Name::parse(topic).map_err(|e| anyhow!("topic name {topic}: {e:?}"))?;
-        let t = node
-            .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), qos)
-            .map_err(|e| anyhow!("{topic}: {e:?}"))?;
-        Ok(Box::new(TypedPub(
-            node.create_publisher::<M>(&t, None)
-                .map_err(|e| anyhow!("{topic}: {e:?}"))?,
-        )))
+        Ok(Box::new(TypedPub(dds::publisher_at::<M>(
+            node, topic, qos,
+        )?)))
+    }
+    fn to_json(&self, cdr: &[u8]) -> Result<serde_json::Value> {
+        let m: M = pendubot_bag::from_cdr(cdr)?;
+        Ok(serde_json::to_value(&m)?)
     }
 }
 

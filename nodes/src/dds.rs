@@ -147,9 +147,37 @@ pub fn topic_name(namespace: &str, relative: &str) -> String {
     }
 }
 
-fn ros_name(namespace: &str, relative: &str) -> Result<Name> {
-    let full = topic_name(namespace, relative);
-    Name::parse(&full).map_err(|e| anyhow!("topic name {full}: {e:?}"))
+/// The DDS topic of message `M` under the full ROS name `full` with `qos`.
+pub fn typed_topic<M: RosMessage>(
+    node: &Node,
+    full: &str,
+    qos: &QosProfile,
+) -> Result<rustdds::Topic> {
+    let name = Name::parse(full).map_err(|e| anyhow!("topic name {full}: {e:?}"))?;
+    node.create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), qos)
+        .map_err(|e| anyhow!("cannot create topic {full}: {e:?}"))
+}
+
+/// Publisher of `M` on topic `full` with `qos`.
+pub fn publisher_at<M: RosMessage>(
+    node: &mut Node,
+    full: &str,
+    qos: &QosProfile,
+) -> Result<Publisher<M>> {
+    let topic = typed_topic::<M>(node, full, qos)?;
+    node.create_publisher(&topic, None)
+        .map_err(|e| anyhow!("cannot create a publisher on {full}: {e:?}"))
+}
+
+/// Subscription of `M` on topic `full` with `qos`.
+pub fn subscription_at<M: RosMessage + 'static>(
+    node: &mut Node,
+    full: &str,
+    qos: &QosProfile,
+) -> Result<Subscription<M>> {
+    let topic = typed_topic::<M>(node, full, qos)?;
+    node.create_subscription(&topic, None)
+        .map_err(|e| anyhow!("cannot subscribe to {full}: {e:?}"))
 }
 
 /// Typed publisher of message `M` on `(relative name, QoS)` under `namespace`.
@@ -158,20 +186,7 @@ pub fn publisher<M: RosMessage>(
     namespace: &str,
     t: (&str, QosClass),
 ) -> Result<Publisher<M>> {
-    let qos = t.1.profile();
-    let topic = node
-        .create_topic(
-            &ros_name(namespace, t.0)?,
-            MessageTypeName::new(M::PACKAGE, M::NAME),
-            &qos,
-        )
-        .map_err(|e| anyhow!("cannot create topic {}: {e:?}", topic_name(namespace, t.0)))?;
-    node.create_publisher(&topic, None).map_err(|e| {
-        anyhow!(
-            "cannot create a publisher on {}: {e:?}",
-            topic_name(namespace, t.0)
-        )
-    })
+    publisher_at(node, &topic_name(namespace, t.0), &t.1.profile())
 }
 
 /// Typed subscription of message `M` on `(relative name, QoS)` under `namespace`.
@@ -180,16 +195,7 @@ pub fn subscription<M: RosMessage + 'static>(
     namespace: &str,
     t: (&str, QosClass),
 ) -> Result<Subscription<M>> {
-    let qos = t.1.profile();
-    let topic = node
-        .create_topic(
-            &ros_name(namespace, t.0)?,
-            MessageTypeName::new(M::PACKAGE, M::NAME),
-            &qos,
-        )
-        .map_err(|e| anyhow!("cannot create topic {}: {e:?}", topic_name(namespace, t.0)))?;
-    node.create_subscription(&topic, None)
-        .map_err(|e| anyhow!("cannot subscribe to {}: {e:?}", topic_name(namespace, t.0)))
+    subscription_at(node, &topic_name(namespace, t.0), &t.1.profile())
 }
 
 /// Publishes, logging (not failing) on a full best-effort queue: the loop must never stall.

@@ -6,11 +6,10 @@
 
 use crate::dds::{self, Network, QosClass, Reactor};
 use crate::stats::Latency;
-use anyhow::{anyhow, bail, Result};
-use pendubot_msgs::RosMessage;
+use anyhow::{anyhow, Result};
 use ros2_client::{
     qos::{Durability, History, WhenFull},
-    Context, MessageTypeName, Name, QosProfile,
+    Context, QosProfile,
 };
 use rustdds::policy;
 use serde::Serialize;
@@ -168,26 +167,10 @@ pub fn run_on_topic(
         .find(|t| t.name == topic)
         .ok_or_else(|| anyhow!("topic {topic} not found on domain {} (after {:.1} s of discovery; `pendubot topic list` shows what is there)", net.domain_id, wait.as_secs_f64()))?
         .clone();
-    macro_rules! dispatch {
-        ($($ty:ty),*) => {
-            $(if t.type_name == <$ty as RosMessage>::full_name() {
-                return typed::<$ty>(&ctx, &t, action, stop);
-            })*
-        };
-    }
-    use pendubot_msgs::{diagnostic_msgs::*, pendubot_msgs::*, rosgraph_msgs::*, sensor_msgs::*};
-    dispatch!(
-        JointState,
-        Clock,
-        DiagnosticArray,
-        StateEstimate,
-        SupervisorStatus,
-        Jump,
-        TorqueCommand,
-        DisturbanceRequest,
-        DisturbanceAck
-    );
-    bail!("{topic} has type {} which this build cannot decode (known: the pendubot_msgs types, sensor_msgs/JointState, rosgraph_msgs/Clock, diagnostic_msgs/DiagnosticArray)", t.type_name)
+    let ty = crate::bagging::known_type(&t.type_name).ok_or_else(|| {
+        anyhow!("{topic} has type {} which this build cannot decode (known: the pendubot_msgs types, sensor_msgs/JointState, rosgraph_msgs/Clock, diagnostic_msgs/DiagnosticArray)", t.type_name)
+    })?;
+    sample_loop(&ctx, &t, ty.as_ref(), action, stop)
 }
 
 /// Shortens arrays longer than `max` to their first items and a count (like ros2's --no-arr,
@@ -217,9 +200,10 @@ fn select<'a>(v: &'a serde_json::Value, field: &str) -> Option<&'a serde_json::V
         })
 }
 
-fn typed<M: RosMessage + Serialize + 'static>(
+fn sample_loop(
     ctx: &Context,
     t: &TopicInfo,
+    ty: &dyn crate::bagging::DynType,
     action: Action,
     stop: &AtomicBool,
 ) -> Result<()> {
@@ -228,16 +212,10 @@ fn typed<M: RosMessage + Serialize + 'static>(
         "/pendubot_tools",
         &format!("topic_{}", std::process::id()),
     )?;
-    let qos = matching_qos(t, 1000);
-    let name = Name::parse(&t.name).map_err(|e| anyhow!("topic name {}: {e:?}", t.name))?;
-    let topic = node
-        .create_topic(&name, MessageTypeName::new(M::PACKAGE, M::NAME), &qos)
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let mut sub = node
-        .create_subscription::<M>(&topic, None)
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let mut reactor = Reactor::new()?;
-    reactor.register(&mut sub, 0)?;
+    let mut sub = ty.subscribe(&mut node, &t.name, &matching_qos(t, 1000))?;
+    let reactor = Reactor::new()?;
+    sub.register(&reactor, 0)?;
+    let mut reactor = reactor;
     let t0 = Instant::now();
     // hz state
     let mut stamps: Vec<i64> = Vec::new();
@@ -245,7 +223,7 @@ fn typed<M: RosMessage + Serialize + 'static>(
     let (mut received, mut dropped) = (0u64, 0u64);
     let mut last_report = Instant::now();
     while !stop.load(Ordering::Relaxed) {
-        while let Ok(Some((m, info))) = sub.take() {
+        while let Some(sample) = sub.take() {
             match &action {
                 Action::Echo {
                     json,
@@ -253,7 +231,7 @@ fn typed<M: RosMessage + Serialize + 'static>(
                     field,
                     max_array,
                 } => {
-                    let mut v = serde_json::to_value(&m)?;
+                    let mut v = ty.to_json(&sample.cdr)?;
                     summarise(&mut v, *max_array);
                     let shown = match field {
                         Some(f) => select(&v, f)
@@ -272,15 +250,14 @@ fn typed<M: RosMessage + Serialize + 'static>(
                 }
                 Action::Hz { window, .. } => {
                     received += 1;
-                    if let Some(st) = info.source_timestamp() {
-                        stamps.push(st.to_nanos());
+                    if let Some(st) = sample.source_ns {
+                        stamps.push(st);
                         if stamps.len() > *window + 1 {
                             stamps.remove(0);
                         }
                     }
-                    let gid = format!("{:?}", info.publisher_gid());
-                    let seq = info.sequence_number();
-                    if let Some(prev) = last_seq.insert(gid, seq) {
+                    let seq = sample.sequence;
+                    if let Some(prev) = last_seq.insert(sample.writer, seq) {
                         dropped += (seq - prev - 1).max(0) as u64;
                     }
                 }
