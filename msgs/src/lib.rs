@@ -11,6 +11,7 @@
 pub mod builtin_interfaces;
 pub mod diagnostic_msgs;
 pub mod pendubot_msgs;
+pub mod rcl_interfaces;
 pub mod rosgraph_msgs;
 pub mod sensor_msgs;
 pub mod std_msgs;
@@ -133,7 +134,7 @@ macro_rules! ros_message {
 pub(crate) use ros_message;
 
 /// Every message type of this crate, for tools that register schemas up front.
-pub fn all_definitions() -> [&'static MsgDef; 14] {
+pub fn all_definitions() -> [&'static MsgDef; 15] {
     use pendubot_msgs::*;
     [
         Jump::DEF,
@@ -150,5 +151,6 @@ pub fn all_definitions() -> [&'static MsgDef; 14] {
         TorqueCommand::DEF,
         DisturbanceRequest::DEF,
         DisturbanceAck::DEF,
+        rcl_interfaces::Log::DEF,
     ]
 }

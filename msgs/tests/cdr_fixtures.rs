@@ -18,6 +18,7 @@ use byteorder::LittleEndian;
 use pendubot_msgs::builtin_interfaces::{Duration, Time};
 use pendubot_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use pendubot_msgs::pendubot_msgs::*;
+use pendubot_msgs::rcl_interfaces::Log;
 use pendubot_msgs::rosgraph_msgs::Clock;
 use pendubot_msgs::sensor_msgs::JointState;
 use pendubot_msgs::std_msgs::Header;
@@ -479,6 +480,39 @@ fn disturbance_ack() {
     );
 }
 
+#[test]
+fn rosout_log() {
+    check(
+        &Log {
+            stamp: stamp_1_5(),
+            level: Log::WARN,
+            name: "a.b".into(),
+            msg: "hi".into(),
+            file: "f.rs".into(),
+            function: "m".into(),
+            line: 42,
+        },
+        &[
+            &ENCAP,
+            &HEADER_1_5[..8], // @0 stamp (sec 1, nanosec 500_000_000), inlined
+            &[0x1e],          // @8 level uint8 = WARN = 30
+            &[0, 0, 0],       // @9 pad to 4
+            &[0x04, 0x00, 0x00, 0x00], // @12 name length = 3 + NUL
+            b"a.b\0",         // @16 -> ends @20
+            &[0x03, 0x00, 0x00, 0x00], // @20 msg length = 2 + NUL
+            b"hi\0",          // @24 -> ends @27
+            &[0],             // @27 pad to 4
+            &[0x05, 0x00, 0x00, 0x00], // @28 file length = 4 + NUL
+            b"f.rs\0",        // @32 -> ends @37
+            &[0, 0, 0],       // @37 pad to 4
+            &[0x02, 0x00, 0x00, 0x00], // @40 function length = 1 + NUL
+            b"m\0",           // @44 -> ends @46
+            &[0, 0],          // @46 pad to 4
+            &[0x2a, 0x00, 0x00, 0x00], // @48 line uint32 = 42 -> ends @52
+        ],
+    );
+}
+
 /// Round trip of richer values (non-ASCII strings, long sequences, extreme numbers).
 #[test]
 fn round_trips() {
@@ -569,5 +603,17 @@ fn round_trips() {
         applied: false,
         applied_at: f64::INFINITY,
         reason: "joint must be 1 or 2".into(),
+    });
+    rt(Log {
+        stamp: Time {
+            sec: i32::MAX,
+            nanosec: 999_999_999,
+        },
+        level: Log::FATAL,
+        name: "pendubot.plant".into(),
+        msg: "λ ≠ 0\n2nd line".into(),
+        file: String::new(),
+        function: "pendubot_nodes::plant_node".into(),
+        line: u32::MAX,
     });
 }

@@ -3,6 +3,7 @@
 use pendubot_msgs::builtin_interfaces::{Duration, Time};
 use pendubot_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use pendubot_msgs::pendubot_msgs::*;
+use pendubot_msgs::rcl_interfaces::Log;
 use pendubot_msgs::rosgraph_msgs::Clock;
 use pendubot_msgs::sensor_msgs::JointState;
 use pendubot_msgs::std_msgs::Header;
@@ -136,6 +137,8 @@ fn names() {
         DisturbanceAck::dds_type_name(),
         "pendubot_msgs::msg::dds_::DisturbanceAck_"
     );
+    assert_eq!(Log::full_name(), "rcl_interfaces/msg/Log");
+    assert_eq!(Log::dds_type_name(), "rcl_interfaces::msg::dds_::Log_");
     let all: BTreeSet<String> = all_definitions().iter().map(|d| d.full_name()).collect();
     assert_eq!(all.len(), all_definitions().len(), "no duplicates");
 }
@@ -323,6 +326,7 @@ fn rust_fields_follow_msg_text() {
     fields_of(&TorqueCommand::none(h, 0, "c".into()));
     fields_of(&DisturbanceRequest::default());
     fields_of(&DisturbanceAck::default());
+    fields_of(&Log::default());
 }
 
 #[test]
@@ -336,6 +340,7 @@ fn constants_match() {
     type S = SupervisorStatus;
     type D = DisturbanceRequest;
     type G = DiagnosticStatus;
+    type L = Log;
     let s = |pairs: &[(&str, i64)]| {
         pairs
             .iter()
@@ -371,6 +376,16 @@ fn constants_match() {
             ("WARN", G::WARN.into()),
             ("ERROR", G::ERROR.into()),
             ("STALE", G::STALE.into())
+        ])
+    );
+    assert_eq!(
+        consts(L::DEF),
+        s(&[
+            ("DEBUG", L::DEBUG.into()),
+            ("INFO", L::INFO.into()),
+            ("WARN", L::WARN.into()),
+            ("ERROR", L::ERROR.into()),
+            ("FATAL", L::FATAL.into()),
         ])
     );
 }
