@@ -92,7 +92,7 @@ pub fn run(a: BagArgs) -> Result<bool> {
             }
             let wanted = if *all { vec![] } else { topics.clone() };
             let r = pendubot_nodes::bagging::record(&net, &wanted, output, &stop, &mut |l| {
-                eprintln!("{l}")
+                tracing::info!("{l}")
             })?;
             println!(
                 "bag record: {} messages in {} ({} dropped before recording)",
@@ -100,6 +100,13 @@ pub fn run(a: BagArgs) -> Result<bool> {
                 output.display(),
                 r.dropped
             );
+            if r.read_errors + r.serialize_errors > 0 {
+                tracing::warn!(
+                    "bag record: {} samples could not be read and {} not re-serialized: not recorded",
+                    r.read_errors,
+                    r.serialize_errors
+                );
+            }
             for (name, ty, n, d) in &r.topics {
                 println!("  {name:<36} {ty:<38} {n:>8} messages, {d} dropped");
             }
@@ -112,7 +119,7 @@ pub fn run(a: BagArgs) -> Result<bool> {
             let net = network(&a)?;
             let stop = pendubot_nodes::stop_flag()?;
             let n = pendubot_nodes::bagging::play(&net, bag, *rate, *looping, &stop, &mut |l| {
-                eprintln!("{l}")
+                tracing::info!("{l}")
             })?;
             println!("bag play: {n} messages published");
             Ok(true)

@@ -90,7 +90,7 @@ pub fn run(
         }
         let cfg_path = dir.join(format!("launch-{rate}.yaml"));
         std::fs::write(&cfg_path, cfg)?;
-        eprintln!("bench loop: graph at {rate} Hz for {seconds} s ...");
+        tracing::info!("bench loop: graph at {rate} Hz for {seconds} s ...");
         let mut caught = false;
         let outcome = pendubot_nodes::launch::launch_with(&cfg_path, &exe, &mut |line| {
             if line.contains("q:") && line.contains("-> -3") {
@@ -113,11 +113,11 @@ pub fn run(
         let missed = loop_latency["missed_deadlines"].as_f64().unwrap_or(0.0);
         let mut yards = Vec::new();
         if yardstick {
-            eprintln!("bench loop: RustDDS ping-pong at {rate} Hz ...");
+            tracing::info!("bench loop: RustDDS ping-pong at {rate} Hz ...");
             yards.push(rustdds_pingpong(&exe, rate, seconds)?);
             match cyclone_ddsperf(&dir, rate, seconds) {
                 Ok(y) => yards.push(y),
-                Err(e) => eprintln!("bench loop: Cyclone ddsperf yardstick skipped: {e:#}"),
+                Err(e) => tracing::warn!("bench loop: Cyclone ddsperf yardstick skipped: {e:#}"),
             }
         }
         results.push(RateResult {

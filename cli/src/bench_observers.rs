@@ -148,7 +148,7 @@ pub fn run(scenario: Option<PathBuf>, runs: usize, seed: u64, json: bool) -> Res
     let mut rec_sc = sc.clone();
     rec_sc.plant.hardware.counts_per_rev = 0; // the recording is the true motion
     let rec = record(&rec_sc, &design);
-    eprintln!(
+    tracing::info!(
         "bench observers: recorded {} samples of {} ({} s)",
         rec.x.len(),
         sc.name,
@@ -158,7 +158,7 @@ pub fn run(scenario: Option<PathBuf>, runs: usize, seed: u64, json: bool) -> Res
     for (label, text) in CANDIDATES {
         match serde_yaml::from_str::<ObserverConfig>(text) {
             Ok(c) => configs.push((label, text, c)),
-            Err(_) => eprintln!(
+            Err(_) => tracing::warn!(
                 "bench observers: {label} ({text}) is not available in this build: skipped"
             ),
         }

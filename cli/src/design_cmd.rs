@@ -34,16 +34,16 @@ pub fn run(a: DesignArgs) -> Result<bool> {
     } else {
         format!("{} ({})", pf.name, pf.description)
     };
-    eprintln!("design: {label}");
+    tracing::info!("design: {label}");
     let d = design(&pf.plant, &pf.controller, pf.ts, &opts, |stage| {
-        eprintln!("design: {stage} ...")
+        tracing::info!("design: {stage} ...")
     })
     .map_err(|e| anyhow!("{}: {e}", a.config.display()))?;
-    eprintln!("design: done in {:.1} s", t0.elapsed().as_secs_f64());
+    tracing::info!("design: done in {:.1} s", t0.elapsed().as_secs_f64());
     if let Some(out) = &a.output {
         let text = serde_yaml::to_string(&d)?;
         std::fs::write(out, text).with_context(|| format!("cannot write {}", out.display()))?;
-        eprintln!("design: wrote {}", out.display());
+        tracing::info!("design: wrote {}", out.display());
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&d)?);
@@ -56,7 +56,7 @@ pub fn run(a: DesignArgs) -> Result<bool> {
             .all(|t| t.margin > 0.0 && t.closed_loop.landed == t.closed_loop.trials)
     });
     if !ok {
-        eprintln!("design: WARNING: not every throw lands with a positive margin from every trial start (see the table)");
+        tracing::warn!("design: not every throw lands with a positive margin from every trial start (see the table)");
     }
     Ok(true)
 }

@@ -109,7 +109,7 @@ pub fn run(a: InjectArgs) -> Result<bool> {
             Ok(true)
         }
         Answer::Rejected { reason } => {
-            eprintln!("rejected by the plant: {reason}");
+            tracing::warn!("rejected by the plant: {reason}");
             Ok(false)
         }
     }

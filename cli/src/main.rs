@@ -24,6 +24,12 @@ use std::process::ExitCode;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Level of the log records shown (and, in node processes, published on /rosout): off,
+    /// error, warn, info (default), debug, trace. Wins over RUST_LOG, which takes a full
+    /// tracing filter (e.g. `RUST_LOG=pendubot=debug,rustdds=warn`); `pendubot launch` hands
+    /// the level to its nodes.
+    #[arg(long, global = true, value_name = "LEVEL", value_parser = clap::builder::PossibleValuesParser::new(pendubot_nodes::logging::LEVELS))]
+    log_level: Option<String>,
 }
 
 #[derive(Subcommand)]
@@ -70,6 +76,14 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let node = match &cli.command {
+        Command::Node { name, .. } => Some(name.as_str()),
+        _ => None,
+    };
+    if let Err(e) = pendubot_nodes::logging::init(cli.log_level.as_deref(), node) {
+        eprintln!("error: {e:#}");
+        return ExitCode::from(2);
+    }
     let result: Result<bool> = match cli.command {
         Command::Design(a) => design_cmd::run(a),
         Command::Sim(a) => sim_cmd::run(a),
@@ -88,7 +102,7 @@ fn main() -> ExitCode {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::from(1),
         Err(e) => {
-            eprintln!("error: {e:#}");
+            tracing::error!("{e:#}");
             ExitCode::from(2)
         }
     }
@@ -98,7 +112,7 @@ fn launch(config: PathBuf) -> Result<bool> {
     let exe = std::env::current_exe()?;
     let outcome = pendubot_nodes::launch::launch(&config, &exe)?;
     for (name, why) in &outcome.failures {
-        eprintln!("launch: node {name} failed: {why}");
+        tracing::error!("launch: node {name} failed: {why}");
     }
     Ok(outcome.success())
 }

@@ -106,7 +106,7 @@ pub fn finish(
         let bag = dir.join("bag");
         let ts = samples.get(1).map_or(5e-4, |s| s.t);
         write_bag(&bag, summary, samples, ts)?;
-        eprintln!(
+        tracing::info!(
             "wrote {}, {} and {}",
             csv.display(),
             bag.display(),

@@ -5,6 +5,7 @@
 
 use crate::dds::{self, Network, Reactor};
 use crate::topic_tools::{discover_in, matching_qos, TopicInfo};
+use crate::warn_limited;
 use anyhow::{anyhow, Context as _, Result};
 use pendubot_bag::{BagReader, BagWriter, Qos, TopicId, WriterOptions};
 use pendubot_msgs::RosMessage;
@@ -12,6 +13,7 @@ use ros2_client::{
     qos::{Durability, History, WhenFull},
     Node, Publisher, QosProfile, Subscription,
 };
+use std::cell::Cell;
 use std::collections::BTreeMap;
 use std::marker::PhantomData;
 use std::path::Path;
@@ -29,7 +31,11 @@ pub struct Taken {
 
 pub trait DynSub {
     fn register(&mut self, reactor: &Reactor, token: usize) -> Result<()>;
+    /// The next sample; a sample that cannot be read or re-serialized is logged, counted
+    /// ([`Self::errors`]) and skipped (`None` for this call).
     fn take(&self) -> Option<Taken>;
+    /// Samples lost so far: (read errors, re-serialization errors).
+    fn errors(&self) -> (u64, u64);
 }
 
 pub trait DynPub {
@@ -47,17 +53,32 @@ pub trait DynType {
 }
 
 struct Typed<M>(PhantomData<M>);
-struct TypedSub<M: 'static>(Subscription<M>);
+struct TypedSub<M: 'static> {
+    sub: Subscription<M>,
+    topic: String,
+    read_errors: Cell<u64>,
+    serialize_errors: Cell<u64>,
+}
 struct TypedPub<M: serde::Serialize>(Publisher<M>);
 
 impl<M: RosMessage + 'static> DynSub for TypedSub<M> {
     fn register(&mut self, reactor: &Reactor, token: usize) -> Result<()> {
-        reactor.register(&mut self.0, token)
+        reactor.register(&mut self.sub, token)
     }
     fn take(&self) -> Option<Taken> {
-        match self.0.take() {
+        match self.sub.take() {
             Ok(Some((m, info))) => {
-                let cdr = pendubot_bag::to_cdr(&m).ok()?;
+                let cdr = match pendubot_bag::to_cdr(&m) {
+                    Ok(cdr) => cdr,
+                    Err(e) => {
+                        self.serialize_errors.set(self.serialize_errors.get() + 1);
+                        warn_limited!(
+                            "{}: cannot re-serialize a sample: {e:#}; skipped",
+                            self.topic
+                        );
+                        return None;
+                    }
+                };
                 Some(Taken {
                     cdr,
                     source_ns: info.source_timestamp().map(|t| t.to_nanos()),
@@ -66,8 +87,16 @@ impl<M: RosMessage + 'static> DynSub for TypedSub<M> {
                     sequence: info.sequence_number(),
                 })
             }
-            _ => None,
+            Ok(None) => None,
+            Err(e) => {
+                self.read_errors.set(self.read_errors.get() + 1);
+                warn_limited!("{}: cannot read a sample: {e:?}; skipped", self.topic);
+                None
+            }
         }
+    }
+    fn errors(&self) -> (u64, u64) {
+        (self.read_errors.get(), self.serialize_errors.get())
     }
 }
 
@@ -88,9 +117,12 @@ impl<M: RosMessage + 'static> DynType for Typed<M> {
         M::schema_text()
     }
     fn subscribe(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynSub>> {
-        Ok(Box::new(TypedSub(dds::subscription_at::<M>(
-            node, topic, qos,
-        )?)))
+        Ok(Box::new(TypedSub {
+            sub: dds::subscription_at::<M>(node, topic, qos)?,
+            topic: topic.to_string(),
+            read_errors: Cell::new(0),
+            serialize_errors: Cell::new(0),
+        }))
     }
     fn publisher(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynPub>> {
         Ok(Box::new(TypedPub(dds::publisher_at::<M>(
@@ -105,6 +137,7 @@ impl<M: RosMessage + 'static> DynType for Typed<M> {
 
 /// The type named `pkg/msg/T`, if this build knows it.
 pub fn known_type(full_name: &str) -> Option<Box<dyn DynType>> {
+    use pendubot_msgs::rcl_interfaces::Log;
     use pendubot_msgs::{diagnostic_msgs::*, pendubot_msgs::*, rosgraph_msgs::*, sensor_msgs::*};
     macro_rules! find {
         ($($ty:ty),*) => {
@@ -122,7 +155,8 @@ pub fn known_type(full_name: &str) -> Option<Box<dyn DynType>> {
         Jump,
         TorqueCommand,
         DisturbanceRequest,
-        DisturbanceAck
+        DisturbanceAck,
+        Log
     );
     None
 }
@@ -150,6 +184,9 @@ pub struct RecordReport {
     pub messages: u64,
     pub dropped: u64,
     pub skipped_types: Vec<(String, String)>,
+    /// Samples received but not recorded: could not be read / re-serialized.
+    pub read_errors: u64,
+    pub serialize_errors: u64,
 }
 
 /// Records `wanted` topics (all when empty) into `out` until `stop`; new topics are picked up
@@ -274,6 +311,8 @@ pub fn record(
         messages: recs.iter().map(|r| r.count).sum(),
         dropped: recs.iter().map(|r| r.dropped).sum(),
         skipped_types: skipped.into_iter().collect(),
+        read_errors: recs.iter().map(|r| r.sub.errors().0).sum(),
+        serialize_errors: recs.iter().map(|r| r.sub.errors().1).sum(),
     })
 }
 

@@ -205,7 +205,7 @@ pub fn send<M: RosMessage>(p: &Publisher<M>, m: M, what: &str) {
             ros2_client::WriteError::WouldBlock { .. } => "queue full".to_string(),
             other => format!("{other}"),
         };
-        eprintln!("warning: publishing {what} failed: {why}");
+        crate::warn_limited!("publishing {what} failed: {why}");
     }
 }
 
@@ -260,7 +260,7 @@ pub fn take_timed<M: RosMessage + 'static>(
         }
         Ok(None) => None,
         Err(e) => {
-            eprintln!("warning: reading {what}: {e:?}");
+            crate::warn_limited!("reading {what}: {e:?}");
             None
         }
     }
@@ -272,7 +272,7 @@ pub fn take<M: RosMessage + 'static>(sub: &Subscription<M>, what: &str) -> Optio
         Ok(Some((m, _info))) => Some(m),
         Ok(None) => None,
         Err(e) => {
-            eprintln!("warning: reading {what}: {e:?}");
+            crate::warn_limited!("reading {what}: {e:?}");
             None
         }
     }

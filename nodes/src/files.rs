@@ -146,7 +146,7 @@ pub fn obtain_design(
         }
         None => {
             if !quiet {
-                eprintln!("no design file given: designing for this plant now (save one with `pendubot design -o`)");
+                tracing::info!("no design file given: designing for this plant now (save one with `pendubot design -o`)");
             }
             let opts = DesignOptions {
                 closed_loop_trials: 0,

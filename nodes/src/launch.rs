@@ -42,6 +42,7 @@ fn spawn(exe: &Path, config: &Path, name: &str, tx: &mpsc::Sender<String>) -> Re
         .arg(name)
         .arg("--config")
         .arg(config)
+        .args(crate::logging::child_args())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .stdin(Stdio::null());

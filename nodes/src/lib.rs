@@ -14,6 +14,7 @@ pub mod files;
 pub mod graph;
 pub mod inject;
 pub mod launch;
+pub mod logging;
 mod loop_nodes;
 pub mod pingpong;
 mod plant_node;
@@ -43,7 +44,7 @@ pub fn run_node(config: &Path, name: &str) -> Result<bool> {
     let spec = setup.launch.config.node(name)?.clone();
     let stop = stop_flag()?;
     if let Some(prio) = setup.launch.config.realtime_priority {
-        set_fifo(prio, name);
+        set_fifo(prio);
     }
     match spec.kind {
         NodeKind::Plant => plant_node::run(&setup, name, &stop),
@@ -54,13 +55,16 @@ pub fn run_node(config: &Path, name: &str) -> Result<bool> {
 }
 
 /// SCHED_FIFO for this process (threads created afterwards inherit it).
-fn set_fifo(priority: u8, name: &str) {
+fn set_fifo(priority: u8) {
     let param = libc::sched_param {
         sched_priority: priority as i32,
     };
     // SAFETY: plain syscall on the calling process with a valid parameter struct.
     let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
     if rc != 0 {
-        eprintln!("{name}: WARNING cannot set SCHED_FIFO priority {priority}: {} (running with the default scheduler)", std::io::Error::last_os_error());
+        tracing::warn!(
+            "cannot set SCHED_FIFO priority {priority}: {} (running with the default scheduler)",
+            std::io::Error::last_os_error()
+        );
     }
 }

@@ -5,7 +5,9 @@
 use crate::convert;
 use crate::dds::{self, topics, Reactor};
 use crate::graph::Setup;
+use crate::logging;
 use crate::stats::Latency;
+use crate::warn_limited;
 use anyhow::Result;
 use pendubot_core::laws::Law;
 use pendubot_core::stages::{ControllerStage, EstimatorStage, SupervisorStage};
@@ -15,6 +17,7 @@ use pendubot_msgs::pendubot_msgs::{Jump, StateEstimate, SupervisorStatus, Torque
 use pendubot_msgs::sensor_msgs::JointState;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
+use tracing::{info, warn};
 
 const IDLE_WAKE: Duration = Duration::from_millis(100);
 
@@ -126,6 +129,7 @@ pub fn observer(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
     let ns = setup.namespace().to_string();
     let ctx = dds::context(&setup.network)?;
     let mut node = dds::node(&ctx, &ns, name)?;
+    let _rosout = logging::attach_rosout(&ctx, &node, &ns, name)?;
     let mut js_sub = dds::subscription::<JointState>(&mut node, &ns, topics::JOINT_STATES)?;
     let mut status_sub = dds::subscription::<SupervisorStatus>(&mut node, &ns, topics::STATUS)?;
     let est_pub = dds::publisher::<StateEstimate>(&mut node, &ns, topics::STATE_ESTIMATE)?;
@@ -141,7 +145,7 @@ pub fn observer(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
         setup.clock.ts,
     );
     let observer_name = stage.observer_name().to_string();
-    eprintln!("observer: {observer_name}");
+    info!("observer {observer_name}");
     let lockstep = setup.lockstep();
     let mut last: Option<u64> = None;
     let mut cached: Option<StateEstimate> = None;
@@ -180,11 +184,14 @@ pub fn observer(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
                         pending = Some((k, js, since, hop));
                     } else {
                         if lockstep && !have && !waited_warned {
-                            eprintln!("observer: WARNING no supervisor status for sample {} within 1 s; estimating sample {k} without it", k.saturating_sub(1));
+                            warn!("no supervisor status for sample {} within 1 s; estimating sample {k} without it", k.saturating_sub(1));
                             waited_warned = true;
                         }
                         if js.position.len() < 2 {
-                            eprintln!("observer: joint_states sample {k} has {} positions, expected 2: ignored", js.position.len());
+                            warn_limited!(
+                                "joint_states sample {k} has {} positions, expected 2: ignored",
+                                js.position.len()
+                            );
                         } else {
                             stats.input(hop, k, last);
                             let t0 = Instant::now();
@@ -215,7 +222,7 @@ pub fn observer(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
         reactor.wait(deadline);
     }
     stats.publish(true);
-    eprintln!("observer ({observer_name}): {}", stats.summary());
+    info!("{} (observer {observer_name})", stats.summary());
     Ok(true)
 }
 
@@ -224,6 +231,7 @@ pub fn supervisor(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> 
     let ns = setup.namespace().to_string();
     let ctx = dds::context(&setup.network)?;
     let mut node = dds::node(&ctx, &ns, name)?;
+    let _rosout = logging::attach_rosout(&ctx, &node, &ns, name)?;
     let mut est_sub = dds::subscription::<StateEstimate>(&mut node, &ns, topics::STATE_ESTIMATE)?;
     let status_pub = dds::publisher::<SupervisorStatus>(&mut node, &ns, topics::STATUS)?;
     let jump_pub = dds::publisher::<Jump>(&mut node, &ns, topics::JUMPS)?;
@@ -262,7 +270,9 @@ pub fn supervisor(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> 
                     stats.cost.record(t0.elapsed().as_nanos() as u64);
                     stats.processed += 1;
                     for j in d.path_jump.iter().chain(d.mode_jump.iter()) {
-                        println!("supervisor: {}", convert::jump_line(j));
+                        let line = convert::jump_line(j);
+                        println!("supervisor: {line}");
+                        info!(target: logging::ROSOUT_ONLY, "{line}");
                         dds::send(
                             &jump_pub,
                             convert::jump(&setup.clock, k, j),
@@ -282,7 +292,7 @@ pub fn supervisor(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> 
         reactor.wait(Instant::now() + IDLE_WAKE);
     }
     stats.publish(true);
-    eprintln!("supervisor: {}", stats.summary());
+    info!("{}", stats.summary());
     let s = &stage.supervisor;
     println!(
         "supervisor: {jumps} jumps; final q = {} ({}), p = {}, tau = {:.3} s",
@@ -299,6 +309,7 @@ pub fn controller(setup: &Setup, name: &str, laws: &[Law], stop: &AtomicBool) ->
     let ns = setup.namespace().to_string();
     let ctx = dds::context(&setup.network)?;
     let mut node = dds::node(&ctx, &ns, name)?;
+    let _rosout = logging::attach_rosout(&ctx, &node, &ns, name)?;
     let mut status_sub = dds::subscription::<SupervisorStatus>(&mut node, &ns, topics::STATUS)?;
     let cmd_pub = dds::publisher::<TorqueCommand>(&mut node, &ns, topics::TORQUE_COMMAND)?;
     let mut reactor = Reactor::new()?;
@@ -306,8 +317,8 @@ pub fn controller(setup: &Setup, name: &str, laws: &[Law], stop: &AtomicBool) ->
     let sc = &setup.scenario;
     let law_set = setup.design.law_set(&setup.params, &sc.controller);
     let mut stage = ControllerStage::new(law_set, sc.plant.hardware.torque_limit);
-    eprintln!(
-        "{name}: computes {}",
+    info!(
+        "computes {}",
         laws.iter().map(|l| l.name()).collect::<Vec<_>>().join(", ")
     );
     let mut last: Option<u64> = None;
@@ -321,7 +332,7 @@ pub fn controller(setup: &Setup, name: &str, laws: &[Law], stop: &AtomicBool) ->
             let mut d = match convert::decision(&status, &setup.clock) {
                 Ok(d) => d,
                 Err(e) => {
-                    eprintln!("{name}: supervisor/status sample {k}: {e}: ignored");
+                    warn_limited!("supervisor/status sample {k}: {e}: ignored");
                     continue;
                 }
             };
@@ -367,6 +378,6 @@ pub fn controller(setup: &Setup, name: &str, laws: &[Law], stop: &AtomicBool) ->
         reactor.wait(Instant::now() + IDLE_WAKE);
     }
     stats.publish(true);
-    eprintln!("{name}: {}", stats.summary());
+    info!("{}", stats.summary());
     Ok(true)
 }

@@ -11,7 +11,9 @@
 use crate::dds::{self, topics, Reactor};
 use crate::driver::{Driver, Override, Safety, SimDriver};
 use crate::graph::Setup;
+use crate::logging::{self, RateLimit};
 use crate::stats::Latency;
+use crate::warn_limited;
 use anyhow::Result;
 use pendubot_core::plant::{Disturbance, Joint, SimulatedPlant};
 use pendubot_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
@@ -21,6 +23,7 @@ use pendubot_msgs::sensor_msgs::JointState;
 use ros2_client::{Publisher, Subscription};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use tracing::{error, info, warn};
 
 const JOINTS: [&str; 2] = ["shoulder", "elbow"];
 /// Publication instants kept for latency matching (real time).
@@ -62,6 +65,7 @@ pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
     let ns = setup.namespace().to_string();
     let ctx = dds::context(&setup.network)?;
     let mut node = dds::node(&ctx, &ns, name)?;
+    let rosout = logging::attach_rosout(&ctx, &node, &ns, name)?;
     let mut io = Io {
         js: dds::publisher(&mut node, &ns, topics::JOINT_STATES)?,
         clock: dds::publisher(&mut node, &ns, topics::CLOCK)?,
@@ -96,8 +100,8 @@ pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
     } else {
         "real time"
     };
-    eprintln!(
-        "plant: {} samples at Ts = {} s ({mode}), domain {}, {}",
+    info!(
+        "{} samples at Ts = {} s ({mode}), domain {}, {}",
         setup.samples(),
         sc.ts,
         setup.network.domain_id,
@@ -124,7 +128,7 @@ pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
         realtime(setup, &io, &mut driver, &mut safety, &mut report, stop)
     };
     let summary = summary_line(&report, &safety, setup.lockstep());
-    eprintln!("plant: {summary}");
+    info!("{summary}");
     if let Some(x) = driver.true_state() {
         let w_u = pendubot_core::model::energy::w(
             &setup.params,
@@ -141,10 +145,12 @@ pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
     if let Some(path) = setup.launch.report_path() {
         let json = report_json(setup, &report, &safety, driver.plant.steps(), finished);
         if let Err(e) = std::fs::write(&path, json) {
-            eprintln!("plant: cannot write the report {}: {e}", path.display());
+            error!("cannot write the report {}: {e}", path.display());
         }
     }
-    // Drop order: endpoints, node, context (disposes the participant).
+    // Drop order: /rosout (publishes what is queued), endpoints, node, context (disposes the
+    // participant).
+    drop(rosout);
     drop(io);
     drop(node);
     drop(ctx);
@@ -278,7 +284,7 @@ fn serve_disturbances(setup: &Setup, io: &Io, driver: &mut impl Driver, report: 
         let ack = match &result {
             Ok(()) => {
                 report.disturbances += 1;
-                eprintln!("plant: disturbance {} (kind {}, joint {}, value {}) scheduled at t = {applied_at:.4} s", req.id, req.kind, req.joint, req.value);
+                info!("disturbance {} (kind {}, joint {}, value {}) scheduled at t = {applied_at:.4} s", req.id, req.kind, req.joint, req.value);
                 DisturbanceAck {
                     header: setup.clock.header(0),
                     id: req.id,
@@ -288,7 +294,7 @@ fn serve_disturbances(setup: &Setup, io: &Io, driver: &mut impl Driver, report: 
                 }
             }
             Err(why) => {
-                eprintln!("plant: disturbance {} rejected: {why}", req.id);
+                warn!("disturbance {} rejected: {why}", req.id);
                 DisturbanceAck {
                     header: setup.clock.header(0),
                     id: req.id,
@@ -341,9 +347,10 @@ fn lockstep(
                 }
                 if !c.torque.is_finite() {
                     let _ = safety.on_command(k, c.torque);
-                    eprintln!(
-                        "plant: sample {k}: non-finite torque {} from {:?} rejected: safe torque",
-                        c.torque, c.source
+                    warn_limited!(
+                        "sample {k}: non-finite torque {} from {:?} rejected: safe torque",
+                        c.torque,
+                        c.source
                     );
                     answered = true;
                     break;
@@ -367,7 +374,7 @@ fn lockstep(
             let now = Instant::now();
             if now - t_pub >= timeout {
                 report.timeouts += 1;
-                eprintln!("plant: WARNING no torque command for sample {k} (t = {:.4} s) within {:.3} s: applying the safe torque {}", setup.clock.t(k), timeout.as_secs_f64(), p.safe_torque);
+                warn_limited!("no torque command for sample {k} (t = {:.4} s) within {:.3} s: applying the safe torque {}", setup.clock.t(k), timeout.as_secs_f64(), p.safe_torque);
                 break;
             }
             if now - last_send >= retry {
@@ -426,7 +433,7 @@ fn realtime(
             return false;
         }
         if t_start.elapsed() > startup {
-            eprintln!("plant: no controller answered within {:.1} s; starting anyway (safe torque until commands arrive)", startup.as_secs_f64());
+            warn!("no controller answered within {:.1} s; starting anyway (safe torque until commands arrive)", startup.as_secs_f64());
             break;
         }
     }
@@ -436,6 +443,8 @@ fn realtime(
     publish_sample(setup, io, driver, 0, y0, 0.0, report);
     let mut effort = 0.0;
     let mut in_watchdog = false;
+    // A loaded machine can trip the watchdog at loop rate: report the first ones, then 1/s.
+    let (mut watchdog_limit, mut resumed_limit) = (RateLimit::LOOP, RateLimit::LOOP);
     let mut last_diag = Instant::now();
     for k in 1..=n {
         let tick = t0 + period * k as u32;
@@ -449,9 +458,11 @@ fn realtime(
         // Everything that arrived during the period.
         while let Ok(Some((c, info))) = io.cmd.take() {
             if safety.on_command(c.sample, c.torque).is_err() {
-                eprintln!(
-                    "plant: sample {}: non-finite torque {} from {:?} rejected",
-                    c.sample, c.torque, c.source
+                warn_limited!(
+                    "sample {}: non-finite torque {} from {:?} rejected",
+                    c.sample,
+                    c.torque,
+                    c.source
                 );
                 continue;
             }
@@ -472,16 +483,20 @@ fn realtime(
         match (why, in_watchdog) {
             (Some(_), false) => {
                 in_watchdog = true;
-                eprintln!(
-                    "plant: WARNING watchdog: at tick {k} the newest command answers sample {}: applying the safe torque {} (held at most {} periods)",
-                    safety.latest_sample().map_or("none".to_string(), |s| s.to_string()),
-                    p.safe_torque,
-                    p.watchdog_periods
-                );
+                if let Some(s) = watchdog_limit.allow(Instant::now()) {
+                    warn!(
+                        "watchdog: at tick {k} the newest command answers sample {}: applying the safe torque {} (held at most {} periods){s}",
+                        safety.latest_sample().map_or("none".to_string(), |s| s.to_string()),
+                        p.safe_torque,
+                        p.watchdog_periods
+                    );
+                }
             }
             (None, true) => {
                 in_watchdog = false;
-                eprintln!("plant: commands resumed at tick {k}");
+                if let Some(s) = resumed_limit.allow(Instant::now()) {
+                    info!("commands resumed at tick {k}{s}");
+                }
             }
             _ => {}
         }
@@ -498,6 +513,10 @@ fn realtime(
         }
     }
     let _ = effort;
+    let held_back = watchdog_limit.take_suppressed();
+    if held_back > 0 {
+        warn!("watchdog: {held_back} further reports suppressed");
+    }
     true
 }
 

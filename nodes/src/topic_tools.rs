@@ -168,7 +168,7 @@ pub fn run_on_topic(
         .ok_or_else(|| anyhow!("topic {topic} not found on domain {} (after {:.1} s of discovery; `pendubot topic list` shows what is there)", net.domain_id, wait.as_secs_f64()))?
         .clone();
     let ty = crate::bagging::known_type(&t.type_name).ok_or_else(|| {
-        anyhow!("{topic} has type {} which this build cannot decode (known: the pendubot_msgs types, sensor_msgs/JointState, rosgraph_msgs/Clock, diagnostic_msgs/DiagnosticArray)", t.type_name)
+        anyhow!("{topic} has type {} which this build cannot decode (known: the pendubot_msgs types, sensor_msgs/JointState, rosgraph_msgs/Clock, diagnostic_msgs/DiagnosticArray, rcl_interfaces/Log)", t.type_name)
     })?;
     sample_loop(&ctx, &t, ty.as_ref(), action, stop)
 }
