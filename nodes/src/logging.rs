@@ -61,6 +61,11 @@ pub fn rosout_qos() -> QosProfile {
         .lifespan(Some(Duration::from_secs(10)))
 }
 
+/// [`rosout_qos`] in words (docs/topics.md).
+pub fn describe_rosout_qos() -> &'static str {
+    "reliable, transient_local, keep_last(1000), lifespan 10 s"
+}
+
 /// `--log-level` as given, handed on to the launcher's children.
 static CLI_LEVEL: OnceLock<String> = OnceLock::new();
 
@@ -350,6 +355,10 @@ pub fn attach_rosout(
         .create_datawriter_no_key_cdr::<Log>(&topic, None)
         .map_err(|e| anyhow!("cannot create the /rosout writer: {e:?}"))?;
     let logger = logger_name(namespace, name);
+    tracing::debug!(
+        "/rosout: publishing as {logger} ({})",
+        describe_rosout_qos()
+    );
     let stop = std::sync::Arc::clone(&closing);
     let thread = std::thread::Builder::new()
         .name("rosout".into())
