@@ -64,8 +64,9 @@ pub fn context(net: &Network) -> Result<Context> {
     Context::from_domain_participant(dp).context("cannot create the ROS 2 context")
 }
 
-/// A node without rosout writer and parameter services (neither is used; both would need a
-/// spinner, and one spinner per context steals the others' events).
+/// A node without ros2-client's rosout writer and parameter services (both would need a spinner,
+/// and one spinner per context steals the others' events; node processes publish `/rosout`
+/// through `logging::attach_rosout`).
 pub fn node(ctx: &Context, namespace: &str, name: &str) -> Result<Node> {
     let nn = NodeName::new(namespace, name)
         .map_err(|e| anyhow!("node name {namespace}/{name}: {e:?}"))?;
