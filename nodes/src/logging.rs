@@ -152,7 +152,9 @@ where
         mut w: Writer<'_>,
         event: &Event<'_>,
     ) -> fmt::Result {
-        let meta = event.metadata();
+        // Records bridged from the `log` crate (RustDDS) carry their real target here.
+        let normalized = tracing_log::NormalizeEvent::normalized_metadata(event);
+        let meta = normalized.as_ref().unwrap_or_else(|| event.metadata());
         let level = *meta.level();
         if level != Level::INFO {
             let (on, off) = match (self.ansi, level) {
