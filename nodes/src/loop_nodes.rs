@@ -145,7 +145,7 @@ pub fn observer(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
         setup.clock.ts,
     );
     let observer_name = stage.observer_name().to_string();
-    info!("observer {observer_name}");
+    info!("estimating with the {observer_name} observer");
     let lockstep = setup.lockstep();
     let mut last: Option<u64> = None;
     let mut cached: Option<StateEstimate> = None;
@@ -222,7 +222,7 @@ pub fn observer(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
         reactor.wait(deadline);
     }
     stats.publish(true);
-    info!("{} (observer {observer_name})", stats.summary());
+    info!("{} ({observer_name})", stats.summary());
     Ok(true)
 }
 
