@@ -23,7 +23,7 @@ use ros2_client::{
 use std::fmt::{self, Write as _};
 use std::io::IsTerminal;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{self, Receiver, SyncSender, TryRecvError};
+use std::sync::mpsc::{self, Receiver, SyncSender};
 use std::sync::{Mutex, OnceLock};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use tracing::{Event, Level, Subscriber};
@@ -80,7 +80,7 @@ pub fn filter_directives(cli_level: Option<&str>, rust_log: Option<&str>) -> Res
                     LEVELS.join(", ")
                 ));
             }
-            // Dependencies never below WARN unless asked for with RUST_LOG.
+            // Dependencies (RustDDS, ros2-client) from WARN: their chatter only through RUST_LOG.
             let deps = if l == "off" || l == "error" {
                 l.as_str()
             } else {
@@ -376,11 +376,8 @@ pub fn attach_rosout(
             };
             loop {
                 if stop.load(Ordering::Relaxed) {
-                    loop {
-                        match rx.try_recv() {
-                            Ok(log) => send(log),
-                            Err(TryRecvError::Empty | TryRecvError::Disconnected) => break,
-                        }
+                    while let Ok(log) = rx.try_recv() {
+                        send(log);
                     }
                     break;
                 }
