@@ -1,7 +1,8 @@
 //! The launch configuration: which nodes run, their parameters, namespace, domain, clock mode,
 //! and the scenario (plant, controller, initial state, disturbances) they share.
 
-use anyhow::{anyhow, bail, Context, Result};
+use crate::files;
+use anyhow::{anyhow, bail, Result};
 use pendubot_core::laws::Law;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -193,23 +194,8 @@ pub struct LoadedLaunch {
 
 impl LoadedLaunch {
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read {}", path.display()))?;
-        let de = serde_yaml::Deserializer::from_str(&text);
-        let config: LaunchConfig = serde_path_to_error::deserialize(de).map_err(|e| {
-            let at = e.path().to_string();
-            let inner = e.into_inner().to_string();
-            let inner = match inner.split_once(": ") {
-                Some((head, rest)) if !head.contains(' ') && at.starts_with(head) => {
-                    rest.to_string()
-                }
-                _ => inner,
-            };
-            anyhow!("{}: {at}: {inner}", path.display())
-        })?;
-        config
-            .validate()
-            .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        let config: LaunchConfig = files::parse_yaml(&files::read(path)?, path)?;
+        config.validate().map_err(files::in_file(path))?;
         Ok(Self {
             config,
             path: path.to_path_buf(),
@@ -233,12 +219,7 @@ impl LoadedLaunch {
     }
 
     fn resolve(&self, p: &str) -> PathBuf {
-        let p = Path::new(p);
-        if p.is_absolute() {
-            p.to_path_buf()
-        } else {
-            self.path.parent().unwrap_or(Path::new(".")).join(p)
-        }
+        files::resolve(&self.path, p)
     }
 }
 

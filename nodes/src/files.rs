@@ -28,6 +28,11 @@ pub fn parse_yaml<T: DeserializeOwned>(text: &str, file: &Path) -> Result<T> {
     })
 }
 
+/// Prefixes an error (a validation message that starts with its key path) with the file it is in.
+pub fn in_file<E: std::fmt::Display>(file: &Path) -> impl FnOnce(E) -> anyhow::Error + '_ {
+    move |e| anyhow!("{}: {e}", file.display())
+}
+
 pub fn read(file: &Path) -> Result<String> {
     std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))
 }
@@ -41,9 +46,7 @@ pub struct LoadedScenario {
 impl LoadedScenario {
     pub fn load(file: &Path) -> Result<Self> {
         let scenario: Scenario = parse_yaml(&read(file)?, file)?;
-        scenario
-            .validate()
-            .map_err(|e| anyhow!("{}: {e}", file.display()))?;
+        scenario.validate().map_err(in_file(file))?;
         Ok(Self {
             scenario,
             path: file.to_path_buf(),
@@ -93,8 +96,7 @@ pub fn load_plant_file(file: &Path) -> Result<PlantFile> {
     let is_scenario = value.get("initial").is_some();
     let pf = if is_scenario {
         let s: Scenario = parse_yaml(&text, file)?;
-        s.validate()
-            .map_err(|e| anyhow!("{}: {e}", file.display()))?;
+        s.validate().map_err(in_file(file))?;
         PlantFile {
             name: s.name,
             description: s.description,
@@ -104,12 +106,10 @@ pub fn load_plant_file(file: &Path) -> Result<PlantFile> {
         }
     } else {
         let pf: PlantFile = parse_yaml(&text, file)?;
-        pf.plant
-            .validate("plant")
-            .map_err(|e| anyhow!("{}: {e}", file.display()))?;
+        pf.plant.validate("plant").map_err(in_file(file))?;
         pf.controller
             .validate("controller")
-            .map_err(|e| anyhow!("{}: {e}", file.display()))?;
+            .map_err(in_file(file))?;
         pf
     };
     Ok(pf)
