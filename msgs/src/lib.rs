@@ -132,23 +132,37 @@ macro_rules! ros_message {
 }
 pub(crate) use ros_message;
 
+/// Calls `$callback!(T1, T2, ...)` with every message type of this crate: the one list of the
+/// types this build knows. [`all_definitions`] and the type-erased registry of the nodes
+/// (`pendubot_nodes::types`) are derived from it.
+#[macro_export]
+macro_rules! for_all_messages {
+    ($callback:ident) => {
+        $callback! {
+            $crate::pendubot_msgs::Jump,
+            $crate::builtin_interfaces::Time,
+            $crate::builtin_interfaces::Duration,
+            $crate::std_msgs::Header,
+            $crate::sensor_msgs::JointState,
+            $crate::rosgraph_msgs::Clock,
+            $crate::diagnostic_msgs::KeyValue,
+            $crate::diagnostic_msgs::DiagnosticStatus,
+            $crate::diagnostic_msgs::DiagnosticArray,
+            $crate::pendubot_msgs::StateEstimate,
+            $crate::pendubot_msgs::SupervisorStatus,
+            $crate::pendubot_msgs::TorqueCommand,
+            $crate::pendubot_msgs::DisturbanceRequest,
+            $crate::pendubot_msgs::DisturbanceAck
+        }
+    };
+}
+
 /// Every message type of this crate, for tools that register schemas up front.
-pub fn all_definitions() -> [&'static MsgDef; 14] {
-    use pendubot_msgs::*;
-    [
-        Jump::DEF,
-        builtin_interfaces::Time::DEF,
-        builtin_interfaces::Duration::DEF,
-        std_msgs::Header::DEF,
-        sensor_msgs::JointState::DEF,
-        rosgraph_msgs::Clock::DEF,
-        diagnostic_msgs::KeyValue::DEF,
-        diagnostic_msgs::DiagnosticStatus::DEF,
-        diagnostic_msgs::DiagnosticArray::DEF,
-        StateEstimate::DEF,
-        SupervisorStatus::DEF,
-        TorqueCommand::DEF,
-        DisturbanceRequest::DEF,
-        DisturbanceAck::DEF,
-    ]
+pub fn all_definitions() -> &'static [&'static MsgDef] {
+    macro_rules! defs {
+        ($($ty:ty),*) => {
+            &[$(<$ty as RosMessage>::DEF),*]
+        };
+    }
+    for_all_messages!(defs)
 }

@@ -5,127 +5,17 @@
 
 use crate::dds::{self, Network, Reactor};
 use crate::topic_tools::{discover_in, matching_qos, TopicInfo};
-use anyhow::{anyhow, Context as _, Result};
+use crate::types::{known_type, DynPub, DynSub};
+use anyhow::{Context as _, Result};
 use pendubot_bag::{BagReader, BagWriter, Qos, TopicId, WriterOptions};
-use pendubot_msgs::RosMessage;
 use ros2_client::{
     qos::{Durability, History, WhenFull},
-    Node, Publisher, QosProfile, Subscription,
+    QosProfile,
 };
 use std::collections::BTreeMap;
-use std::marker::PhantomData;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
-
-/// One received sample, type-erased.
-pub struct Taken {
-    pub cdr: Vec<u8>,
-    pub source_ns: Option<i64>,
-    pub received_ns: Option<i64>,
-    pub writer: String,
-    pub sequence: i64,
-}
-
-pub trait DynSub {
-    fn register(&mut self, reactor: &Reactor, token: usize) -> Result<()>;
-    fn take(&self) -> Option<Taken>;
-}
-
-pub trait DynPub {
-    fn publish_cdr(&self, bytes: &[u8]) -> Result<()>;
-}
-
-/// A message type known at compile time, behind a type-erased interface.
-pub trait DynType {
-    fn full_name(&self) -> String;
-    fn schema_text(&self) -> String;
-    fn subscribe(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynSub>>;
-    fn publisher(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynPub>>;
-    /// Decodes a sample to JSON (for `topic echo`).
-    fn to_json(&self, cdr: &[u8]) -> Result<serde_json::Value>;
-}
-
-struct Typed<M>(PhantomData<M>);
-struct TypedSub<M: 'static>(Subscription<M>);
-struct TypedPub<M: serde::Serialize>(Publisher<M>);
-
-impl<M: RosMessage + 'static> DynSub for TypedSub<M> {
-    fn register(&mut self, reactor: &Reactor, token: usize) -> Result<()> {
-        reactor.register(&mut self.0, token)
-    }
-    fn take(&self) -> Option<Taken> {
-        match self.0.take() {
-            Ok(Some((m, info))) => {
-                let cdr = pendubot_bag::to_cdr(&m).ok()?;
-                Some(Taken {
-                    cdr,
-                    source_ns: info.source_timestamp().map(|t| t.to_nanos()),
-                    received_ns: info.received_timestamp().map(|t| t.to_nanos()),
-                    writer: format!("{:?}", info.publisher_gid()),
-                    sequence: info.sequence_number(),
-                })
-            }
-            _ => None,
-        }
-    }
-}
-
-impl<M: RosMessage + 'static> DynPub for TypedPub<M> {
-    fn publish_cdr(&self, bytes: &[u8]) -> Result<()> {
-        let m: M = pendubot_bag::from_cdr(bytes)?;
-        self.0
-            .publish(m)
-            .map_err(|e| anyhow!("publish failed: {e}"))
-    }
-}
-
-impl<M: RosMessage + 'static> DynType for Typed<M> {
-    fn full_name(&self) -> String {
-        M::full_name()
-    }
-    fn schema_text(&self) -> String {
-        M::schema_text()
-    }
-    fn subscribe(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynSub>> {
-        Ok(Box::new(TypedSub(dds::subscription_at::<M>(
-            node, topic, qos,
-        )?)))
-    }
-    fn publisher(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynPub>> {
-        Ok(Box::new(TypedPub(dds::publisher_at::<M>(
-            node, topic, qos,
-        )?)))
-    }
-    fn to_json(&self, cdr: &[u8]) -> Result<serde_json::Value> {
-        let m: M = pendubot_bag::from_cdr(cdr)?;
-        Ok(serde_json::to_value(&m)?)
-    }
-}
-
-/// The type named `pkg/msg/T`, if this build knows it.
-pub fn known_type(full_name: &str) -> Option<Box<dyn DynType>> {
-    use pendubot_msgs::{diagnostic_msgs::*, pendubot_msgs::*, rosgraph_msgs::*, sensor_msgs::*};
-    macro_rules! find {
-        ($($ty:ty),*) => {
-            $(if full_name == <$ty as RosMessage>::full_name() {
-                return Some(Box::new(Typed::<$ty>(PhantomData)));
-            })*
-        };
-    }
-    find!(
-        JointState,
-        Clock,
-        DiagnosticArray,
-        StateEstimate,
-        SupervisorStatus,
-        Jump,
-        TorqueCommand,
-        DisturbanceRequest,
-        DisturbanceAck
-    );
-    None
-}
 
 /// The offered QoS of a topic as rosbag2 records it (from the first writer's description).
 fn offered(t: &TopicInfo) -> Vec<Qos> {

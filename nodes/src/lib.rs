@@ -19,6 +19,7 @@ pub mod pingpong;
 mod plant_node;
 pub mod stats;
 pub mod topic_tools;
+pub mod types;
 
 use anyhow::{Context, Result};
 use config::NodeKind;

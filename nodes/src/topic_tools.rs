@@ -167,8 +167,12 @@ pub fn run_on_topic(
         .find(|t| t.name == topic)
         .ok_or_else(|| anyhow!("topic {topic} not found on domain {} (after {:.1} s of discovery; `pendubot topic list` shows what is there)", net.domain_id, wait.as_secs_f64()))?
         .clone();
-    let ty = crate::bagging::known_type(&t.type_name).ok_or_else(|| {
-        anyhow!("{topic} has type {} which this build cannot decode (known: the pendubot_msgs types, sensor_msgs/JointState, rosgraph_msgs/Clock, diagnostic_msgs/DiagnosticArray)", t.type_name)
+    let ty = crate::types::known_type(&t.type_name).ok_or_else(|| {
+        anyhow!(
+            "{topic} has type {} which this build cannot decode (known: {})",
+            t.type_name,
+            crate::types::known_type_names().join(", ")
+        )
     })?;
     sample_loop(&ctx, &t, ty.as_ref(), action, stop)
 }
@@ -203,7 +207,7 @@ fn select<'a>(v: &'a serde_json::Value, field: &str) -> Option<&'a serde_json::V
 fn sample_loop(
     ctx: &Context,
     t: &TopicInfo,
-    ty: &dyn crate::bagging::DynType,
+    ty: &dyn crate::types::DynType,
     action: Action,
     stop: &AtomicBool,
 ) -> Result<()> {
