@@ -11,6 +11,7 @@ mod monte_carlo;
 mod plot;
 mod plot_cmd;
 mod sim_cmd;
+mod sim_output;
 mod topic_cmd;
 mod watch_cmd;
 
@@ -34,7 +35,7 @@ enum Command {
     /// design file the supervisor loads (`controller.design` in a scenario).
     Design(design_cmd::DesignArgs),
     /// Run the offline closed loop of a scenario at Ts, or a Monte Carlo campaign.
-    Sim(sim_cmd::SimArgs),
+    Sim(sim_output::SimArgs),
     /// Bring up the whole ROS 2 graph of a launch config, each node its own process.
     ///
     /// Log lines are prefixed with the node name; SIGINT and SIGTERM stop every node (SIGKILL

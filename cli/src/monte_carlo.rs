@@ -3,7 +3,7 @@
 //! `max_time` s. Run i of campaign S uses seed S + i, so any failure can be replayed.
 
 use crate::config_file::LoadedScenario;
-use crate::sim_cmd::{finish, SimArgs};
+use crate::sim_output::{finish, SimArgs};
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
 use pendubot_core::config::Scenario;
