@@ -1,12 +1,11 @@
 //! `pendubot bench sim`: closed-loop steps per second on one core, beside the bare plant
 //! integration measured in the same run, and the allocations counted inside the step loop.
 
-use crate::config_file::LoadedScenario;
-use crate::design_cmd::obtain;
 use anyhow::Result;
 use clap::{Args, Subcommand};
 use pendubot_core::model::integrate::rk4_step;
 use pendubot_core::sim::build;
+use pendubot_nodes::files::{obtain_design, LoadedScenario};
 use serde::Serialize;
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -159,7 +158,7 @@ fn sim(scenario: Option<PathBuf>, seconds: f64, repeat: usize, json: bool) -> Re
     let loaded = LoadedScenario::load(&path)?;
     let mut sc = loaded.scenario.clone();
     sc.duration = seconds;
-    let design = obtain(
+    let design = obtain_design(
         None,
         loaded.design_path(),
         &sc.plant,

@@ -4,8 +4,6 @@
 //! per joint, lag, measured cost per update, and the success rate of a Monte Carlo campaign with
 //! that observer in the loop. FD + low-pass (seed 002) is the yardstick row.
 
-use crate::config_file::LoadedScenario;
-use crate::design_cmd::obtain;
 use crate::monte_carlo::campaign_scenario;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -15,6 +13,7 @@ use pendubot_core::model::State;
 use pendubot_core::observers::ObserverConfig;
 use pendubot_core::rng::Rng;
 use pendubot_core::sim::{run as run_sim, StopRule};
+use pendubot_nodes::files::{obtain_design, LoadedScenario};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::hint::black_box;
@@ -137,7 +136,7 @@ pub fn run(scenario: Option<PathBuf>, runs: usize, seed: u64, json: bool) -> Res
     let path = scenario.unwrap_or_else(crate::default_scenario);
     let loaded = LoadedScenario::load(&path)?;
     let sc = loaded.scenario.clone();
-    let design = obtain(
+    let design = obtain_design(
         None,
         loaded.design_path(),
         &sc.plant,

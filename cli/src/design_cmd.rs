@@ -1,9 +1,9 @@
 //! `pendubot design CONFIG`.
 
-use crate::config_file::load_plant_file;
 use anyhow::{anyhow, Context, Result};
 use clap::Args;
 use pendubot_core::design::{design, Design, DesignOptions};
+use pendubot_nodes::files::load_plant_file;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -121,5 +121,3 @@ fn fmt4(v: &[f64; 4]) -> String {
 fn max4(v: &[f64; 4]) -> f64 {
     v.iter().cloned().fold(0.0, f64::max)
 }
-
-pub use crate::config_file::obtain_design as obtain;

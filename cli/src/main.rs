@@ -4,7 +4,6 @@ mod bag_cmd;
 mod bench;
 mod bench_loop;
 mod bench_observers;
-mod config_file;
 mod design_cmd;
 mod inject_cmd;
 mod monte_carlo;

@@ -2,7 +2,6 @@
 //! ±15 rad/s) with quantized, noisy encoders. Success = caught at A_u and held `hold` s within
 //! `max_time` s. Run i of campaign S uses seed S + i, so any failure can be replayed.
 
-use crate::config_file::LoadedScenario;
 use crate::sim_output::{finish, SimArgs};
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -11,6 +10,7 @@ use pendubot_core::design::Design;
 use pendubot_core::rng::Rng;
 use pendubot_core::sim::{run as run_sim, RunSummary, StopRule};
 use pendubot_core::supervisor::{Mode, Path};
+use pendubot_nodes::files::LoadedScenario;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::f64::consts::PI;

@@ -1,16 +1,15 @@
 //! `pendubot sim SCENARIO.yaml` and `pendubot sim --monte-carlo N`.
 
-use crate::config_file::LoadedScenario;
-use crate::design_cmd::obtain;
 use crate::sim_output::{finish, SimArgs};
 use anyhow::Result;
 use pendubot_core::sim::{run as run_sim, Sample, StopRule};
+use pendubot_nodes::files::{obtain_design, LoadedScenario};
 
 pub fn run(a: SimArgs) -> Result<bool> {
     let path = a.scenario.clone().unwrap_or_else(crate::default_scenario);
     let loaded = LoadedScenario::load(&path)?;
     let sc = &loaded.scenario;
-    let design = obtain(
+    let design = obtain_design(
         a.design.as_deref(),
         loaded.design_path(),
         &sc.plant,

@@ -1,2 +1,0 @@
-//! Configuration files (shared with the nodes, which load the same scenarios and designs).
-pub use pendubot_nodes::files::*;
