@@ -14,16 +14,18 @@
 //!   recorder was killed (no `metadata.yaml`, no summary), and [`repair`] completes one.
 //! * [`info`] / [`BagInfo`]: what `pendubot bag info` prints, laid out as `ros2 bag info`.
 
+mod info;
 pub mod metadata;
 pub mod qos;
 mod reader;
+mod repair;
 mod writer;
 
+pub use info::{info, BagInfo};
 pub use metadata::{BagMetadata, FileInformation, TopicMetadata, METADATA_VERSION};
 pub use qos::{offered_qos_yaml, parse_offered_qos, Qos};
-pub use reader::{
-    info, repair, BagInfo, BagMessage, BagReader, Messages, MetadataSource, TopicInfo,
-};
+pub use reader::{BagMessage, BagReader, Messages, MetadataSource, TopicInfo};
+pub use repair::repair;
 pub use writer::{BagSummary, BagWriter, TopicId, TopicSummary, WriterOptions};
 
 /// Chunk compression of [`WriterOptions::compression`] (variants with the `zstd`/`lz4`

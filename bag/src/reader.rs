@@ -1,14 +1,14 @@
-//! [`BagReader`], [`info`] and [`repair`].
+//! [`BagReader`]: a bag's topics (from `metadata.yaml`, the MCAP summary or a scan) and its
+//! messages.
 
-use crate::metadata::{BagMetadata, FileInformation, TopicMetadata, DROPPED_KEY_PREFIX};
+use crate::metadata::{BagMetadata, FileInformation, TopicMetadata};
 use crate::qos::{describe_profiles, parse_offered_qos, Qos};
-use crate::writer::{BagSummary, BagWriter, WriterOptions};
+use crate::writer::BagSummary;
 use crate::{io_err, BagError, Result, METADATA_VERSION};
 use mcap::records::Record;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions, SummaryReadEvent};
 use pendubot_msgs::RosMessage;
 use std::collections::{BTreeMap, HashMap};
-use std::fmt;
 use std::fs::{self, File};
 use std::io::{BufReader, Read, Seek};
 use std::path::{Path, PathBuf};
@@ -481,6 +481,11 @@ impl BagReader {
         self.source
     }
 
+    /// Bytes of all files in the bag directory (as rosbag2 computes it).
+    pub(crate) fn bag_size(&self) -> u64 {
+        self.bag_size
+    }
+
     /// Every MCAP file has its summary (the writer finished).
     pub fn is_complete(&self) -> bool {
         self.files.iter().all(|f| f.complete)
@@ -550,26 +555,15 @@ impl BagReader {
         }
     }
 
-    /// The `bag info` view.
-    pub fn info(&self) -> BagInfo {
-        let m = &self.metadata;
-        BagInfo {
-            dir: self.dir.clone(),
-            files: m.relative_file_paths.clone(),
-            bag_size: self.bag_size,
-            storage_identifier: m.storage_identifier.clone(),
-            ros_distro: m.ros_distro.clone(),
-            version: m.version,
-            duration_ns: m.duration_ns,
-            start_ns: m.starting_time_ns,
-            end_ns: m.starting_time_ns + m.duration_ns,
-            message_count: m.message_count,
-            topics: self.topics.clone(),
-            dropped_total: m.dropped_total(),
-            custom_data: m.custom_data.clone(),
-            source: self.source,
-            complete: self.is_complete(),
+    /// The same bag with its single MCAP file read from `path` ([`crate::repair`] reads the
+    /// renamed original).
+    pub(crate) fn with_file_at(&self, path: PathBuf) -> Self {
+        let mut moved = self.clone();
+        if let Some(f) = moved.files.first_mut() {
+            f.path = path;
         }
+        moved.files.truncate(1);
+        moved
     }
 }
 
@@ -641,259 +635,4 @@ impl Iterator for Messages {
             }
         }
     }
-}
-
-/// Summary of a bag for `pendubot bag info`; `Display` lays it out as `ros2 bag info` (Jazzy)
-/// does, with QoS, dropped counts and completeness after it. Times are printed in UTC.
-#[derive(Debug, Clone, PartialEq)]
-pub struct BagInfo {
-    pub dir: PathBuf,
-    pub files: Vec<String>,
-    /// Bytes of all files in the bag directory (as rosbag2 computes it).
-    pub bag_size: u64,
-    pub storage_identifier: String,
-    pub ros_distro: String,
-    pub version: u32,
-    pub duration_ns: u64,
-    pub start_ns: u64,
-    pub end_ns: u64,
-    pub message_count: u64,
-    pub topics: Vec<TopicInfo>,
-    pub dropped_total: u64,
-    pub custom_data: BTreeMap<String, String>,
-    pub source: MetadataSource,
-    pub complete: bool,
-}
-
-/// Info of the bag in `dir` (see [`BagReader::open`]).
-pub fn info(dir: &Path) -> Result<BagInfo> {
-    Ok(BagReader::open(dir)?.info())
-}
-
-/// rosbag2's `format_file_size`.
-fn format_size(bytes: u64) -> String {
-    const UNITS: [&str; 5] = ["B", "KiB", "MiB", "GiB", "TiB"];
-    let mut size = bytes as f64;
-    let mut i = 0;
-    while size >= 1024.0 && i < 4 {
-        size /= 1024.0;
-        i += 1;
-    }
-    if i == 0 {
-        format!("{size:.0} {}", UNITS[i])
-    } else {
-        format!("{size:.1} {}", UNITS[i])
-    }
-}
-
-/// `sec.nnnnnnnnn`.
-fn format_secs(ns: u64) -> String {
-    format!("{}.{:09}", ns / 1_000_000_000, ns % 1_000_000_000)
-}
-
-/// rosbag2's `format_time_point` (`%b %e %Y %H:%M:%S.nnnnnnnnn (sec.nnnnnnnnn)`), in UTC.
-fn format_time(ns: u64) -> String {
-    const MONTHS: [&str; 12] = [
-        "Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec",
-    ];
-    let secs = ns / 1_000_000_000;
-    let days = (secs / 86_400) as i64;
-    let rem = secs % 86_400;
-    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + i64::from(month <= 2);
-    format!(
-        "{} {:>2} {} {:02}:{:02}:{:02}.{:09} ({})",
-        MONTHS[(month - 1) as usize],
-        day,
-        year,
-        rem / 3600,
-        rem % 3600 / 60,
-        rem % 60,
-        ns % 1_000_000_000,
-        format_secs(ns)
-    )
-}
-
-impl fmt::Display for BagInfo {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        const INDENT: &str = "                   "; // 19 columns, as ros2 bag info
-        writeln!(f)?;
-        write!(f, "Files:             ")?;
-        if self.files.is_empty() {
-            writeln!(f)?;
-        }
-        for (i, p) in self.files.iter().enumerate() {
-            if i > 0 {
-                write!(f, "{INDENT}")?;
-            }
-            writeln!(f, "{p}")?;
-        }
-        writeln!(f, "Bag size:          {}", format_size(self.bag_size))?;
-        writeln!(f, "Storage id:        {}", self.storage_identifier)?;
-        let distro = if self.ros_distro.is_empty() {
-            "unknown"
-        } else {
-            &self.ros_distro
-        };
-        writeln!(f, "ROS Distro:        {distro}")?;
-        writeln!(f, "Duration:          {}s", format_secs(self.duration_ns))?;
-        writeln!(f, "Start:             {}", format_time(self.start_ns))?;
-        writeln!(f, "End:               {}", format_time(self.end_ns))?;
-        writeln!(f, "Messages:          {}", self.message_count)?;
-        write!(f, "Topic information: ")?;
-        if self.topics.is_empty() {
-            writeln!(f)?;
-        }
-        for (i, t) in self.topics.iter().enumerate() {
-            if i > 0 {
-                write!(f, "{INDENT}")?;
-            }
-            writeln!(
-                f,
-                "Topic: {} | Type: {} | Count: {} | Serialization Format: {}",
-                t.name, t.type_name, t.message_count, t.serialization_format
-            )?;
-        }
-        writeln!(f, "Service:           0")?;
-        writeln!(f, "Service information: ")?;
-        write!(f, "QoS information:   ")?;
-        if self.topics.is_empty() {
-            writeln!(f)?;
-        }
-        for (i, t) in self.topics.iter().enumerate() {
-            if i > 0 {
-                write!(f, "{INDENT}")?;
-            }
-            writeln!(f, "Topic: {} | QoS: {}", t.name, t.qos_description())?;
-        }
-        write!(f, "Dropped messages:  {}", self.dropped_total)?;
-        let per_topic: Vec<String> = self
-            .topics
-            .iter()
-            .filter(|t| t.dropped > 0)
-            .map(|t| format!("{}: {}", t.name, t.dropped))
-            .collect();
-        if !per_topic.is_empty() {
-            write!(f, " ({})", per_topic.join(", "))?;
-        }
-        writeln!(f)?;
-        writeln!(
-            f,
-            "Metadata:          version {} ({})",
-            self.version,
-            match self.source {
-                MetadataSource::MetadataYaml => "metadata.yaml",
-                MetadataSource::McapSummary => "no metadata.yaml: from the MCAP summary",
-                MetadataSource::Scan => "no metadata.yaml: from a scan of the MCAP file",
-            }
-        )?;
-        if !self.complete {
-            writeln!(
-                f,
-                "Complete:          no: the recorder did not finish; counts are the messages of \
-                 its closed chunks (`pendubot bag repair` completes the bag)"
-            )?;
-        }
-        Ok(())
-    }
-}
-
-/// Completes a bag whose recorder did not finish: a missing `metadata.yaml` is written from
-/// the MCAP summary; a truncated MCAP file (no summary) is renamed to `<name>.truncated` and
-/// its readable messages (all closed chunks) are rewritten into a complete `<name>` with the
-/// same topics, then `metadata.yaml` is written. Returns `None` if the bag was complete.
-///
-/// Dropped-message counts and custom data of a truncated file are lost (they are written at
-/// finish); `custom_data` gets `pendubot.repaired`.
-pub fn repair(dir: &Path) -> Result<Option<BagSummary>> {
-    let reader = BagReader::open(dir)?;
-    if reader.is_complete() && reader.source == MetadataSource::MetadataYaml {
-        return Ok(None);
-    }
-    if reader.is_complete() {
-        // Killed between the MCAP summary and metadata.yaml: the summary and the embedded
-        // `rosbag2` record have everything.
-        crate::metadata::write_metadata_yaml(dir, &reader.metadata)?;
-        let m = BagReader::open(dir)?;
-        return Ok(Some(m.summary()));
-    }
-    if reader.files.len() != 1 {
-        return Err(BagError::Repair(format!(
-            "{}: {} MCAP files; only single-file bags are repaired",
-            dir.display(),
-            reader.files.len()
-        )));
-    }
-    let original = reader.files[0].path.clone();
-    let file_name = original
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .ok_or_else(|| BagError::Repair("MCAP file without a name".into()))?;
-    let moved = dir.join(format!("{file_name}.truncated"));
-    if moved.exists() {
-        return Err(BagError::Repair(format!(
-            "{} exists already",
-            moved.display()
-        )));
-    }
-    let yaml = dir.join("metadata.yaml");
-    if yaml.exists() {
-        let _ = fs::remove_file(&yaml);
-    }
-    fs::rename(&original, &moved).map_err(|e| io_err(&moved, e))?;
-    let source = BagReader {
-        files: vec![McapFile {
-            path: moved.clone(),
-            ..reader.files[0].clone()
-        }],
-        ..reader.clone()
-    };
-    let mut custom_data = source.metadata.custom_data.clone();
-    custom_data.insert(
-        "pendubot.repaired".into(),
-        format!(
-            "rewritten from {}, truncated: the messages of its closed chunks",
-            moved.file_name().unwrap_or_default().to_string_lossy()
-        ),
-    );
-    let options = WriterOptions {
-        ros_distro: Some(source.metadata.ros_distro.clone()),
-        custom_data,
-        ..WriterOptions::default()
-    };
-    let mut writer = BagWriter::create_file(dir, file_name, options)?;
-    let mut ids = HashMap::new();
-    for t in &source.topics {
-        let id = writer.add_topic_with_hash(
-            &t.name,
-            &t.type_name,
-            t.schema_text.as_deref().unwrap_or(""),
-            &t.qos,
-            &t.type_description_hash,
-        )?;
-        ids.insert(t.name.clone(), id);
-        let dropped = source
-            .metadata
-            .custom_data
-            .get(&format!("{DROPPED_KEY_PREFIX}{}", t.name))
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(0);
-        writer.note_dropped(id, dropped);
-    }
-    for m in source.messages() {
-        let m = m?;
-        let id = *ids
-            .get(&*m.topic)
-            .ok_or_else(|| BagError::Repair(format!("message on unknown topic {}", m.topic)))?;
-        writer.write(id, m.log_time_ns, m.publish_time_ns, &m.data)?;
-    }
-    writer.finish().map(Some)
 }
