@@ -318,11 +318,6 @@ impl BagWriter {
         Ok(id)
     }
 
-    /// Id of an added topic.
-    pub fn topic_id(&self, name: &str) -> Option<TopicId> {
-        self.by_name.get(name).copied()
-    }
-
     /// Writes one message. `cdr_bytes` is the serialized message as on the wire, starting with
     /// the 4-byte encapsulation header. `log_time_ns` is the receive time, `publish_time_ns`
     /// the send time (both ns since the epoch of the recording clock).

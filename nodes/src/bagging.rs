@@ -153,12 +153,11 @@ pub fn record(
         writer.flush_due(now_ns().max(0) as u64)?;
         reactor.wait(Instant::now() + Duration::from_millis(20));
     }
-    let summary = writer.finish()?;
+    writer.finish()?;
     let topics = recs
         .iter()
         .map(|r| (r.name.clone(), r.type_name.clone(), r.count, r.dropped))
         .collect();
-    let _ = summary;
     Ok(RecordReport {
         topics,
         messages: recs.iter().map(|r| r.count).sum(),

@@ -4,7 +4,7 @@
 //! they were deserialized, so a fast topic is not under-reported by the reader's own delays, and
 //! it counts dropped samples from the writers' sequence numbers.
 
-use crate::dds::{self, Network, QosClass, Reactor};
+use crate::dds::{self, Network, Reactor};
 use crate::stats::Latency;
 use anyhow::{anyhow, Result};
 use ros2_client::{
@@ -302,26 +302,6 @@ fn print_hz(stamps: &[i64], received: u64, dropped: u64) {
         gaps.mean_us(),
         100.0 * dropped as f64 / (received + dropped).max(1) as f64
     );
-}
-
-/// The QoS this project offers on a topic (for `info` of our own topics).
-pub fn our_qos(topic_suffix: &str) -> Option<QosClass> {
-    use crate::dds::topics::*;
-    [
-        JOINT_STATES,
-        STATE_ESTIMATE,
-        STATUS,
-        JUMPS,
-        TORQUE_COMMAND,
-        TRUE_STATE,
-        DISTURBANCE,
-        DISTURBANCE_ACK,
-        CLOCK,
-        DIAGNOSTICS,
-    ]
-    .into_iter()
-    .find(|(n, _)| topic_suffix.ends_with(n.trim_start_matches('/')))
-    .map(|(_, q)| q)
 }
 
 #[cfg(test)]
