@@ -5,7 +5,7 @@ use anyhow::Result;
 use clap::{Args, Subcommand};
 use pendubot_core::model::integrate::rk4_step;
 use pendubot_core::sim::build;
-use pendubot_nodes::files::{obtain_design, LoadedScenario};
+use pendubot_nodes::files::LoadedScenario;
 use serde::Serialize;
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -158,14 +158,7 @@ fn sim(scenario: Option<PathBuf>, seconds: f64, repeat: usize, json: bool) -> Re
     let loaded = LoadedScenario::load(&path)?;
     let mut sc = loaded.scenario.clone();
     sc.duration = seconds;
-    let design = obtain_design(
-        None,
-        loaded.design_path(),
-        &sc.plant,
-        &sc.controller,
-        sc.ts,
-        true,
-    )?;
+    let design = loaded.design(None, true)?;
     let n = (seconds / sc.ts) as u64;
     let mut rates = Vec::new();
     let mut allocs = 0;

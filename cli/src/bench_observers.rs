@@ -13,7 +13,7 @@ use pendubot_core::model::State;
 use pendubot_core::observers::ObserverConfig;
 use pendubot_core::rng::Rng;
 use pendubot_core::sim::{run as run_sim, StopRule};
-use pendubot_nodes::files::{obtain_design, LoadedScenario};
+use pendubot_nodes::files::LoadedScenario;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::hint::black_box;
@@ -136,14 +136,7 @@ pub fn run(scenario: Option<PathBuf>, runs: usize, seed: u64, json: bool) -> Res
     let path = scenario.unwrap_or_else(crate::default_scenario);
     let loaded = LoadedScenario::load(&path)?;
     let sc = loaded.scenario.clone();
-    let design = obtain_design(
-        None,
-        loaded.design_path(),
-        &sc.plant,
-        &sc.controller,
-        sc.ts,
-        true,
-    )?;
+    let design = loaded.design(None, true)?;
     let mut rec_sc = sc.clone();
     rec_sc.plant.hardware.counts_per_rev = 0; // the recording is the true motion
     let rec = record(&rec_sc, &design);

@@ -3,20 +3,13 @@
 use crate::sim_output::{finish, SimArgs};
 use anyhow::Result;
 use pendubot_core::sim::{run as run_sim, Sample, StopRule};
-use pendubot_nodes::files::{obtain_design, LoadedScenario};
+use pendubot_nodes::files::LoadedScenario;
 
 pub fn run(a: SimArgs) -> Result<bool> {
     let path = a.scenario.clone().unwrap_or_else(crate::default_scenario);
     let loaded = LoadedScenario::load(&path)?;
     let sc = &loaded.scenario;
-    let design = obtain_design(
-        a.design.as_deref(),
-        loaded.design_path(),
-        &sc.plant,
-        &sc.controller,
-        sc.ts,
-        a.json,
-    )?;
+    let design = loaded.design(a.design.as_deref(), a.json)?;
     if a.monte_carlo.is_some() || a.replay.is_some() {
         return crate::monte_carlo::run(&a, &loaded, &design);
     }

@@ -52,11 +52,7 @@ pub fn record(
     log: &mut dyn FnMut(&str),
 ) -> Result<RecordReport> {
     let ctx = dds::context(net)?;
-    let mut node = dds::node(
-        &ctx,
-        "/pendubot_tools",
-        &format!("bag_record_{}", std::process::id()),
-    )?;
+    let mut node = dds::tool_node(&ctx, "bag_record")?;
     let mut writer = BagWriter::create(out, WriterOptions::default())
         .with_context(|| format!("cannot create the bag {}", out.display()))?;
     let mut reactor = Reactor::new()?;
@@ -72,7 +68,7 @@ pub fn record(
     let mut recs: Vec<Rec> = Vec::new();
     let mut skipped: BTreeMap<String, String> = BTreeMap::new();
     let mut last_discovery = Instant::now() - Duration::from_secs(10);
-    let self_prefix = "/pendubot_tools";
+    let self_prefix = dds::TOOLS_NAMESPACE;
     loop {
         let stopping = stop.load(Ordering::Relaxed);
         if !stopping && last_discovery.elapsed() >= Duration::from_millis(500) {
@@ -203,11 +199,7 @@ pub fn play(
     let reader =
         BagReader::open(dir).with_context(|| format!("cannot open the bag {}", dir.display()))?;
     let ctx = dds::context(net)?;
-    let mut node = dds::node(
-        &ctx,
-        "/pendubot_tools",
-        &format!("bag_play_{}", std::process::id()),
-    )?;
+    let mut node = dds::tool_node(&ctx, "bag_play")?;
     let mut pubs: BTreeMap<String, Box<dyn DynPub>> = BTreeMap::new();
     for t in reader.topics() {
         match known_type(&t.type_name) {

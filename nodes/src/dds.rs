@@ -78,6 +78,18 @@ pub fn node(ctx: &Context, namespace: &str, name: &str) -> Result<Node> {
     .map_err(|e| anyhow!("cannot create node {namespace}/{name}: {e:?}"))
 }
 
+/// Namespace of the command-line tools' own nodes (`bag record` leaves their topics out).
+pub const TOOLS_NAMESPACE: &str = "/pendubot_tools";
+
+/// The node of a command-line tool: `TOOLS_NAMESPACE/<what>_<pid>`.
+pub fn tool_node(ctx: &Context, what: &str) -> Result<Node> {
+    node(
+        ctx,
+        TOOLS_NAMESPACE,
+        &format!("{what}_{}", std::process::id()),
+    )
+}
+
 /// QoS of a topic (documented in docs/topics.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum QosClass {

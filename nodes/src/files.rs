@@ -52,6 +52,20 @@ impl LoadedScenario {
             path: file.to_path_buf(),
         })
     }
+    /// The design this scenario runs with: `explicit`, else the file the scenario names, else
+    /// one computed on the spot (see [`obtain_design`]).
+    pub fn design(&self, explicit: Option<&Path>, quiet: bool) -> Result<Design> {
+        let sc = &self.scenario;
+        obtain_design(
+            explicit,
+            self.design_path(),
+            &sc.plant,
+            &sc.controller,
+            sc.ts,
+            quiet,
+        )
+    }
+
     /// The design file the scenario names, resolved against the scenario's directory.
     pub fn design_path(&self) -> Option<PathBuf> {
         self.scenario

@@ -211,11 +211,7 @@ fn sample_loop(
     action: Action,
     stop: &AtomicBool,
 ) -> Result<()> {
-    let mut node = dds::node(
-        ctx,
-        "/pendubot_tools",
-        &format!("topic_{}", std::process::id()),
-    )?;
+    let mut node = dds::tool_node(ctx, "topic")?;
     let mut sub = ty.subscribe(&mut node, &t.name, &matching_qos(t, 1000))?;
     let reactor = Reactor::new()?;
     sub.register(&reactor, 0)?;
