@@ -2,8 +2,9 @@
 //!
 //! Plain serde structs whose field order and types follow the `.msg` definitions exactly, so
 //! that CDR (XCDR1, positional) encodes them byte for byte as rosidl-generated code does.
-//! Peers match on topic and type *name* only (no type hash is exchanged), so [`MsgDef`] carries
-//! the exact names plus the `.msg` text needed for rosbag2/MCAP schemas (`ros2msg` encoding).
+//! RustDDS peers match on topic and type *name* only (no type hash is exchanged), so [`MsgDef`]
+//! carries the exact names plus the `.msg` text needed for rosbag2/MCAP schemas (`ros2msg`
+//! encoding); [`type_hash`] computes the RIHS01 hashes ROS 2 Jazzy derives from that text.
 //!
 //! No DDS dependency here: nodes pass `T::PACKAGE` and `T::NAME` to
 //! `ros2_client::MessageTypeName::new`.
@@ -14,6 +15,7 @@ pub mod pendubot_msgs;
 pub mod rosgraph_msgs;
 pub mod sensor_msgs;
 pub mod std_msgs;
+pub mod type_hash;
 
 use serde::{de::DeserializeOwned, Serialize};
 
@@ -113,6 +115,10 @@ pub trait RosMessage: Serialize + DeserializeOwned {
     /// Schema text in the `ros2msg` encoding (see [`MsgDef::schema_text`]).
     fn schema_text() -> String {
         Self::DEF.schema_text()
+    }
+    /// RIHS01 type hash (see [`type_hash`]).
+    fn type_hash() -> Result<String, type_hash::TypeHashError> {
+        Self::DEF.type_hash()
     }
 }
 
