@@ -3,7 +3,8 @@
 //! A bag is a directory with `metadata.yaml` and one MCAP file `<dirname>_0.mcap` in the
 //! `ros2` profile: schemas `pkg/msg/Type` in the `ros2msg` encoding (our
 //! [`RosMessage::schema_text`]), channels with `cdr` messages and the metadata
-//! `offered_qos_profiles` / `topic_type_hash`, messages as on the wire (4-byte encapsulation
+//! `offered_qos_profiles` / `topic_type_hash` (RIHS01, computed from the definitions by
+//! [`pendubot_msgs::type_hash`]), messages as on the wire (4-byte encapsulation
 //! header, then CDR), chunked and indexed, a summary with statistics, and a `rosbag2` metadata
 //! record holding the serialized metadata. See `shared/notes/rosbag2-mcap.md`.
 //!
@@ -24,7 +25,10 @@ pub use qos::{offered_qos_yaml, parse_offered_qos, Qos};
 pub use reader::{
     info, repair, BagInfo, BagMessage, BagReader, Messages, MetadataSource, TopicInfo,
 };
-pub use writer::{BagSummary, BagWriter, TopicId, TopicSummary, WriterOptions};
+pub use writer::{
+    ros_distro_from_env, BagSummary, BagWriter, TopicId, TopicSummary, WriterOptions,
+    DEFAULT_ROS_DISTRO,
+};
 
 /// Chunk compression of [`WriterOptions::compression`] (variants with the `zstd`/`lz4`
 /// features).

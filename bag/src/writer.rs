@@ -13,6 +13,7 @@ use crate::metadata::{
 };
 use crate::qos::{offered_qos_yaml, parse_offered_qos, Qos};
 use crate::{io_err, BagError, Result};
+use pendubot_msgs::type_hash::schema_type_hash;
 use pendubot_msgs::RosMessage;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::{self, File};
@@ -33,7 +34,8 @@ pub struct WriterOptions {
     pub compression: Option<mcap::Compression>,
     /// `fsync` the file after every closed chunk (survives power loss, costs a disk flush).
     pub sync_chunks: bool,
-    /// `ros_distro` of the metadata; `None`: `$ROS_DISTRO`, or empty when unset.
+    /// `ros_distro` of the metadata; `None`: `$ROS_DISTRO`, or [`DEFAULT_ROS_DISTRO`] when
+    /// that is unset or empty.
     pub ros_distro: Option<String>,
     /// Extra `custom_data` entries of the metadata.
     pub custom_data: BTreeMap<String, String>,
@@ -50,6 +52,20 @@ impl Default for WriterOptions {
             custom_data: BTreeMap::new(),
         }
     }
+}
+
+/// The ROS 2 distribution a bag claims when neither [`WriterOptions::ros_distro`] nor
+/// `$ROS_DISTRO` names one: the distribution whose formats (RIHS01 type hashes, metadata
+/// version 8 readers) the bags are written and tested for.
+pub const DEFAULT_ROS_DISTRO: &str = "jazzy";
+
+/// `$ROS_DISTRO`, or [`DEFAULT_ROS_DISTRO`] when unset or empty.
+pub fn ros_distro_from_env() -> String {
+    std::env::var("ROS_DISTRO")
+        .ok()
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| DEFAULT_ROS_DISTRO.to_string())
 }
 
 /// A topic of a [`BagWriter`] (returned by [`BagWriter::add_topic`]).
@@ -208,7 +224,8 @@ impl BagWriter {
 
     /// Adds a topic: schema `type_name` (`pkg/msg/Type`, encoding `ros2msg`, data
     /// `schema_text`), channel `name` (encoding `cdr`) with metadata `offered_qos_profiles`
-    /// (normalized to the version 4–8 string form) and an empty `topic_type_hash`.
+    /// (normalized to the version 4–8 string form) and `topic_type_hash`: the RIHS01 hash
+    /// computed from `schema_text` (empty if the text is not a complete `ros2msg` definition).
     ///
     /// `offered_qos_yaml` may be in the 4–8 or the 9 form (see [`crate::qos`]); build it with
     /// [`crate::offered_qos_yaml`]. Adding the same topic again returns its id; the same name
@@ -224,13 +241,16 @@ impl BagWriter {
         self.add_topic_with_hash(name, type_name, schema_text, &qos, "")
     }
 
-    /// [`Self::add_topic`] for a message type of ours, with QoS profiles.
+    /// [`Self::add_topic`] for a message type of ours, with QoS profiles and its type hash.
     pub fn add_msg_topic<M: RosMessage>(&mut self, name: &str, qos: &[Qos]) -> Result<TopicId> {
-        self.add_topic_with_hash(name, &M::full_name(), &M::schema_text(), qos, "")
+        let hash = M::type_hash().map_err(|e| BagError::InvalidTopic(format!("{name}: {e}")))?;
+        self.add_topic_with_hash(name, &M::full_name(), &M::schema_text(), qos, &hash)
     }
 
-    /// [`Self::add_topic`] with parsed profiles and a type description hash (`RIHS01_…`, or
-    /// empty) for the channel's `topic_type_hash` and the metadata's `type_description_hash`.
+    /// [`Self::add_topic`] with parsed profiles and a type description hash (`RIHS01_…`) for
+    /// the channel's `topic_type_hash` and the metadata's `type_description_hash`. An empty
+    /// `type_hash` means: the RIHS01 hash computed from `schema_text`, or empty if that is not
+    /// a complete `ros2msg` definition.
     pub fn add_topic_with_hash(
         &mut self,
         name: &str,
@@ -239,6 +259,13 @@ impl BagWriter {
         qos: &[Qos],
         type_hash: &str,
     ) -> Result<TopicId> {
+        let computed;
+        let type_hash = if type_hash.is_empty() {
+            computed = schema_type_hash(type_name, schema_text).unwrap_or_default();
+            computed.as_str()
+        } else {
+            type_hash
+        };
         if !name.starts_with('/') || name.len() < 2 || name.contains(char::is_whitespace) {
             return Err(BagError::InvalidTopic(format!(
                 "{name:?}: topic names in a bag are absolute (\"/ns/name\")"
@@ -542,7 +569,7 @@ impl BagWriter {
                 .options
                 .ros_distro
                 .clone()
-                .unwrap_or_else(|| std::env::var("ROS_DISTRO").unwrap_or_default()),
+                .unwrap_or_else(ros_distro_from_env),
         }
     }
 

@@ -17,6 +17,9 @@ import json
 import sys
 from pathlib import Path
 
+# RIHS01 hash ROS 2 Jazzy publishes for sensor_msgs/msg/JointState (`ros2 topic info --verbose`).
+JAZZY_JOINT_STATE_HASH = "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e"
+
 try:
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
@@ -91,7 +94,7 @@ def main():
     eq(len(info["files"]), 1, "files")
     eq(info["files"][0]["path"], expected["file"], "files[0].path")
     eq(info["files"][0]["message_count"], want_total, "files[0].message_count")
-    check("ros_distro" in info, "ros_distro present")
+    eq(info["ros_distro"], expected["ros_distro"], "ros_distro")
     for key, value in expected["custom_data"].items():
         eq(info["custom_data"][key], value, f"custom_data[{key}]")
     meta_topics = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
@@ -102,7 +105,10 @@ def main():
         eq(tm["serialization_format"], "cdr", f"{name} serialization_format")
         eq(t["message_count"], want_topics[name]["count"], f"{name} metadata count")
         check(isinstance(tm["offered_qos_profiles"], str), f"{name}: v8 QoS is a string")
-        check("type_description_hash" in tm, f"{name}: type_description_hash key")
+        eq(tm["type_description_hash"], want_topics[name]["type_hash"],
+           f"{name}: type_description_hash")
+        if tm["type"] == "sensor_msgs/msg/JointState":
+            eq(tm["type_description_hash"], JAZZY_JOINT_STATE_HASH, f"{name}: Jazzy's hash")
         qos = YAML(typ="safe").load(tm["offered_qos_profiles"])
         eq(len(qos), 1, f"{name} QoS profiles")
         check(isinstance(qos[0]["reliability"], int), f"{name}: v8 QoS enums are integers")
@@ -128,7 +134,8 @@ def main():
             check(name in want_topics, f"unexpected channel {name}")
             eq(channel.message_encoding, "cdr", f"{name} message_encoding")
             check("offered_qos_profiles" in channel.metadata, f"{name} channel QoS metadata")
-            check("topic_type_hash" in channel.metadata, f"{name} channel topic_type_hash")
+            eq(channel.metadata.get("topic_type_hash"), want_topics[name]["type_hash"],
+               f"{name} channel topic_type_hash")
             eq(
                 YAML(typ="safe").load(channel.metadata["offered_qos_profiles"]),
                 YAML(typ="safe").load(meta_topics[name]["topic_metadata"]["offered_qos_profiles"]),
@@ -182,6 +189,7 @@ def main():
             eq(c.msgtype, want["type"], f"rosbags {name} type")
             eq(c.msgcount, want["count"], f"rosbags {name} count")
             eq(c.msgdef.data, want["schema"], f"rosbags {name} msgdef from the MCAP schema")
+            eq(c.digest, want["type_hash"], f"rosbags {name} type_description_hash")
             qos = c.ext.offered_qos_profiles
             eq(len(qos), 1, f"rosbags {name} QoS")
             eq(qos[0].reliability, QosReliability[want["qos"]["reliability"].upper()],
@@ -196,6 +204,13 @@ def main():
 
     rosbags_count = {name: 0 for name in want_topics}
     with AnyReader([bag]) as reader:
+        # AnyReader compares each connection's hash with its own hash_rihs01 of the schema
+        # (and refuses the bag on a mismatch); say so explicitly too.
+        for conn in reader.connections:
+            eq(conn.digest, want_topics[conn.topic]["type_hash"], f"rosbags {conn.topic} digest")
+            if conn.digest:
+                eq(reader.typestore.hash_rihs01(conn.msgtype), conn.digest,
+                   f"rosbags hash_rihs01 of the {conn.topic} schema")
         for conn, timestamp, rawdata in reader.messages():
             name = conn.topic
             k = rosbags_count[name]
@@ -210,7 +225,8 @@ def main():
 
     print(
         f"python readers OK: {want_total} messages on {len(want_topics)} topics decoded by "
-        f"mcap-ros2-support and rosbags; metadata.yaml, Statistics and serialized_metadata agree"
+        f"mcap-ros2-support and rosbags; metadata.yaml, Statistics and serialized_metadata agree; "
+        f"type hashes equal rosbags' hash_rihs01"
     )
 
 

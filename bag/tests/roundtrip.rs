@@ -11,6 +11,10 @@ use pendubot_msgs::pendubot_msgs::{Jump, SupervisorStatus};
 use pendubot_msgs::sensor_msgs::JointState;
 use pendubot_msgs::RosMessage;
 
+/// `ros2 topic info --verbose` of a ROS 2 Jazzy `joint_states` publisher.
+const JAZZY_JOINT_STATE_HASH: &str =
+    "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e";
+
 fn options() -> WriterOptions {
     WriterOptions {
         ros_distro: Some("jazzy".into()),
@@ -117,10 +121,23 @@ fn write_and_read_back() {
             ch.topic
         );
         assert_eq!(ch.message_encoding, "cdr");
-        assert_eq!(ch.metadata["topic_type_hash"], "");
         assert!(ch.metadata["offered_qos_profiles"].starts_with("- history: 1\n"));
         let schema = ch.schema.as_ref().unwrap();
         assert_eq!(schema.encoding, "ros2msg");
+        // The RIHS01 hash of the channel's schema, in the channel and in metadata.yaml.
+        let hash = &ch.metadata["topic_type_hash"];
+        let text = std::str::from_utf8(&schema.data).unwrap();
+        assert_eq!(
+            hash,
+            &pendubot_msgs::type_hash::schema_type_hash(&schema.name, text).unwrap(),
+            "{}",
+            ch.topic
+        );
+        let t = m.topics.iter().find(|t| t.name == ch.topic).unwrap();
+        assert_eq!(&t.type_description_hash, hash, "{}", ch.topic);
+        if schema.name == "sensor_msgs/msg/JointState" {
+            assert_eq!(hash, JAZZY_JOINT_STATE_HASH);
+        }
     }
     let idx = &summary.metadata_indexes[0];
     assert_eq!(idx.name, "rosbag2");
@@ -169,6 +186,64 @@ fn write_and_read_back() {
     ));
     assert!(text.contains("\nDropped messages:  3 (/pendubot/joint_states: 3)\n"));
     assert!(!text.contains("Complete:"));
+}
+
+/// Without `ros_distro` in the options a bag claims `$ROS_DISTRO`, or Jazzy; the string API
+/// computes the type hash from the schema text, and leaves it empty for a text it cannot read.
+#[test]
+fn distro_default_and_hash_of_the_string_api() {
+    let dir = fresh_dir("distro-default");
+    let mut w = BagWriter::create(&dir, WriterOptions::default()).unwrap();
+    let q = [Qos::keep_last(4).best_effort()];
+    let yaml = pendubot_bag::offered_qos_yaml(&q);
+    let js = w
+        .add_topic(
+            JOINT_STATES,
+            &JointState::full_name(),
+            &JointState::schema_text(),
+            &yaml,
+        )
+        .unwrap();
+    // A definition without its nested types: no hash rather than a wrong one.
+    w.add_topic(
+        "/partial",
+        "sensor_msgs/msg/JointState",
+        &JointState::schema_text(),
+        &yaml,
+    )
+    .unwrap();
+    w.add_topic("/incomplete", "a/msg/B", "std_msgs/Header header\n", &yaml)
+        .unwrap();
+    w.write_msg(js, T0, T0, &joint_state(0)).unwrap();
+    let s = w.finish().unwrap();
+    let env = std::env::var("ROS_DISTRO").unwrap_or_default();
+    let want = if env.trim().is_empty() {
+        "jazzy"
+    } else {
+        env.trim()
+    };
+    assert_eq!(s.metadata.ros_distro, want);
+    assert_eq!(pendubot_bag::DEFAULT_ROS_DISTRO, "jazzy");
+    let hashes: Vec<(&str, &str)> = s
+        .metadata
+        .topics
+        .iter()
+        .map(|t| (t.name.as_str(), t.type_description_hash.as_str()))
+        .collect();
+    assert_eq!(
+        hashes,
+        [
+            (JOINT_STATES, JAZZY_JOINT_STATE_HASH),
+            ("/partial", JAZZY_JOINT_STATE_HASH),
+            ("/incomplete", "")
+        ]
+    );
+    let r = BagReader::open(&dir).unwrap();
+    assert_eq!(r.metadata().ros_distro, want);
+    assert_eq!(
+        r.topic(JOINT_STATES).unwrap().type_description_hash,
+        JAZZY_JOINT_STATE_HASH
+    );
 }
 
 #[test]

@@ -108,7 +108,8 @@ pub fn expected_from_bag(dir: &Path, min_chunks: u64) -> Value {
                 })
                 .collect();
             let q = t.qos[0];
-            json!({"name": t.name, "type": t.type_name, "schema": t.schema_text, "count": messages.len(),
+            json!({"name": t.name, "type": t.type_name, "schema": t.schema_text,
+                   "type_hash": t.type_description_hash, "count": messages.len(),
                    "qos": {"reliability": q.reliability.as_str(),
                            "durability": q.durability.as_str(), "depth": q.depth},
                    "messages": messages})
@@ -332,32 +333,19 @@ pub fn write_fixture(dir: &Path, samples: u64, options: WriterOptions) -> Fixtur
     let start = written.iter().map(|m| m.log_time).min().unwrap();
     let end = written.iter().map(|m| m.log_time).max().unwrap();
     let defs = [
-        (
-            JOINT_STATES,
-            JointState::full_name(),
-            JointState::schema_text(),
-            LOOP_QOS,
-        ),
-        (
-            STATUS,
-            SupervisorStatus::full_name(),
-            SupervisorStatus::schema_text(),
-            LOOP_QOS,
-        ),
-        (JUMPS, Jump::full_name(), Jump::schema_text(), LATCHED_QOS),
-        (
-            DISTURBANCE_ACK,
-            DisturbanceAck::full_name(),
-            DisturbanceAck::schema_text(),
-            COMMAND_QOS,
-        ),
+        (JOINT_STATES, JointState::DEF, LOOP_QOS),
+        (STATUS, SupervisorStatus::DEF, LOOP_QOS),
+        (JUMPS, Jump::DEF, LATCHED_QOS),
+        (DISTURBANCE_ACK, DisturbanceAck::DEF, COMMAND_QOS),
     ];
     let topics: Vec<Value> = defs
         .iter()
-        .map(|(name, ty, schema, qos)| {
+        .map(|(name, def, qos)| {
             let q = Qos::from_description(qos).unwrap();
             let messages = msgs.iter().find(|(t, _)| t == name).unwrap().1.clone();
-            json!({"name": name, "type": ty, "schema": schema, "count": messages.len(),
+            let (ty, schema, hash) = (def.full_name(), def.schema_text(), def.type_hash().unwrap());
+            json!({"name": name, "type": ty, "schema": schema, "type_hash": hash,
+                   "count": messages.len(),
                    "qos": {"reliability": q.reliability.as_str(),
                            "durability": q.durability.as_str(), "depth": q.depth},
                    "messages": messages})
