@@ -140,10 +140,11 @@ fn experiment_3_live_with_inject_record_watch_and_plot() {
         "{info}"
     );
     assert!(info.contains("Dropped messages:  0"), "{info}");
-    // An independent reader opens it (when the test peers are installed, as in CI).
+    // An independent reader opens it (when the test peers are installed, as in CI); rosbags
+    // checks every recorded RIHS01 type hash against its own hash of the recorded schema.
     if let Some(py) = std::env::var_os("PENDUBOT_PYTHON") {
         let check = format!(
-            "from rosbags.highlevel import AnyReader\nfrom pathlib import Path\nwith AnyReader([Path('{}')]) as r:\n    c=[x for x in r.connections if x.topic=='/pendubot/supervisor/jumps']\n    rules=[r.deserialize(raw, con.msgtype).rule for con,_,raw in r.messages(connections=c)]\n    print(rules)\n    assert 8 in rules, rules\n",
+            "from rosbags.highlevel import AnyReader\nfrom pathlib import Path\nwith AnyReader([Path('{}')]) as r:\n    assert all(x.digest.startswith('RIHS01_') for x in r.connections), [(x.topic, x.digest) for x in r.connections]\n    c=[x for x in r.connections if x.topic=='/pendubot/supervisor/jumps']\n    rules=[r.deserialize(raw, con.msgtype).rule for con,_,raw in r.messages(connections=c)]\n    print(rules)\n    assert 8 in rules, rules\n",
             bag.display()
         );
         let o = Command::new(py).args(["-c", &check]).output().unwrap();

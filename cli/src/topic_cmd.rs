@@ -4,7 +4,7 @@ use anyhow::Result;
 use clap::{Args, Subcommand};
 use pendubot_nodes::config::LoadedLaunch;
 use pendubot_nodes::dds::Network;
-use pendubot_nodes::topic_tools::{discover, run_on_topic, Action};
+use pendubot_nodes::topic_tools::{discover, run_on_topic, Action, Endpoint};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -108,18 +108,31 @@ pub fn run(a: TopicArgs) -> Result<bool> {
             let Some(t) = topics.iter().find(|t| t.name == topic) else {
                 anyhow::bail!("topic {topic} not found on domain {}", net.domain_id);
             };
+            // The RIHS01 hash of this build's definition of the type, to compare with what
+            // ROS 2 (Iron and later) endpoints announce in their USER_DATA.
+            let ours = pendubot_msgs::all_definitions()
+                .into_iter()
+                .find(|d| d.full_name() == t.type_name)
+                .and_then(|d| d.type_hash().ok());
             println!(
-                "Topic: {}\nType: {}\nPublisher count: {}",
+                "Topic: {}\nType: {}\nType hash: {}\nPublisher count: {}",
                 t.name,
                 t.type_name,
+                ours.as_deref().unwrap_or("(type unknown to this build)"),
                 t.publishers.len()
             );
+            let announced = |e: &Endpoint| match (&e.type_hash, &ours) {
+                (None, _) => String::new(),
+                (Some(h), Some(o)) if h == o => "  type hash: same".to_string(),
+                (Some(h), Some(_)) => format!("  type hash: {h} DIFFERS from this build's"),
+                (Some(h), None) => format!("  type hash: {h}"),
+            };
             for p in &t.publishers {
-                println!("  publisher {}  QoS: {}", p.guid, p.qos);
+                println!("  publisher {}  QoS: {}{}", p.guid, p.qos, announced(p));
             }
             println!("Subscription count: {}", t.subscribers.len());
             for s in &t.subscribers {
-                println!("  subscriber {}  QoS: {}", s.guid, s.qos);
+                println!("  subscriber {}  QoS: {}{}", s.guid, s.qos, announced(s));
             }
         }
         What::Echo {

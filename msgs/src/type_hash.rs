@@ -454,3 +454,20 @@ pub fn is_rihs01(s: &str) -> bool {
                 .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
     })
 }
+
+/// The USER_DATA QoS text with which ROS 2 (Iron and later, `rmw_dds_common`) announces an
+/// endpoint's type hash on discovery: `typehash=RIHS01_…;`.
+pub fn user_data_for(hash: &str) -> String {
+    format!("typehash={hash};")
+}
+
+/// The type hash in a discovered endpoint's USER_DATA (`key=value;` pairs, as `rmw_dds_common`
+/// writes them), if it announces a well-formed one.
+pub fn hash_from_user_data(user_data: &[u8]) -> Option<String> {
+    let text = std::str::from_utf8(user_data).ok()?;
+    text.split(';')
+        .filter_map(|pair| pair.split_once('='))
+        .find(|(key, _)| key.trim() == "typehash")
+        .map(|(_, value)| value.trim().trim_end_matches('\0').to_string())
+        .filter(|h| is_rihs01(h))
+}

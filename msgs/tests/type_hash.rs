@@ -379,3 +379,19 @@ for name in sorted(types):
     }
     assert_eq!(ours, theirs);
 }
+
+#[test]
+fn user_data_of_discovery() {
+    use pendubot_msgs::type_hash::{hash_from_user_data, user_data_for};
+    let h = JointState::type_hash().unwrap();
+    let ud = user_data_for(&h);
+    assert_eq!(ud, format!("typehash={h};"));
+    assert_eq!(hash_from_user_data(ud.as_bytes()), Some(h.clone()));
+    // Other pairs around it, and the NUL some DDS implementations pad the octets with.
+    let padded = format!("enclave=/;typehash={h};\0");
+    assert_eq!(hash_from_user_data(padded.as_bytes()), Some(h.clone()));
+    assert_eq!(hash_from_user_data(b""), None);
+    assert_eq!(hash_from_user_data(b"typehash=RIHS01_00;"), None);
+    assert_eq!(hash_from_user_data(b"enclave=/;"), None);
+    assert_eq!(hash_from_user_data(&[0xff, 0xfe]), None);
+}

@@ -30,6 +30,9 @@ pub struct TopicInfo {
 pub struct Endpoint {
     pub guid: String,
     pub qos: String,
+    /// RIHS01 type hash the endpoint announced in its USER_DATA (ROS 2 Iron and later do;
+    /// RustDDS endpoints, ours included, announce none).
+    pub type_hash: Option<String>,
 }
 
 /// `rt/ns/name` → `/ns/name` (non-ROS DDS topics are kept as they are).
@@ -99,6 +102,7 @@ pub fn discover_in(ctx: &Context) -> Vec<TopicInfo> {
         let e = Endpoint {
             guid: format!("{:?}", w.writer_proxy.remote_writer_guid),
             qos: describe_qos(&t.qos()),
+            type_hash: pendubot_msgs::type_hash::hash_from_user_data(&w.user_data),
         };
         entry(&mut topics, t.topic_name(), &t.type_name)
             .publishers
@@ -109,6 +113,7 @@ pub fn discover_in(ctx: &Context) -> Vec<TopicInfo> {
         let e = Endpoint {
             guid: format!("{:?}", r.reader_proxy.remote_reader_guid),
             qos: describe_qos(&t.qos()),
+            type_hash: pendubot_msgs::type_hash::hash_from_user_data(&r.user_data),
         };
         entry(&mut topics, t.topic_name(), t.type_name())
             .subscribers
