@@ -91,9 +91,21 @@ fn rosout_log_hash_as_jazzy_publishes() {
     );
     assert_eq!(
         schema_type_hash("rcl_interfaces/msg/Log", &schema).unwrap(),
-        "RIHS01_e28ce254ca8abc06abf92773b74602cdbf116ed34fbaf294fb9f81da9f318eac"
+        ROSOUT_LOG_HASH
     );
+    // A definition of this crate, when it has one, hashes the same.
+    if let Some(def) = all_definitions()
+        .into_iter()
+        .find(|d| d.full_name() == "rcl_interfaces/msg/Log")
+    {
+        assert_eq!(def.type_hash().unwrap(), ROSOUT_LOG_HASH);
+    }
 }
+
+/// `rcl_interfaces/msg/Log` of Jazzy (rmw_zenoh liveliness tokens of Jazzy nodes' /rosout, and
+/// generated type tables).
+const ROSOUT_LOG_HASH: &str =
+    "RIHS01_e28ce254ca8abc06abf92773b74602cdbf116ed34fbaf294fb9f81da9f318eac";
 
 /// Fixed arrays (`float64[9]`, type id 59 with capacity 9), default values (Quaternion's `w 1`,
 /// not hashed) and two packages of nested types sorted by name: `sensor_msgs/msg/Imu`.
@@ -394,4 +406,27 @@ fn user_data_of_discovery() {
     assert_eq!(hash_from_user_data(b"typehash=RIHS01_00;"), None);
     assert_eq!(hash_from_user_data(b"enclave=/;"), None);
     assert_eq!(hash_from_user_data(&[0xff, 0xfe]), None);
+}
+
+/// The hash table of docs/topics.md is what the code computes, for every type of the crate.
+#[test]
+fn docs_table_is_current() {
+    let doc =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/topics.md")).unwrap();
+    let rows: BTreeMap<String, String> = doc
+        .lines()
+        .filter_map(|l| {
+            let cells: Vec<&str> = l.split('|').map(|c| c.trim().trim_matches('`')).collect();
+            (cells.len() == 4 && cells[2].starts_with("RIHS01_"))
+                .then(|| (cells[1].to_string(), cells[2].to_string()))
+        })
+        .collect();
+    let mut ours: BTreeMap<String, String> = all_definitions()
+        .iter()
+        .map(|d| (d.full_name(), d.type_hash().unwrap()))
+        .collect();
+    // /rosout's type, listed whether or not this build defines it (its hash is checked above).
+    ours.entry("rcl_interfaces/msg/Log".into())
+        .or_insert_with(|| ROSOUT_LOG_HASH.into());
+    assert_eq!(rows, ours, "docs/topics.md type hash table");
 }
