@@ -171,7 +171,7 @@ fn sim(scenario: Option<PathBuf>, seconds: f64, repeat: usize, json: bool) -> Re
     let mut rates = Vec::new();
     let mut allocs = 0;
     for _ in 0..repeat.max(1) {
-        let mut r = build(&sc, &design);
+        let mut r = build(&sc, design.assemble(&sc)?);
         let before = ALLOCATIONS.load(Ordering::Relaxed);
         let t0 = Instant::now();
         for _ in 0..n {

@@ -57,14 +57,15 @@ struct Recording {
     u: Vec<f64>,
 }
 
-fn record(sc: &Scenario, design: &Design) -> Recording {
+fn record(sc: &Scenario, design: &Design) -> Result<Recording> {
     let mut x = Vec::new();
     let mut u = Vec::new();
-    run_sim(sc, design, StopRule::FullDuration, |s| {
+    let stack = design.assemble(sc)?;
+    run_sim(sc, stack, StopRule::FullDuration, |s| {
         x.push(s.x);
         u.push(s.u);
     });
-    Recording { ts: sc.ts, x, u }
+    Ok(Recording { ts: sc.ts, x, u })
 }
 
 fn quantize(a: f64, res: f64) -> f64 {
@@ -147,7 +148,7 @@ pub fn run(scenario: Option<PathBuf>, runs: usize, seed: u64, json: bool) -> Res
     )?;
     let mut rec_sc = sc.clone();
     rec_sc.plant.hardware.counts_per_rev = 0; // the recording is the true motion
-    let rec = record(&rec_sc, &design);
+    let rec = record(&rec_sc, &design)?;
     eprintln!(
         "bench observers: recorded {} samples of {} ({} s)",
         rec.x.len(),
@@ -176,14 +177,16 @@ pub fn run(scenario: Option<PathBuf>, runs: usize, seed: u64, json: bool) -> Res
             base.controller.observer = *cfg;
             let ok = (0..runs)
                 .into_par_iter()
-                .map(|i| {
+                .map(|i| -> Result<bool> {
                     let s = campaign_scenario(&base, seed, i, 60.0);
-                    let r = run_sim(&s, &design, StopRule::HeldFor(5.0), |_| {});
+                    let r = run_sim(&s, design.assemble(&s)?, StopRule::HeldFor(5.0), |_| {});
                     bar.inc(1);
-                    r.caught
+                    Ok(r.caught
                         && r.catch_time_s
-                            .is_some_and(|t| r.steps as f64 * s.ts - t >= 5.0 - 1e-9)
+                            .is_some_and(|t| r.steps as f64 * s.ts - t >= 5.0 - 1e-9))
                 })
+                .collect::<Result<Vec<bool>>>()?
+                .into_iter()
                 .filter(|ok| *ok)
                 .count();
             Some(ok as f64 / runs as f64)

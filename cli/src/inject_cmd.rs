@@ -90,7 +90,8 @@ pub fn run(a: InjectArgs) -> Result<bool> {
         },
         What::Noise { std } => Disturbance::SensorNoise { at, std },
     };
-    d.check().map_err(|(key, msg)| anyhow!("--{key}: {msg}"))?;
+    d.check()
+        .map_err(|e| anyhow!("--{}: {}", e.path, e.message))?;
     if !(a.timeout.is_finite() && a.timeout > 0.0) {
         return Err(anyhow!("--timeout: {}: expected > 0 s", a.timeout));
     }

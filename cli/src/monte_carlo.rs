@@ -86,7 +86,8 @@ pub fn run(a: &SimArgs, loaded: &LoadedScenario, design: &Design) -> Result<bool
     if let Some(i) = a.replay {
         let s = campaign_scenario(base, a.seed, i, a.max_time);
         let mut samples = Vec::new();
-        let summary = run_sim(&s, design, StopRule::HeldFor(a.hold), |x| samples.push(*x));
+        let stack = design.assemble(&s)?;
+        let summary = run_sim(&s, stack, StopRule::HeldFor(a.hold), |x| samples.push(*x));
         let th = s
             .controller
             .supervisor
@@ -114,17 +115,17 @@ pub fn run(a: &SimArgs, loaded: &LoadedScenario, design: &Design) -> Result<bool
     );
     let results: Vec<(usize, Scenario, RunSummary, bool)> = (0..n)
         .into_par_iter()
-        .map(|i| {
+        .map(|i| -> Result<_> {
             let s = campaign_scenario(base, a.seed, i, a.max_time);
-            let summary = run_sim(&s, design, StopRule::HeldFor(a.hold), |_| {});
+            let summary = run_sim(&s, design.assemble(&s)?, StopRule::HeldFor(a.hold), |_| {});
             let held = summary.caught
                 && summary
                     .catch_time_s
                     .is_some_and(|t| summary.steps as f64 * s.ts - t >= a.hold - 1e-9);
             bar.inc(1);
-            (i, s, summary, held)
+            Ok((i, s, summary, held))
         })
-        .collect();
+        .collect::<Result<_>>()?;
     bar.finish_and_clear();
     let successes = results.iter().filter(|r| r.3).count();
     let mut times: Vec<f64> = results

@@ -63,7 +63,7 @@ pub fn run(a: SimArgs) -> Result<bool> {
     }
     let mut samples: Vec<Sample> = Vec::new();
     let keep = !a.no_output;
-    let summary = run_sim(sc, &design, StopRule::FullDuration, |s| {
+    let summary = run_sim(sc, design.assemble(sc)?, StopRule::FullDuration, |s| {
         if keep {
             samples.push(*s)
         }
@@ -131,7 +131,7 @@ pub fn print_text(name: &str, s: &RunSummary) {
         "t [s]", "from", "to", "p", "rule"
     );
     for j in &s.jumps {
-        let why = pendubot_core::supervisor::Rule(j.rule).description();
+        let why = pendubot_core::supervisor::Rule::describe_number(j.rule);
         println!(
             "{:>9.4}  {:>5} -> {:<5} {:>2}  {:>4}  {why}",
             j.t, j.from, j.to, j.p, j.rule
@@ -209,7 +209,7 @@ fn write_bag(dir: &Path, summary: &RunSummary, samples: &[Sample], ts: f64) -> R
                 from_p: j.p,
                 to_p: j.p,
                 rule: j.rule,
-                reason: pendubot_core::supervisor::Rule(j.rule).description().into(),
+                reason: pendubot_core::supervisor::Rule::describe_number(j.rule).into(),
             };
             w.write_msg(jumps, log, log, &jm)?;
             last_jump = Some(j);

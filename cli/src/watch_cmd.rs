@@ -210,7 +210,7 @@ pub fn run(a: WatchArgs) -> Result<bool> {
                     "  t = {:9.4} s  {what}  rule {:>2}: {}\x1b[K",
                     j.header.stamp.as_secs_f64(),
                     j.rule,
-                    Rule(j.rule).description()
+                    Rule::describe_number(j.rule)
                 );
             }
             let _ = write!(f, "\x1b[J");

@@ -4,10 +4,12 @@
 //! clocks, no threads, no DDS. The offline simulator (`sim`) and the ROS 2 nodes run this same
 //! code. Layers, bottom up: [`model`] → [`laws`] → [`supervisor`] (+ [`observers`]) →
 //! [`plant`] (simulated hardware) → [`sim`] (closed loop); [`design`] computes what the
-//! supervisor needs for a given plant; [`config`] holds the validated configuration types.
+//! supervisor needs for a given plant and assembles the controller [`stages`] of a scenario
+//! from it; [`config`] holds the validated configuration types; [`Error`] is the core's error.
 
 pub mod config;
 pub mod design;
+mod error;
 pub mod laws;
 pub mod linalg;
 pub mod model;
@@ -17,3 +19,5 @@ pub mod rng;
 pub mod sim;
 pub mod stages;
 pub mod supervisor;
+
+pub use error::Error;

@@ -493,7 +493,7 @@ fn params_check_rejects_singular_inertia() {
     let e = p
         .check()
         .expect_err("theta1*theta2 < theta3^2 must be rejected");
-    assert!(e.contains("theta"), "{e}");
+    assert!(e.message.contains("theta"), "{e}");
     // Just above the limit is accepted.
     let mut p = Params::p1();
     p.theta[2] = (0.0271f64 * 0.0091).sqrt() * 0.999;

@@ -437,8 +437,8 @@ fn hgo_gains_must_be_positive() {
         velocity_limit: None,
         substeps: 1,
     };
-    let (key, msg) = bad.check().expect_err("h_p = 0 is not Hurwitz");
-    assert_eq!(key, "h_p[1]", "{msg}");
+    let e = bad.check().expect_err("h_p = 0 is not Hurwitz");
+    assert_eq!(e.path, "h_p[1]", "{}", e.message);
     let bad = ObserverConfig::HighGain {
         epsilon: 0.0,
         h_p: [2.0, 2.0],
@@ -448,7 +448,7 @@ fn hgo_gains_must_be_positive() {
         velocity_limit: None,
         substeps: 1,
     };
-    assert_eq!(bad.check().unwrap_err().0, "epsilon");
+    assert_eq!(bad.check().unwrap_err().path, "epsilon");
 }
 
 #[test]
@@ -590,7 +590,7 @@ fn ekf_models_the_quantization_noise() {
         measurement_noise_std: 0.0,
         initial_velocity_std: 5.0,
     };
-    assert_eq!(bad.check().unwrap_err().0, "measurement_noise_std");
+    assert_eq!(bad.check().unwrap_err().path, "measurement_noise_std");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -944,7 +944,8 @@ fn swing_up_with(observer: ObserverConfig) -> pendubot_core::sim::RunSummary {
     .unwrap();
     sc.controller.observer = observer;
     sc.validate().unwrap();
-    run(&sc, &design, StopRule::FullDuration, |_| {})
+    let stack = design.assemble(&sc).unwrap();
+    run(&sc, stack, StopRule::FullDuration, |_| {})
 }
 
 #[test]

@@ -2,6 +2,8 @@
 //! and the scenario (plant, controller, initial state, disturbances) they share.
 
 use anyhow::{anyhow, bail, Context, Result};
+use pendubot_core::config::{check_domain_id, check_duration, check_ts};
+use pendubot_core::laws::throw::ThrowKind;
 use pendubot_core::laws::Law;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -156,9 +158,9 @@ fn default_shutdown_timeout() -> f64 {
 pub const CATCH_LAWS: [Law; 2] = [Law::KappaU, Law::KappaR];
 pub const SWING_LAWS: [Law; 5] = [
     Law::KappaE,
-    Law::AlphaUrR,
-    Law::AlphaRuR,
-    Law::AlphaRU,
+    Law::Throw(ThrowKind::DownFromUr),
+    Law::Throw(ThrowKind::DownFromRu),
+    Law::Throw(ThrowKind::Up),
     Law::Kappa0,
 ];
 
@@ -261,24 +263,20 @@ impl LaunchConfig {
             bail!("namespace: {ns:?}: expected an absolute ROS namespace other than \"/\", e.g. /pendubot (letters, digits, _ and /, no segment starting with a digit)");
         }
         if let Some(d) = self.domain_id {
-            if d > 232 {
-                bail!("domain_id: {d}: expected 0..=232 (the ROS 2 domain range)");
-            }
+            check_domain_id(d.into())?;
         }
         if let Some(r) = self.rate_hz {
             if !(r.is_finite() && (1.0..=20000.0).contains(&r)) {
                 bail!("rate_hz: {r}: expected 1..=20000 Hz");
             }
         }
+        // The same bounds as the scenario's; the scenario with the overrides applied is
+        // validated again when a launch is set up (`graph::Setup::load`).
         if let Some(ts) = self.ts {
-            if !(ts.is_finite() && (1e-5..=0.05).contains(&ts)) {
-                bail!("ts: {ts}: expected a sample time in [1e-5, 0.05] s");
-            }
+            check_ts(ts)?;
         }
         if let Some(d) = self.duration {
-            if !(d.is_finite() && d > 0.0 && d <= 3600.0) {
-                bail!("duration: {d}: expected 0 < duration <= 3600 s");
-            }
+            check_duration(d)?;
         }
         let p = &self.plant;
         for (key, v, lo) in [

@@ -26,7 +26,7 @@ pub fn status(clock: &SampleClock, k: u64, d: &Decision, last: Option<&Jump>) ->
         last_jump_time: last.map_or(0.0, |j| j.t),
         last_jump_from: last.map_or(0, |j| j.from.q()),
         last_jump_to: last.map_or(0, |j| j.to.q()),
-        last_jump_rule: last.map_or(0, |j| j.rule.0),
+        last_jump_rule: last.map_or(0, |j| j.rule.number()),
         jumped: d.mode_jump.is_some() || d.path_jump.is_some(),
         angle_offsets: d.offsets,
         rezeroed: d.rezeroed,
@@ -42,15 +42,15 @@ pub fn jump(clock: &SampleClock, k: u64, j: &Jump) -> pm::Jump {
         to_q: j.to.q(),
         from_p: j.from_path.p(),
         to_p: j.to_path.p(),
-        rule: j.rule.0,
+        rule: j.rule.number(),
         reason: j.rule.description().to_string(),
     }
 }
 
 /// What a controller needs of a status message.
 pub fn decision(s: &SupervisorStatus, clock: &SampleClock) -> Result<Decision, String> {
-    let mode = Mode::try_from(s.q)?;
-    let path = Path::try_from(s.p)?;
+    let mode = Mode::try_from(s.q).map_err(|e| e.to_string())?;
+    let path = Path::try_from(s.p).map_err(|e| e.to_string())?;
     let law =
         Law::from_name(&s.active_law).ok_or_else(|| format!("unknown law {:?}", s.active_law))?;
     Ok(Decision {
@@ -82,7 +82,7 @@ pub fn jump_line(j: &Jump) -> String {
             j.t,
             j.from_path.p(),
             j.to_path.p(),
-            j.rule.0,
+            j.rule.number(),
             j.rule.description()
         )
     } else {
@@ -93,7 +93,7 @@ pub fn jump_line(j: &Jump) -> String {
             j.to.q(),
             j.from.name(),
             j.to.name(),
-            j.rule.0,
+            j.rule.number(),
             j.rule.description()
         )
     }

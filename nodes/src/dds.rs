@@ -4,6 +4,7 @@
 //! per node on top of RustDDS's own two).
 
 use anyhow::{anyhow, Context as _, Result};
+use pendubot_core::config;
 use pendubot_msgs::RosMessage;
 use ros2_client::{
     qos::{Durability, History, WhenFull},
@@ -30,10 +31,16 @@ impl Network {
             None => match std::env::var("ROS_DOMAIN_ID") {
                 Ok(v) if !v.trim().is_empty() => v
                     .trim()
-                    .parse::<u16>()
+                    .parse::<i64>()
                     .ok()
-                    .filter(|d| *d <= 232)
-                    .ok_or_else(|| anyhow!("ROS_DOMAIN_ID={v:?}: expected an integer 0..=232"))?,
+                    .filter(|d| config::check_domain_id(*d).is_ok())
+                    .map(|d| d as u16)
+                    .ok_or_else(|| {
+                        anyhow!(
+                            "ROS_DOMAIN_ID={v:?}: expected an integer 0..={}",
+                            config::MAX_DOMAIN_ID
+                        )
+                    })?,
                 _ => 0,
             },
         };

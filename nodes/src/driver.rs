@@ -41,7 +41,7 @@ impl Driver for SimDriver {
         Some(self.plant.state())
     }
     fn inject(&mut self, d: Disturbance) -> Result<(), String> {
-        d.check().map_err(|(k, m)| format!("{k}: {m}"))?;
+        d.check().map_err(|e| e.to_string())?;
         self.plant.schedule(d);
         Ok(())
     }

@@ -130,18 +130,13 @@ pub fn obtain_design(
     ts: f64,
     quiet: bool,
 ) -> Result<Design> {
-    use pendubot_core::design::{design, DesignOptions, PlantFingerprint};
+    use pendubot_core::design::{design, DesignOptions};
     let path = explicit.map(Path::to_path_buf).or(named);
-    let want = PlantFingerprint::of(&plant.params(), plant.hardware.torque_limit, ts);
     match path {
         Some(p) => {
             let d = load_design(&p)?;
-            if let Some(m) = d.plant.mismatch(&want) {
-                return Err(anyhow!(
-                    "{}: made for a different plant ({m}); rerun `pendubot design`",
-                    p.display()
-                ));
-            }
+            d.fits(plant, c, ts)
+                .map_err(|e| anyhow!("{}: {e}", p.display()))?;
             Ok(d)
         }
         None => {

@@ -4,10 +4,11 @@
 use crate::config::{ClockMode, LoadedLaunch};
 use crate::dds::Network;
 use crate::files::{obtain_design, LoadedScenario};
-use anyhow::{bail, Result};
+use anyhow::{anyhow, bail, Result};
 use pendubot_core::config::Scenario;
 use pendubot_core::design::Design;
 use pendubot_core::model::Params;
+use pendubot_core::stages::ControlStack;
 use pendubot_msgs::builtin_interfaces::Time;
 use pendubot_msgs::std_msgs::Header;
 use std::path::Path;
@@ -33,6 +34,13 @@ impl Setup {
         if let Some(ts) = launch.config.ts {
             scenario.ts = ts;
         }
+        scenario.validate().map_err(|e| {
+            anyhow!(
+                "{} with the overrides of {}: {e}",
+                sc_path.display(),
+                path.display()
+            )
+        })?;
         let c = &launch.config;
         if let (ClockMode::Realtime, Some(rate)) = (c.clock, c.rate_hz) {
             let ts_rate = 1.0 / scenario.ts;
@@ -65,6 +73,13 @@ impl Setup {
             network,
             clock,
         })
+    }
+    /// The controller stack of this launch's scenario from its design (each node takes its
+    /// stage out of it).
+    pub fn stack(&self) -> Result<ControlStack> {
+        self.design
+            .assemble(&self.scenario)
+            .map_err(|e| anyhow!("design of {}: {e}", self.launch.scenario_path().display()))
     }
     pub fn namespace(&self) -> &str {
         &self.launch.config.namespace

@@ -8,8 +8,6 @@ use crate::graph::Setup;
 use crate::stats::Latency;
 use anyhow::Result;
 use pendubot_core::laws::Law;
-use pendubot_core::stages::{ControllerStage, EstimatorStage, SupervisorStage};
-use pendubot_core::supervisor::Supervisor;
 use pendubot_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use pendubot_msgs::pendubot_msgs::{Jump, StateEstimate, SupervisorStatus, TorqueCommand};
 use pendubot_msgs::sensor_msgs::JointState;
@@ -132,14 +130,7 @@ pub fn observer(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
     let mut reactor = Reactor::new()?;
     reactor.register(&mut js_sub, 0)?;
     reactor.register(&mut status_sub, 1)?;
-    let mut stage = EstimatorStage::new(
-        setup
-            .scenario
-            .controller
-            .observer
-            .build(&setup.params, setup.clock.ts),
-        setup.clock.ts,
-    );
+    let mut stage = setup.stack()?.estimator;
     let observer_name = stage.observer_name().to_string();
     eprintln!("observer: {observer_name}");
     let lockstep = setup.lockstep();
@@ -230,9 +221,7 @@ pub fn supervisor(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> 
     let mut reactor = Reactor::new()?;
     reactor.register(&mut est_sub, 0)?;
     let sc = &setup.scenario;
-    let cfg = sc.controller.supervisor.unwrap_or(setup.design.supervisor);
-    let automaton = Supervisor::new(cfg, sc.ts, sc.initial.q, sc.initial.p);
-    let mut stage = SupervisorStage::new(setup.params, sc.ts, automaton);
+    let mut stage = setup.stack()?.supervision;
     println!(
         "supervisor: start in q = {} ({}), p = {}",
         sc.initial.q.q(),
@@ -303,9 +292,7 @@ pub fn controller(setup: &Setup, name: &str, laws: &[Law], stop: &AtomicBool) ->
     let cmd_pub = dds::publisher::<TorqueCommand>(&mut node, &ns, topics::TORQUE_COMMAND)?;
     let mut reactor = Reactor::new()?;
     reactor.register(&mut status_sub, 0)?;
-    let sc = &setup.scenario;
-    let law_set = setup.design.law_set(&setup.params, &sc.controller);
-    let mut stage = ControllerStage::new(law_set, sc.plant.hardware.torque_limit);
+    let mut stage = setup.stack()?.controller;
     eprintln!(
         "{name}: computes {}",
         laws.iter().map(|l| l.name()).collect::<Vec<_>>().join(", ")

@@ -269,7 +269,7 @@ fn serve_disturbances(setup: &Setup, io: &Io, driver: &mut impl Driver, report: 
             }
             (DisturbanceRequest::SENSOR_NOISE, _) => Ok(Disturbance::SensorNoise { at, std: req.value }),
             (k, Ok(_)) => Err(format!("kind {k}: expected 0 (torque pulse), 1 (velocity kick), 2 (encoder offset) or 3 (sensor noise)")),
-            (_, Err(e)) => Err(e),
+            (_, Err(e)) => Err(e.to_string()),
         };
         let result = d.and_then(|d| driver.inject(d));
         // Disturbances fire at the first sample whose time is within half a sample of `at`.

@@ -11,27 +11,92 @@ use crate::supervisor::{Mode, Path, SupervisorConfig};
 use serde::{Deserialize, Serialize};
 
 /// A validation failure: the key path (e.g. `plant.hardware.torque_limit`) and what was expected.
-#[derive(Debug, Clone, PartialEq)]
+/// Checks of a sub-table return the path relative to that table (empty: the table itself) and
+/// the caller places it with [`ConfigError::under`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}", self.display())]
 pub struct ConfigError {
     pub path: String,
     pub message: String,
 }
 
-impl std::fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}: {}", self.path, self.message)
+impl ConfigError {
+    pub fn new(path: impl Into<String>, message: impl Into<String>) -> Self {
+        Self {
+            path: path.into(),
+            message: message.into(),
+        }
+    }
+    /// An error about the value itself (no key path yet).
+    pub fn value(message: impl Into<String>) -> Self {
+        Self::new("", message)
+    }
+    /// The same error seen from the table `prefix` (`prefix.path`, or `prefix` for the table
+    /// itself).
+    pub fn under(self, prefix: &str) -> Self {
+        let path = match (prefix.is_empty(), self.path.is_empty()) {
+            (true, _) => self.path,
+            (false, true) => prefix.to_string(),
+            (false, false) if self.path.starts_with('[') => format!("{prefix}{}", self.path),
+            (false, false) => format!("{prefix}.{}", self.path),
+        };
+        Self { path, ..self }
+    }
+    fn display(&self) -> String {
+        if self.path.is_empty() {
+            self.message.clone()
+        } else {
+            format!("{}: {}", self.path, self.message)
+        }
     }
 }
 
 fn err(path: impl Into<String>, message: impl Into<String>) -> ConfigError {
-    ConfigError {
-        path: path.into(),
-        message: message.into(),
+    ConfigError::new(path, message)
+}
+
+/// Bounds of the control sample time [s].
+pub const TS_RANGE: (f64, f64) = (1e-5, 0.05);
+/// Longest run [s].
+pub const MAX_DURATION_S: f64 = 3600.0;
+/// Highest ROS 2 domain id.
+pub const MAX_DOMAIN_ID: u16 = 232;
+
+/// The sample time `ts` is in [`TS_RANGE`] (error at key `ts`).
+pub fn check_ts(ts: f64) -> Result<(), ConfigError> {
+    let (lo, hi) = TS_RANGE;
+    if ts.is_finite() && (lo..=hi).contains(&ts) {
+        Ok(())
+    } else {
+        Err(err(
+            "ts",
+            format!("{ts}: expected a sample time in [{lo:e}, {hi}] s"),
+        ))
     }
 }
 
-fn sub(prefix: &str, (key, msg): (String, String)) -> ConfigError {
-    err(format!("{prefix}.{key}"), msg)
+/// The run duration is in (0, [`MAX_DURATION_S`]] (error at key `duration`).
+pub fn check_duration(d: f64) -> Result<(), ConfigError> {
+    if d.is_finite() && d > 0.0 && d <= MAX_DURATION_S {
+        Ok(())
+    } else {
+        Err(err(
+            "duration",
+            format!("{d}: expected 0 < duration <= {MAX_DURATION_S} s"),
+        ))
+    }
+}
+
+/// A ROS 2 domain id is in 0..=[`MAX_DOMAIN_ID`] (error at key `domain_id`).
+pub fn check_domain_id(d: i64) -> Result<(), ConfigError> {
+    if (0..=MAX_DOMAIN_ID as i64).contains(&d) {
+        Ok(())
+    } else {
+        Err(err(
+            "domain_id",
+            format!("{d}: expected 0..={MAX_DOMAIN_ID} (the ROS 2 domain range)"),
+        ))
+    }
 }
 
 /// How the plant's parameters are given.
@@ -135,10 +200,10 @@ impl PlantConfig {
         };
         self.params()
             .check()
-            .map_err(|m| err(format!("{prefix}.model.{model_path}"), m))?;
+            .map_err(|e| e.under(&format!("{prefix}.model.{model_path}")))?;
         self.hardware
             .check()
-            .map_err(|e| sub(&format!("{prefix}.hardware"), e))
+            .map_err(|e| e.under(&format!("{prefix}.hardware")))
     }
 }
 
@@ -200,7 +265,7 @@ impl ControllerConfig {
     pub fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
         self.observer
             .check()
-            .map_err(|e| sub(&format!("{prefix}.observer"), e))?;
+            .map_err(|e| e.under(&format!("{prefix}.observer")))?;
         check_weights(&format!("{prefix}.catch_weights"), &self.catch_weights)?;
         check_weights(
             &format!("{prefix}.tracking_weights"),
@@ -214,12 +279,8 @@ impl ControllerConfig {
             ));
         }
         if let Some(s) = &self.supervisor {
-            s.thresholds
-                .check()
-                .map_err(|m| err(format!("{prefix}.supervisor.thresholds"), m))?;
-            s.timers
-                .check()
-                .map_err(|m| err(format!("{prefix}.supervisor.timers"), m))?;
+            s.check()
+                .map_err(|e| e.under(&format!("{prefix}.supervisor")))?;
         }
         Ok(())
     }
@@ -274,18 +335,8 @@ pub fn default_ts() -> f64 {
 
 impl Scenario {
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if !(self.duration.is_finite() && self.duration > 0.0 && self.duration <= 3600.0) {
-            return Err(err(
-                "duration",
-                format!("{}: expected 0 < duration <= 3600 s", self.duration),
-            ));
-        }
-        if !(self.ts.is_finite() && self.ts >= 1e-5 && self.ts <= 0.05) {
-            return Err(err(
-                "ts",
-                format!("{}: expected a sample time in [1e-5, 0.05] s", self.ts),
-            ));
-        }
+        check_duration(self.duration)?;
+        check_ts(self.ts)?;
         if let Some(i) = self.initial.state.iter().position(|v| !v.is_finite()) {
             return Err(err(
                 format!("initial.state[{i}]"),
@@ -296,7 +347,7 @@ impl Scenario {
         self.controller.validate("controller")?;
         for (i, d) in self.disturbances.iter().enumerate() {
             d.check()
-                .map_err(|e| sub(&format!("disturbances[{i}]"), e))?;
+                .map_err(|e| e.under(&format!("disturbances[{i}]")))?;
         }
         Ok(())
     }

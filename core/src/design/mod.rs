@@ -3,6 +3,11 @@
 //! the timers — together with the evidence (margins, basin estimate, closed-loop checks).
 //!
 //! Deterministic: the same plant and options give the same design, bit for bit.
+//!
+//! The design file is the single source of the runtime stack: it stores the catch laws (gains,
+//! Riccati matrices and the weights they were solved with) and the throws, and
+//! [`Design::assemble`] builds the estimator, supervisor and controller stages of a scenario
+//! from what it stored, refusing a scenario the design was not made for.
 
 mod basin;
 mod search;
@@ -10,15 +15,30 @@ mod search;
 pub use basin::{BasinEstimate, BasinLevel};
 pub use search::{ThrowCandidate, ThrowSearch};
 
-use crate::config::{ControllerConfig, Initial, PlantConfig, Scenario};
-use crate::laws::lqr::{Lqr, LqrError};
+use crate::config::{ConfigError, ControllerConfig, Initial, PlantConfig, Scenario};
+use crate::error::Error;
+use crate::laws::lqr::{Lqr, LqrError, LqrWeights};
 use crate::laws::set::LawSet;
-use crate::laws::throw::{Throw, ThrowSchedule};
+use crate::laws::throw::{Throw, ThrowKind, ThrowSchedule};
 use crate::model::{Energies, Equilibrium, Params, ShoulderFriction, State};
 use crate::rng::Rng;
 use crate::sim;
-use crate::supervisor::{Mode, Path, SupervisorConfig, Thresholds, Timers};
+use crate::stages::ControlStack;
+use crate::supervisor::{Mode, Path, Supervisor, SupervisorConfig, Thresholds, Timers};
 use serde::{Deserialize, Serialize};
+
+/// Version of the design file format this build reads and writes (the `format` key).
+/// 1 (no key): throws and supervisor only, catch laws re-solved at start-up.
+/// 2: the catch laws (gains, Riccati matrices, weights) are stored.
+pub const DESIGN_FORMAT: u32 = 2;
+
+/// What to do about a design that does not fit.
+const REGENERATE: &str =
+    "regenerate it with `pendubot design <plant or scenario file> -o <design file>`";
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-12 * (1.0 + a.abs().max(b.abs()))
+}
 
 /// What a design was made for; loading a design for another plant is refused.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -43,7 +63,6 @@ impl PlantFingerprint {
     }
     /// Describes the first difference from `other`, if any.
     pub fn mismatch(&self, other: &Self) -> Option<String> {
-        let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * (1.0 + a.abs().max(b.abs()));
         for i in 0..7 {
             if !close(self.theta[i], other.theta[i]) {
                 return Some(format!(
@@ -79,16 +98,58 @@ impl PlantFingerprint {
     }
 }
 
-/// The three designed throws.
+/// The three designed throws (one field per [`ThrowKind`]; the keys of the design file).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DesignedThrows {
-    /// α_{r→u}
+    /// [`ThrowKind::Up`], α_{r→u}
     pub up: ThrowSchedule,
-    /// α_{ur→r}
+    /// [`ThrowKind::DownFromUr`], α_{ur→r}
     pub down_from_ur: ThrowSchedule,
-    /// α_{ru→r}
+    /// [`ThrowKind::DownFromRu`], α_{ru→r}
     pub down_from_ru: ThrowSchedule,
+}
+
+impl DesignedThrows {
+    pub fn get(&self, k: ThrowKind) -> &ThrowSchedule {
+        match k {
+            ThrowKind::Up => &self.up,
+            ThrowKind::DownFromUr => &self.down_from_ur,
+            ThrowKind::DownFromRu => &self.down_from_ru,
+        }
+    }
+    /// The design file key of a throw.
+    pub fn key(k: ThrowKind) -> &'static str {
+        match k {
+            ThrowKind::Up => "up",
+            ThrowKind::DownFromUr => "down_from_ur",
+            ThrowKind::DownFromRu => "down_from_ru",
+        }
+    }
+}
+
+/// The catch laws κ_u and κ_r as designed: what the runtime uses, never re-solved.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CatchLaws {
+    /// The LQR weights the gains were solved with; a scenario must ask for the same
+    /// (`controller.catch_weights`).
+    pub weights: LqrWeights,
+    /// κ_u; its Riccati matrix is the terminal cost of the throw up.
+    pub upright: Lqr,
+    /// κ_r; its Riccati matrix is the terminal cost of the throws down.
+    pub rest: Lqr,
+}
+
+impl CatchLaws {
+    /// The catch law at a throw's target (whose cost-to-go ends the throw's tracking).
+    pub fn at(&self, target: Equilibrium) -> &Lqr {
+        if target == Equilibrium::Upright {
+            &self.upright
+        } else {
+            &self.rest
+        }
+    }
 }
 
 /// Figures of merit of one throw.
@@ -132,15 +193,51 @@ pub struct Evidence {
     pub throws: Vec<ThrowEvidence>,
 }
 
-/// The design file.
+/// The design file (format [`DESIGN_FORMAT`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "DesignFile")]
 pub struct Design {
+    /// Always [`DESIGN_FORMAT`]; files of other formats are refused on loading.
+    pub format: u32,
     pub plant: PlantFingerprint,
+    pub catch: CatchLaws,
     /// Proposed supervisor constants (thresholds and timers) with the evidence below.
     pub supervisor: SupervisorConfig,
     pub throws: DesignedThrows,
     pub evidence: Option<Evidence>,
+}
+
+/// A design file as read, before its format is known.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DesignFile {
+    format: Option<u32>,
+    plant: Option<PlantFingerprint>,
+    catch: Option<CatchLaws>,
+    supervisor: Option<SupervisorConfig>,
+    throws: Option<DesignedThrows>,
+    #[serde(default)]
+    evidence: Option<Evidence>,
+}
+
+impl TryFrom<DesignFile> for Design {
+    type Error = DesignError;
+    fn try_from(f: DesignFile) -> Result<Self, DesignError> {
+        if f.format != Some(DESIGN_FORMAT) {
+            return Err(DesignError::Format(f.format));
+        }
+        let missing = |key: &str| DesignError::Invalid(ConfigError::new(key, "missing"));
+        let d = Design {
+            format: DESIGN_FORMAT,
+            plant: f.plant.ok_or_else(|| missing("plant"))?,
+            catch: f.catch.ok_or_else(|| missing("catch"))?,
+            supervisor: f.supervisor.ok_or_else(|| missing("supervisor"))?,
+            throws: f.throws.ok_or_else(|| missing("throws"))?,
+            evidence: f.evidence,
+        };
+        d.validate()?;
+        Ok(d)
+    }
 }
 
 /// Knobs of the design search.
@@ -166,50 +263,196 @@ impl Default for DesignOptions {
     }
 }
 
-#[derive(Debug, Clone, PartialEq)]
+/// Why a design could not be made, read or used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DesignError {
+    #[error("LQR design of {0} failed: {1}")]
     Lqr(&'static str, LqrError),
+    #[error("no feasible throw {name}: {reason}")]
     NoThrow { name: &'static str, reason: String },
+    #[error("catch basin estimate failed: {0}")]
     NoBasin(String),
+    /// The file is of another format version (`None`: no `format` key, format 1).
+    #[error("{}", format_message(*.0))]
+    Format(Option<u32>),
+    /// A stored value is unusable (key path in the design file).
+    #[error("{0}")]
+    Invalid(ConfigError),
+    /// The plant fingerprint differs from the scenario's plant.
+    #[error("made for a different plant ({0}); {REGENERATE}")]
+    OtherPlant(String),
+    /// The scenario asks for other catch weights than the stored gains were solved with.
+    #[error("{key} is {scenario} in the scenario but the design's catch laws were solved with {design}; {REGENERATE} (or set the design's weights in the scenario)")]
+    CatchWeights {
+        key: String,
+        scenario: f64,
+        design: f64,
+    },
 }
 
-impl std::fmt::Display for DesignError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Lqr(which, e) => write!(f, "LQR design of {which} failed: {e}"),
-            Self::NoThrow { name, reason } => write!(f, "no feasible throw {name}: {reason}"),
-            Self::NoBasin(m) => write!(f, "catch basin estimate failed: {m}"),
-        }
+fn format_message(found: Option<u32>) -> String {
+    let what = match found {
+        None => "has no `format` key: it was written by an older pendubot (format 1)".to_string(),
+        Some(n) => format!("is design format {n}"),
+    };
+    format!("{what}; this pendubot reads format {DESIGN_FORMAT}, which stores the catch laws (gains, Riccati matrices and their weights); {REGENERATE}")
+}
+
+/// Fails at `path` unless every value is finite.
+fn finite(path: &str, v: &[f64]) -> Result<(), DesignError> {
+    match v.iter().position(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(DesignError::Invalid(ConfigError::new(
+            format!("{path}[{i}]"),
+            format!("{}: expected a finite number", v[i]),
+        ))),
     }
 }
 
 impl Design {
-    /// Builds the runtime law set of this design for a controller configuration.
-    pub fn law_set(&self, params: &Params, c: &ControllerConfig) -> LawSet {
-        // The catch laws were already designed once when this design was made, so failure here
-        // would mean a corrupted design; the fingerprint check guards the plant.
-        let ts = self.plant.ts;
-        let up = Lqr::design(params, 0.0, 0.0, ts, &c.catch_weights)
-            .unwrap_or_else(|e| panic!("kappa_u: {e}"));
-        let rest = Lqr::design(params, std::f64::consts::PI, 0.0, ts, &c.catch_weights)
-            .unwrap_or_else(|e| panic!("kappa_r: {e}"));
-        let throw = |s: &ThrowSchedule, terminal: &Lqr| {
+    /// Checks that the stored values are usable by the runtime: finite catch laws, each throw
+    /// between its equilibria at the design's sample time with a non-empty finite schedule,
+    /// valid supervisor constants. Errors name the key path in the design file.
+    pub fn validate(&self) -> Result<(), DesignError> {
+        let invalid = |path: String, m: String| DesignError::Invalid(ConfigError::new(path, m));
+        if self.format != DESIGN_FORMAT {
+            return Err(DesignError::Format(Some(self.format)));
+        }
+        let w = &self.catch.weights;
+        finite("catch.weights.q", &w.q)?;
+        if !(w.r.is_finite() && w.r > 0.0) {
+            return Err(invalid(
+                "catch.weights.r".into(),
+                format!("{}: expected > 0", w.r),
+            ));
+        }
+        for (name, l) in [("upright", &self.catch.upright), ("rest", &self.catch.rest)] {
+            finite(&format!("catch.{name}.x_eq"), &l.x_eq)?;
+            finite(&format!("catch.{name}.u_eq"), &[l.u_eq])?;
+            finite(&format!("catch.{name}.k"), &l.k)?;
+            for (i, row) in l.p.iter().enumerate() {
+                finite(&format!("catch.{name}.p[{i}]"), row)?;
+            }
+        }
+        for k in ThrowKind::ALL {
+            let s = self.throws.get(k);
+            let at = format!("throws.{}", DesignedThrows::key(k));
+            if (s.from, s.to) != (k.from(), k.to()) {
+                return Err(invalid(
+                    at,
+                    format!(
+                        "goes from {:?} to {:?}: expected {} from {:?} to {:?}",
+                        s.from,
+                        s.to,
+                        k.name(),
+                        k.from(),
+                        k.to()
+                    ),
+                ));
+            }
+            if !close(s.ts, self.plant.ts) {
+                return Err(invalid(
+                    format!("{at}.ts"),
+                    format!("{}: expected the design's ts {}", s.ts, self.plant.ts),
+                ));
+            }
+            if s.torque.is_empty() {
+                return Err(invalid(format!("{at}.torque"), "empty schedule".into()));
+            }
+            finite(&format!("{at}.torque"), &s.torque)?;
+            finite(
+                &format!("{at}.gains"),
+                &[s.gains.jp, s.gains.jd, s.phi1_ref_offset],
+            )?;
+            if s.landing_step > s.torque.len() {
+                return Err(invalid(
+                    format!("{at}.landing_step"),
+                    format!(
+                        "{}: beyond the schedule's {} samples",
+                        s.landing_step,
+                        s.torque.len()
+                    ),
+                ));
+            }
+        }
+        self.supervisor
+            .check()
+            .map_err(|e| DesignError::Invalid(e.under("supervisor")))
+    }
+
+    /// Checks that this design was made for `plant` at sample time `ts` and for the catch
+    /// weights of `c`.
+    pub fn fits(
+        &self,
+        plant: &PlantConfig,
+        c: &ControllerConfig,
+        ts: f64,
+    ) -> Result<(), DesignError> {
+        let want = PlantFingerprint::of(&plant.params(), plant.hardware.torque_limit, ts);
+        if let Some(m) = self.plant.mismatch(&want) {
+            return Err(DesignError::OtherPlant(m));
+        }
+        let (have, asked) = (&self.catch.weights, &c.catch_weights);
+        let pairs = (0..4)
+            .map(|i| (format!("q[{i}]"), have.q[i], asked.q[i]))
+            .chain([("r".to_string(), have.r, asked.r)]);
+        for (key, design, scenario) in pairs {
+            if !close(design, scenario) {
+                return Err(DesignError::CatchWeights {
+                    key: format!("controller.catch_weights.{key}"),
+                    scenario,
+                    design,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The runtime law set from what this design stored (catch gains as stored; the throws'
+    /// tracking gains from the stored schedules with the stored catch cost-to-go as terminal
+    /// cost) and the scenario's runtime choices (throw mode, tracking weights, κ_e's λ).
+    fn law_set(&self, params: &Params, c: &ControllerConfig) -> LawSet {
+        let throw = |k: ThrowKind| {
             Throw::new(
                 params,
-                s.clone(),
+                self.throws.get(k).clone(),
                 c.throw_mode,
                 &c.tracking_weights,
-                &terminal.p,
+                &self.catch.at(k.to()).p,
             )
         };
         LawSet {
-            throw_up: throw(&self.throws.up, &up),
-            throw_down_ur: throw(&self.throws.down_from_ur, &rest),
-            throw_down_ru: throw(&self.throws.down_from_ru, &rest),
-            catch_upright: up,
-            catch_rest: rest,
+            throws: ThrowKind::ALL.map(throw),
+            catch_upright: self.catch.upright,
+            catch_rest: self.catch.rest,
             energy_removal_gain: c.energy_removal_gain,
         }
+    }
+
+    /// The controller stack of `scenario` — estimator, supervisor and controller stages — from
+    /// this design: the one place the offline simulation and the nodes get their stages from.
+    /// Fails if the scenario is invalid, the design unusable, or the design not made for the
+    /// scenario's plant, sample time and catch weights.
+    pub fn assemble(&self, scenario: &Scenario) -> Result<ControlStack, Error> {
+        scenario.validate()?;
+        self.validate()?;
+        let c = &scenario.controller;
+        self.fits(&scenario.plant, c, scenario.ts)?;
+        let params = scenario.plant.params();
+        let laws = self.law_set(&params, c);
+        let sup_cfg = c.supervisor.unwrap_or(self.supervisor);
+        let supervisor =
+            Supervisor::new(sup_cfg, scenario.ts, scenario.initial.q, scenario.initial.p);
+        let observer = c.observer.build(&params, scenario.ts);
+        let limit = scenario.plant.hardware.torque_limit;
+        Ok(ControlStack::new(
+            params,
+            scenario.ts,
+            limit,
+            observer,
+            supervisor,
+            laws,
+        ))
     }
 }
 
@@ -221,7 +464,7 @@ pub fn design(
     ts: f64,
     opts: &DesignOptions,
     mut progress: impl FnMut(&str),
-) -> Result<Design, DesignError> {
+) -> Result<Design, Error> {
     use std::f64::consts::PI;
     let params = plant.params();
     let limit = plant.hardware.torque_limit;
@@ -261,7 +504,7 @@ pub fn design(
     let up_best = up_search
         .run(&params, ts, &up)
         .ok_or(DesignError::NoThrow {
-            name: "alpha_r_u",
+            name: ThrowKind::Up.name(),
             reason: format!("no PFL gains reach the upright within {cap:.2} N·m"),
         })?;
     progress("throws down (PFL search)");
@@ -275,7 +518,7 @@ pub fn design(
     }
     .run(&params, ts, &rest)
     .ok_or(DesignError::NoThrow {
-        name: "alpha_ur_r",
+        name: ThrowKind::DownFromUr.name(),
         reason: format!("no PFL gains within {cap:.2} N·m"),
     })?;
     let down_ru = ThrowSearch {
@@ -288,7 +531,7 @@ pub fn design(
     }
     .run(&params, ts, &rest)
     .ok_or(DesignError::NoThrow {
-        name: "alpha_ru_r",
+        name: ThrowKind::DownFromRu.name(),
         reason: format!("no PFL gains within {cap:.2} N·m"),
     })?;
 
@@ -302,7 +545,13 @@ pub fn design(
         },
     };
     let mut design = Design {
+        format: DESIGN_FORMAT,
         plant: PlantFingerprint::of(&params, limit, ts),
+        catch: CatchLaws {
+            weights: c.catch_weights,
+            upright: up,
+            rest,
+        },
         supervisor,
         throws: DesignedThrows {
             up: up_best.schedule.clone(),
@@ -322,9 +571,9 @@ pub fn design(
     let mut rng = Rng::new(opts.seed ^ 0xC0FFEE);
     let trials = opts.closed_loop_trials;
     let mut check = |which| closed_loop_check(&probe, plant, c, ts, trials, which, &mut rng);
-    let up_check = check(Transition::Up);
-    let ur_check = check(Transition::DownUr);
-    let ru_check = check(Transition::DownRu);
+    let up_check = check(ThrowKind::Up)?;
+    let ur_check = check(ThrowKind::DownFromUr)?;
+    let ru_check = check(ThrowKind::DownFromRu)?;
     let timers = &mut design.supervisor.timers;
     for (timer, chk) in [
         (&mut timers.t_r_to_u, &up_check),
@@ -336,9 +585,9 @@ pub fn design(
         }
     }
     let th = &design.supervisor.thresholds;
-    let ev =
-        |name: &str, cand: &ThrowCandidate, threshold: f64, check: ClosedLoopCheck| ThrowEvidence {
-            name: name.into(),
+    let ev = |k: ThrowKind, cand: &ThrowCandidate, threshold: f64, check: ClosedLoopCheck| {
+        ThrowEvidence {
+            name: k.name().into(),
             jp: cand.schedule.gains.jp,
             jd: cand.schedule.gains.jd,
             phi1_ref_offset: cand.schedule.phi1_ref_offset,
@@ -348,7 +597,8 @@ pub fn design(
             peak_torque: cand.peak_torque,
             landing_time_s: cand.landing_time_s,
             closed_loop: check,
-        };
+        }
+    };
     design.evidence = Some(Evidence {
         catch_upright_gain: up.k,
         catch_upright_moduli: up.closed_loop_moduli,
@@ -356,19 +606,12 @@ pub fn design(
         catch_rest_moduli: rest.closed_loop_moduli,
         basin,
         throws: vec![
-            ev("alpha_r_u", &up_best, th.c_u, up_check),
-            ev("alpha_ur_r", &down_ur, th.c_r, ur_check),
-            ev("alpha_ru_r", &down_ru, th.c_r, ru_check),
+            ev(ThrowKind::Up, &up_best, th.c_u, up_check),
+            ev(ThrowKind::DownFromUr, &down_ur, th.c_r, ur_check),
+            ev(ThrowKind::DownFromRu, &down_ru, th.c_r, ru_check),
         ],
     });
     Ok(design)
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Transition {
-    Up,
-    DownUr,
-    DownRu,
 }
 
 /// A random state near `eq` with W_eq ≈ `level` (random direction, scaled onto the level set).
@@ -404,7 +647,7 @@ pub(crate) fn state_on_level(params: &Params, eq: Equilibrium, level: f64, rng: 
     at(lo)
 }
 
-/// Runs the full closed loop from random states in the start set of a transition and counts the
+/// Runs the full closed loop from random states in the start set of a throw and counts the
 /// trials that complete it (throw up: reach q = −3 and hold 1 s; throws down: reach q = −2).
 fn closed_loop_check(
     design: &Design,
@@ -412,9 +655,9 @@ fn closed_loop_check(
     c: &ControllerConfig,
     ts: f64,
     trials: usize,
-    which: Transition,
+    which: ThrowKind,
     rng: &mut Rng,
-) -> ClosedLoopCheck {
+) -> Result<ClosedLoopCheck, Error> {
     let params = plant.params();
     let th = design.supervisor.thresholds;
     let timers = design.supervisor.timers;
@@ -423,21 +666,21 @@ fn closed_loop_check(
     for i in 0..trials {
         let (eq, level, q0, p0, limit) = match which {
             // From anywhere in the rest catch set below c_r: κ_r settles it, then the throw.
-            Transition::Up => (
+            ThrowKind::Up => (
                 Equilibrium::Rest,
                 rng.range(th.c_r_to_u, th.c_r),
                 Mode::CatchRest,
                 Path::FromUprightRest,
                 timers.t_r_to_u,
             ),
-            Transition::DownUr => (
+            ThrowKind::DownFromUr => (
                 Equilibrium::UprightRest,
                 rng.range(0.0, th.c_ur_to_r),
                 Mode::Recovery,
                 Path::FromUprightRest,
                 timers.t_ur_to_r,
             ),
-            Transition::DownRu => (
+            ThrowKind::DownFromRu => (
                 Equilibrium::RestUpright,
                 rng.range(0.0, th.c_ru_to_r),
                 Mode::Recovery,
@@ -467,17 +710,17 @@ fn closed_loop_check(
         };
         let mut throw_start = None;
         let mut done_at = None;
-        let target = if which == Transition::Up {
+        let target = if which == ThrowKind::Up {
             Mode::CatchUpright
         } else {
             Mode::CatchRest
         };
-        let start_mode = if which == Transition::Up {
+        let start_mode = if which == ThrowKind::Up {
             Mode::ThrowUp
         } else {
             Mode::ThrowDown
         };
-        let mut r = sim::build(&scenario, design);
+        let mut r = sim::build(&scenario, design.assemble(&scenario)?);
         // The transition is entered from a running loop whose estimate has converged.
         r.stack.start_estimate_at(&x0);
         let n = (scenario.duration / ts) as usize;
@@ -496,7 +739,7 @@ fn closed_loop_check(
                 }
             }
             if let Some(d) = done_at {
-                if which != Transition::Up || r.catch_since().is_some_and(|since| s.t - since > 1.0)
+                if which != ThrowKind::Up || r.catch_since().is_some_and(|since| s.t - since > 1.0)
                 {
                     if d <= limit {
                         landed += 1;
@@ -507,11 +750,11 @@ fn closed_loop_check(
             }
         }
     }
-    ClosedLoopCheck {
+    Ok(ClosedLoopCheck {
         trials,
         landed,
         worst_throw_time_s: worst,
-    }
+    })
 }
 
 /// Energies of a state (re-export for the CLI's tables).

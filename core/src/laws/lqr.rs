@@ -24,8 +24,9 @@ impl Default for LqrWeights {
     }
 }
 
-/// A designed LQR catch law `u = u_eq − K δx` around `x_eq`.
+/// A designed LQR catch law `u = u_eq − K δx` around `x_eq` (stored in the design file).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Lqr {
     pub x_eq: State,
     pub u_eq: f64,

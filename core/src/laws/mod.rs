@@ -7,11 +7,13 @@ pub mod reset;
 pub mod set;
 pub mod throw;
 
+use crate::config::ConfigError;
 use serde::{Deserialize, Serialize};
+use throw::ThrowKind;
 
-/// The law a logic mode applies.
+/// The law a logic mode applies. Serialized as its seed name ([`Law::name`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[serde(into = "&'static str", try_from = "String")]
 pub enum Law {
     /// κ_u — LQR catch at the upright.
     KappaU,
@@ -19,15 +21,29 @@ pub enum Law {
     KappaR,
     /// κ_e — energy removal (damping injection).
     KappaE,
-    /// α_{ur→r} — throw down from A_ur.
-    AlphaUrR,
-    /// α_{ru→r} — throw down from A_ru.
-    AlphaRuR,
-    /// α_{r→u} — throw up.
-    AlphaRU,
+    /// α — one of the throws (α_{r→u}, α_{ur→r}, α_{ru→r}).
+    Throw(ThrowKind),
     /// κ_0 — reset / calibration (zero torque).
-    #[serde(rename = "kappa_0")]
     Kappa0,
+}
+
+impl From<Law> for &'static str {
+    fn from(l: Law) -> &'static str {
+        l.name()
+    }
+}
+
+impl TryFrom<String> for Law {
+    type Error = ConfigError;
+    fn try_from(name: String) -> Result<Self, ConfigError> {
+        Law::from_name(&name).ok_or_else(|| {
+            let names: Vec<&str> = Law::ALL.iter().map(|l| l.name()).collect();
+            ConfigError::value(format!(
+                "unknown law {name:?}: expected one of {}",
+                names.join(", ")
+            ))
+        })
+    }
 }
 
 #[cfg(test)]
@@ -48,9 +64,9 @@ impl Law {
         Law::KappaU,
         Law::KappaR,
         Law::KappaE,
-        Law::AlphaUrR,
-        Law::AlphaRuR,
-        Law::AlphaRU,
+        Law::Throw(ThrowKind::DownFromUr),
+        Law::Throw(ThrowKind::DownFromRu),
+        Law::Throw(ThrowKind::Up),
         Law::Kappa0,
     ];
     /// The law named as by [`Law::name`].
@@ -62,9 +78,7 @@ impl Law {
             Self::KappaU => "kappa_u",
             Self::KappaR => "kappa_r",
             Self::KappaE => "kappa_e",
-            Self::AlphaUrR => "alpha_ur_r",
-            Self::AlphaRuR => "alpha_ru_r",
-            Self::AlphaRU => "alpha_r_u",
+            Self::Throw(k) => k.name(),
             Self::Kappa0 => "kappa_0",
         }
     }

@@ -1,7 +1,7 @@
 //! All laws of one plant, dispatched by the supervisor's active law.
 
 use super::lqr::Lqr;
-use super::throw::Throw;
+use super::throw::{Throw, ThrowKind};
 use super::{energy_removal, reset::reset_torque, Law};
 use crate::model::State;
 
@@ -10,19 +10,23 @@ pub struct LawSet {
     pub catch_upright: Lqr,
     pub catch_rest: Lqr,
     pub energy_removal_gain: f64,
-    pub throw_up: Throw,
-    pub throw_down_ur: Throw,
-    pub throw_down_ru: Throw,
+    /// The throws, indexed by [`ThrowKind::index`].
+    pub throws: [Throw; 3],
 }
 
 impl LawSet {
+    pub fn throw(&self, k: ThrowKind) -> &Throw {
+        &self.throws[k.index()]
+    }
+
+    fn throw_mut(&mut self, k: ThrowKind) -> &mut Throw {
+        &mut self.throws[k.index()]
+    }
+
     /// Called when `law` becomes active with estimate `x` (throws anchor themselves here).
     pub fn enter(&mut self, law: Law, x: &State, limit: f64) {
-        match law {
-            Law::AlphaRU => self.throw_up.enter(x, limit),
-            Law::AlphaUrR => self.throw_down_ur.enter(x, limit),
-            Law::AlphaRuR => self.throw_down_ru.enter(x, limit),
-            _ => {}
+        if let Law::Throw(k) = law {
+            self.throw_mut(k).enter(x, limit);
         }
     }
 
@@ -33,9 +37,7 @@ impl LawSet {
             Law::KappaU => self.catch_upright.torque(x),
             Law::KappaR => self.catch_rest.torque(x),
             Law::KappaE => energy_removal(self.energy_removal_gain, x),
-            Law::AlphaRU => self.throw_up.torque(step, x),
-            Law::AlphaUrR => self.throw_down_ur.torque(step, x),
-            Law::AlphaRuR => self.throw_down_ru.torque(step, x),
+            Law::Throw(k) => self.throw_mut(k).torque(step, x),
             Law::Kappa0 => reset_torque(x),
         }
     }

@@ -16,6 +16,53 @@ use nalgebra::{Matrix4, Vector4};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
 
+/// The three throws of the automaton, one name for each throughout the stack (modes, laws,
+/// design file, evidence). [`ThrowKind::name`] is the seed's law name on the wire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ThrowKind {
+    /// α_{r→u}: from rest up to the upright (q = 2).
+    Up,
+    /// α_{ur→r}: from A_ur down to rest (q = 1, p = 1).
+    DownFromUr,
+    /// α_{ru→r}: from A_ru down to rest (q = 1, p = 2).
+    DownFromRu,
+}
+
+impl ThrowKind {
+    pub const ALL: [ThrowKind; 3] = [ThrowKind::Up, ThrowKind::DownFromUr, ThrowKind::DownFromRu];
+    /// The seed's name of the law (`alpha_r_u`, ...), as messages and reports carry it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Up => "alpha_r_u",
+            Self::DownFromUr => "alpha_ur_r",
+            Self::DownFromRu => "alpha_ru_r",
+        }
+    }
+    /// Position in arrays indexed by throw ([`ThrowKind::ALL`] order).
+    pub fn index(self) -> usize {
+        match self {
+            Self::Up => 0,
+            Self::DownFromUr => 1,
+            Self::DownFromRu => 2,
+        }
+    }
+    /// The equilibrium the throw starts from.
+    pub fn from(self) -> Equilibrium {
+        match self {
+            Self::Up => Equilibrium::Rest,
+            Self::DownFromUr => Equilibrium::UprightRest,
+            Self::DownFromRu => Equilibrium::RestUpright,
+        }
+    }
+    /// The equilibrium the throw lands at.
+    pub fn to(self) -> Equilibrium {
+        match self {
+            Self::Up => Equilibrium::Upright,
+            Self::DownFromUr | Self::DownFromRu => Equilibrium::Rest,
+        }
+    }
+}
+
 /// How a throw is executed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -164,7 +211,7 @@ impl Throw {
             mirrored: self.mirrored,
         };
         if self.mode == ThrowMode::Tracking && !self.abandoned {
-            let d = view.deviation(step.min(self.schedule.torque.len() - 1), x);
+            let d = view.deviation(step.min(self.schedule.torque.len().saturating_sub(1)), x);
             if d[0].abs() > TRACKING_ABANDON_RAD || d[2].abs() > TRACKING_ABANDON_RAD {
                 self.abandoned = true;
             }
@@ -219,10 +266,13 @@ impl ThrowView<'_> {
                 pfl_torque(&t.params, x, &sch.gains, reference)
             }
             ThrowMode::Tracking => {
-                let k = step.min(sch.torque.len() - 1);
+                let k = step.min(sch.torque.len().saturating_sub(1));
+                // An empty schedule (refused by the design's validation) commands nothing.
+                let (Some(u), Some(g)) = (sch.torque.get(k), t.gains.get(k)) else {
+                    return 0.0;
+                };
                 let d = self.deviation(k, x);
-                let g = &t.gains[k];
-                sign * sch.torque[k] - (g[0] * d[0] + g[1] * d[1] + g[2] * d[2] + g[3] * d[3])
+                sign * u - (g[0] * d[0] + g[1] * d[1] + g[2] * d[2] + g[3] * d[3])
             }
         }
     }

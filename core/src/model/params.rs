@@ -1,5 +1,6 @@
 //! Plant parameters: the seven lumped θ of seed 002, or the physical link data they come from.
 
+use crate::config::ConfigError;
 use serde::{Deserialize, Serialize};
 
 /// Standard gravity used by seed 002's identification.
@@ -76,28 +77,33 @@ impl Params {
 
     /// Checks the physical consistency the dynamics rely on.
     /// Returns a description of the first violated condition.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), ConfigError> {
         let t = &self.theta;
         if let Some(i) = t.iter().position(|v| !v.is_finite()) {
-            return Err(format!("theta{} is not finite", i + 1));
+            return Err(ConfigError::value(format!("theta{} is not finite", i + 1)));
         }
         for (i, v) in t.iter().enumerate() {
             if *v < 0.0 {
-                return Err(format!("theta{} = {v} must be >= 0", i + 1));
+                return Err(ConfigError::value(format!(
+                    "theta{} = {v} must be >= 0",
+                    i + 1
+                )));
             }
         }
         if t[0] <= 0.0 || t[1] <= 0.0 {
-            return Err("theta1 and theta2 must be > 0 (link inertias)".into());
+            return Err(ConfigError::value(
+                "theta1 and theta2 must be > 0 (link inertias)",
+            ));
         }
         // N(φ) must be positive definite for every φ2: worst case cos φ2 = ±1.
         let det_min = t[0] * t[1] - t[2] * t[2];
         if det_min <= 0.0 {
-            return Err(format!(
+            return Err(ConfigError::value(format!(
                 "theta1*theta2 - theta3^2 = {det_min:.3e} must be > 0 (inertia matrix positive definite)"
-            ));
+            )));
         }
         if !(self.g.is_finite() && self.g > 0.0) {
-            return Err(format!("g = {} must be > 0", self.g));
+            return Err(ConfigError::value(format!("g = {} must be > 0", self.g)));
         }
         Ok(())
     }

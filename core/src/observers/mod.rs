@@ -31,6 +31,7 @@ pub use high_gain::{HgoStart, HighGain, HighGainGains};
 pub use luenberger::{Luenberger, LuenbergerReduced};
 pub use sliding_mode::{SlidingMode, SlidingModeGains};
 
+use crate::config::ConfigError;
 use crate::model::{Equilibrium, Params, State};
 use serde::{Deserialize, Serialize};
 
@@ -217,13 +218,13 @@ impl Default for ObserverConfig {
     }
 }
 
-type CheckResult = Result<(), (String, String)>;
+type CheckResult = Result<(), ConfigError>;
 
 fn positive(key: &str, v: f64, what: &str) -> CheckResult {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err((key.into(), format!("{v}: expected {what} > 0")))
+        Err(ConfigError::new(key, format!("{v}: expected {what} > 0")))
     }
 }
 
@@ -238,7 +239,10 @@ fn in_range(key: &str, v: f64, lo: f64, hi: f64, what: &str) -> CheckResult {
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
     } else {
-        Err((key.into(), format!("{v}: expected {what} in [{lo}, {hi}]")))
+        Err(ConfigError::new(
+            key,
+            format!("{v}: expected {what} in [{lo}, {hi}]"),
+        ))
     }
 }
 
@@ -246,8 +250,8 @@ fn substeps_ok(n: u32) -> CheckResult {
     if (1..=1000).contains(&n) {
         Ok(())
     } else {
-        Err((
-            "substeps".into(),
+        Err(ConfigError::new(
+            "substeps",
             format!("{n}: expected 1..=1000 sub-steps per sample"),
         ))
     }
@@ -290,12 +294,12 @@ impl ObserverConfig {
     }
 
     /// Value checks; the error is `(key, message)` relative to the observer's table.
-    pub fn check(&self) -> Result<(), (String, String)> {
+    pub fn check(&self) -> Result<(), ConfigError> {
         match *self {
             Self::FiniteDifference { pole } => {
                 if !(pole.is_finite() && pole > 0.0) {
-                    return Err((
-                        "pole".into(),
+                    return Err(ConfigError::new(
+                        "pole",
                         format!("{pole}: expected a pole > 0 [rad/s]"),
                     ));
                 }
@@ -309,8 +313,8 @@ impl ObserverConfig {
                 ..
             } => {
                 if !(epsilon.is_finite() && epsilon > 0.0 && epsilon <= 1.0) {
-                    return Err((
-                        "epsilon".into(),
+                    return Err(ConfigError::new(
+                        "epsilon",
                         format!("{epsilon}: expected 0 < epsilon <= 1"),
                     ));
                 }
@@ -372,9 +376,8 @@ impl ObserverConfig {
                     "a standard deviation [rad]",
                 )?;
                 if counts_per_rev == 0 && measurement_noise_std == 0.0 {
-                    return Err((
-                        "measurement_noise_std".into(),
-                        "0: with counts_per_rev = 0 (no quantization) the measurement noise must be > 0".into(),
+                    return Err(ConfigError::new("measurement_noise_std",
+                        "0: with counts_per_rev = 0 (no quantization) the measurement noise must be > 0",
                     ));
                 }
                 positive(

@@ -2,6 +2,7 @@
 //! and offset faults, and scheduled disturbances. Torque saturation is applied here too because
 //! it is what the motor amplifier does; the DDS driver adds its own safety layer on top.
 
+use crate::config::ConfigError;
 use crate::model::integrate::rk4_step;
 use crate::model::{Params, State};
 use crate::rng::Rng;
@@ -26,12 +27,14 @@ impl Joint {
 }
 
 impl TryFrom<u8> for Joint {
-    type Error = String;
-    fn try_from(j: u8) -> Result<Self, String> {
+    type Error = ConfigError;
+    fn try_from(j: u8) -> Result<Self, ConfigError> {
         match j {
             1 => Ok(Self::Shoulder),
             2 => Ok(Self::Elbow),
-            _ => Err(format!("joint {j}: expected 1 (shoulder) or 2 (elbow)")),
+            _ => Err(ConfigError::value(format!(
+                "joint {j}: expected 1 (shoulder) or 2 (elbow)"
+            ))),
         }
     }
 }
@@ -71,47 +74,53 @@ impl Disturbance {
             | Self::SensorNoise { at, .. } => at,
         }
     }
-    pub fn check(&self) -> Result<(), (String, String)> {
+    pub fn check(&self) -> Result<(), ConfigError> {
         let at = self.at();
         if !(at.is_finite() && at >= 0.0) {
-            return Err(("at".into(), format!("{at}: expected a time >= 0 [s]")));
+            return Err(ConfigError::new(
+                "at",
+                format!("{at}: expected a time >= 0 [s]"),
+            ));
         }
         match *self {
             Self::TorquePulse {
                 torque, duration, ..
             } => {
                 if !torque.is_finite() || torque.abs() > 100.0 {
-                    return Err((
-                        "torque".into(),
+                    return Err(ConfigError::new(
+                        "torque",
                         format!("{torque}: expected |torque| <= 100 N·m"),
                     ));
                 }
                 if !(duration.is_finite() && duration > 0.0 && duration <= 10.0) {
-                    return Err((
-                        "duration".into(),
+                    return Err(ConfigError::new(
+                        "duration",
                         format!("{duration}: expected 0 < duration <= 10 s"),
                     ));
                 }
             }
             Self::VelocityKick { delta, .. } => {
                 if !delta.is_finite() || delta.abs() > 50.0 {
-                    return Err((
-                        "delta".into(),
+                    return Err(ConfigError::new(
+                        "delta",
                         format!("{delta}: expected |delta| <= 50 rad/s"),
                     ));
                 }
             }
             Self::EncoderOffset { counts, .. } => {
                 if counts == 0 || counts.abs() > 1_000_000 {
-                    return Err((
-                        "counts".into(),
+                    return Err(ConfigError::new(
+                        "counts",
                         format!("{counts}: expected a non-zero miscount, |counts| <= 1e6"),
                     ));
                 }
             }
             Self::SensorNoise { std, .. } => {
                 if !(std.is_finite() && (0.0..=0.5).contains(&std)) {
-                    return Err(("std".into(), format!("{std}: expected 0 <= std <= 0.5 rad")));
+                    return Err(ConfigError::new(
+                        "std",
+                        format!("{std}: expected 0 <= std <= 0.5 rad"),
+                    ));
                 }
             }
         }
@@ -142,16 +151,16 @@ impl Default for RigConfig {
 }
 
 impl RigConfig {
-    pub fn check(&self) -> Result<(), (String, String)> {
+    pub fn check(&self) -> Result<(), ConfigError> {
         if !(self.noise_std.is_finite() && (0.0..=0.5).contains(&self.noise_std)) {
-            return Err((
-                "noise_std".into(),
+            return Err(ConfigError::new(
+                "noise_std",
                 format!("{}: expected 0 <= noise_std <= 0.5 rad", self.noise_std),
             ));
         }
         if !(self.torque_limit.is_finite() && self.torque_limit > 0.0) {
-            return Err((
-                "torque_limit".into(),
+            return Err(ConfigError::new(
+                "torque_limit",
                 format!("{}: expected a limit > 0 N·m", self.torque_limit),
             ));
         }

@@ -1,15 +1,15 @@
 //! The offline closed loop: simulated plant + controller stack at Ts, sample by sample.
-
-pub mod stack;
+//!
+//! The controller stack comes assembled (`Design::assemble`), so the simulation knows nothing
+//! of designs: the same stack the nodes run.
 
 use crate::config::Scenario;
-use crate::design::Design;
 use crate::laws::Law;
 use crate::model::{Energies, Equilibrium, Params, State};
 use crate::plant::SimulatedPlant;
-use crate::supervisor::{Jump, Mode, Supervisor};
+use crate::stages::ControlStack;
+use crate::supervisor::{Jump, Mode};
 use serde::{Deserialize, Serialize};
-pub use stack::{ControlSample, ControlStack};
 
 /// One recorded sample of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -64,12 +64,12 @@ impl From<&Jump> for JumpRecord {
             from: j.from.q(),
             to: j.to.q(),
             p: j.to_path.p(),
-            rule: j.rule.0,
+            rule: j.rule.number(),
         }
     }
 }
 
-/// Everything needed to run: the scenario and the design its controller uses.
+/// A running closed loop: the scenario's simulated plant and the controller stack.
 pub struct Run {
     pub plant: SimulatedPlant,
     pub stack: ControlStack,
@@ -78,16 +78,9 @@ pub struct Run {
     catch_since: Option<f64>,
 }
 
-/// Builds the law set, supervisor and plant of a scenario from its design.
-pub fn build(scenario: &Scenario, design: &Design) -> Run {
+/// The simulated plant of a scenario in closed loop with `stack` (assembled for the scenario).
+pub fn build(scenario: &Scenario, stack: ControlStack) -> Run {
     let params = scenario.plant.params();
-    let c = &scenario.controller;
-    let laws = design.law_set(&params, c);
-    let sup_cfg = c.supervisor.unwrap_or(design.supervisor);
-    let supervisor = Supervisor::new(sup_cfg, scenario.ts, scenario.initial.q, scenario.initial.p);
-    let observer = c.observer.build(&params, scenario.ts);
-    let limit = scenario.plant.hardware.torque_limit;
-    let stack = ControlStack::new(params, scenario.ts, limit, observer, supervisor, laws);
     let plant = SimulatedPlant::new(
         params,
         scenario.plant.hardware,
@@ -155,14 +148,15 @@ impl Run {
     }
 }
 
-/// Runs a scenario; `record` receives every sample (pass `|_| {}` to record nothing).
+/// Runs a scenario with its assembled controller stack; `record` receives every sample (pass
+/// `|_| {}` to record nothing).
 pub fn run(
     scenario: &Scenario,
-    design: &Design,
+    stack: ControlStack,
     stop: StopRule,
     mut record: impl FnMut(&Sample),
 ) -> RunSummary {
-    let mut r = build(scenario, design);
+    let mut r = build(scenario, stack);
     let n = (scenario.duration / scenario.ts).round() as u64;
     for _ in 0..n {
         let s = r.step();

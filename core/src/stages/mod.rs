@@ -8,6 +8,10 @@
 //! 3. [`ControllerStage::step`]: the active law's torque, clipped to the limit;
 //!    then, if the supervisor re-zeroed, [`EstimatorStage::apply_offsets`] before sample k+1.
 
+mod stack;
+
+pub use stack::{ControlSample, ControlStack};
+
 use crate::laws::reset::{AngleOffsets, RestEstimator};
 use crate::laws::set::LawSet;
 use crate::laws::Law;

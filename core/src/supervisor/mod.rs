@@ -16,6 +16,8 @@
 //! within one sample). The sets of rule 11 are disjoint for any sane thresholds (c < 2·θ5·g);
 //! were both to hold, p = 1 wins.
 
+use crate::config::ConfigError;
+use crate::laws::throw::ThrowKind;
 use crate::laws::Law;
 use crate::model::Energies;
 use serde::{Deserialize, Serialize};
@@ -74,19 +76,20 @@ impl Mode {
             (Self::CatchUpright, _) => Law::KappaU,
             (Self::CatchRest, _) => Law::KappaR,
             (Self::Recovery, _) => Law::KappaE,
-            (Self::ThrowDown, Path::FromUprightRest) => Law::AlphaUrR,
-            (Self::ThrowDown, Path::FromRestUpright) => Law::AlphaRuR,
-            (Self::ThrowUp, _) => Law::AlphaRU,
+            (Self::ThrowDown, path) => Law::Throw(path.throw_down()),
+            (Self::ThrowUp, _) => Law::Throw(ThrowKind::Up),
             (Self::Reset, _) => Law::Kappa0,
         }
     }
 }
 
 impl TryFrom<i8> for Mode {
-    type Error = String;
-    fn try_from(q: i8) -> Result<Self, String> {
+    type Error = ConfigError;
+    fn try_from(q: i8) -> Result<Self, ConfigError> {
         Mode::ALL.into_iter().find(|m| m.q() == q).ok_or_else(|| {
-            format!("q = {q} is not a logic mode (expected one of -3, -2, 0, 1, 2, 4)")
+            ConfigError::value(format!(
+                "q = {q} is not a logic mode (expected one of -3, -2, 0, 1, 2, 4)"
+            ))
         })
     }
 }
@@ -114,15 +117,24 @@ impl Path {
             Self::FromRestUpright => 2,
         }
     }
+    /// The throw down this path takes.
+    pub fn throw_down(self) -> ThrowKind {
+        match self {
+            Self::FromUprightRest => ThrowKind::DownFromUr,
+            Self::FromRestUpright => ThrowKind::DownFromRu,
+        }
+    }
 }
 
 impl TryFrom<u8> for Path {
-    type Error = String;
-    fn try_from(p: u8) -> Result<Self, String> {
+    type Error = ConfigError;
+    fn try_from(p: u8) -> Result<Self, ConfigError> {
         match p {
             1 => Ok(Self::FromUprightRest),
             2 => Ok(Self::FromRestUpright),
-            _ => Err(format!("p = {p} is not a path (expected 1 or 2)")),
+            _ => Err(ConfigError::value(format!(
+                "p = {p} is not a path (expected 1 or 2)"
+            ))),
         }
     }
 }
@@ -185,8 +197,9 @@ impl Default for Timers {
 }
 
 impl Thresholds {
-    /// Checks that every threshold is positive and each exit lies above its entry.
-    pub fn check(&self) -> Result<(), String> {
+    /// Checks that every threshold is positive and each exit lies above its entry (the error
+    /// is about the table as a whole).
+    pub fn check(&self) -> Result<(), ConfigError> {
         let all = [
             ("c_u", self.c_u),
             ("c_u_exit", self.c_u_exit),
@@ -198,27 +211,30 @@ impl Thresholds {
         ];
         for (name, v) in all {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} = {v}: expected a finite energy > 0 [J]"));
+                return Err(ConfigError::value(format!(
+                    "{name} = {v}: expected a finite energy > 0 [J]"
+                )));
             }
         }
         if self.c_u_exit <= self.c_u {
-            return Err(format!(
+            return Err(ConfigError::value(format!(
                 "c_u_exit = {} must exceed c_u = {} (hysteresis)",
                 self.c_u_exit, self.c_u
-            ));
+            )));
         }
         if self.c_r_exit <= self.c_r {
-            return Err(format!(
+            return Err(ConfigError::value(format!(
                 "c_r_exit = {} must exceed c_r = {} (hysteresis)",
                 self.c_r_exit, self.c_r
-            ));
+            )));
         }
         Ok(())
     }
 }
 
 impl Timers {
-    pub fn check(&self) -> Result<(), String> {
+    /// Checks that every timer is a positive duration (the error is about the table).
+    pub fn check(&self) -> Result<(), ConfigError> {
         let all = [
             ("t_r_to_u", self.t_r_to_u),
             ("t_ur_to_r", self.t_ur_to_r),
@@ -228,33 +244,109 @@ impl Timers {
         ];
         for (name, v) in all {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} = {v}: expected a finite duration > 0 [s]"));
+                return Err(ConfigError::value(format!(
+                    "{name} = {v}: expected a finite duration > 0 [s]"
+                )));
             }
         }
         Ok(())
     }
 }
 
-/// The jump rule that fired (numbering of SPEC §4).
+/// The jump rule that fired. The variants are the rules of SPEC §4; [`Rule::number`] is the
+/// SPEC's numbering, which reports and the `Jump` message carry.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub struct Rule(pub u8);
+#[serde(try_from = "u8", into = "u8")]
+pub enum Rule {
+    /// 1: near A_ur or A_ru, throw down.
+    NearUnstableThrowDown,
+    /// 2: W_r < c_r, catch at rest.
+    CatchAtRest,
+    /// 3: W_r < c_r_to_u at rest, throw up.
+    SettledThrowUp,
+    /// 4: W_u < c_u, catch at the upright.
+    CatchAtUpright,
+    /// 5: the throw-down timer expired.
+    ThrowDownTimeout,
+    /// 6: W_r > c_r_exit, left the rest basin.
+    LostRestCatch,
+    /// 7: the throw-up timer expired.
+    ThrowUpTimeout,
+    /// 8: W_u > c_u_exit, lost the upright catch.
+    LostUprightCatch,
+    /// 9: calibration finished, angles re-zeroed.
+    CalibrationDone,
+    /// 10: no progress for T_reset, recalibrate.
+    Stuck,
+    /// 11: path p updated near A_ur / A_ru.
+    PathUpdate,
+}
 
 impl Rule {
-    pub fn description(self) -> &'static str {
-        match self.0 {
-            1 => "near A_ur or A_ru: throw down",
-            2 => "W_r < c_r: catch at rest",
-            3 => "W_r < c_r_to_u at rest: throw up",
-            4 => "W_u < c_u: catch at upright",
-            5 => "throw-down timer expired",
-            6 => "W_r > c_r_exit: left the rest basin",
-            7 => "throw-up timer expired",
-            8 => "W_u > c_u_exit: lost the upright catch",
-            9 => "calibration finished: angles re-zeroed",
-            10 => "stuck: no progress for T_reset, recalibrate",
-            11 => "path update near A_ur / A_ru",
-            _ => "unknown rule",
+    pub const ALL: [Rule; 11] = [
+        Rule::NearUnstableThrowDown,
+        Rule::CatchAtRest,
+        Rule::SettledThrowUp,
+        Rule::CatchAtUpright,
+        Rule::ThrowDownTimeout,
+        Rule::LostRestCatch,
+        Rule::ThrowUpTimeout,
+        Rule::LostUprightCatch,
+        Rule::CalibrationDone,
+        Rule::Stuck,
+        Rule::PathUpdate,
+    ];
+    /// The SPEC's rule number (1..=11), as reports and messages carry it.
+    pub fn number(self) -> u8 {
+        match self {
+            Self::NearUnstableThrowDown => 1,
+            Self::CatchAtRest => 2,
+            Self::SettledThrowUp => 3,
+            Self::CatchAtUpright => 4,
+            Self::ThrowDownTimeout => 5,
+            Self::LostRestCatch => 6,
+            Self::ThrowUpTimeout => 7,
+            Self::LostUprightCatch => 8,
+            Self::CalibrationDone => 9,
+            Self::Stuck => 10,
+            Self::PathUpdate => 11,
         }
+    }
+    /// The rule of a SPEC number, if there is one.
+    pub fn from_number(n: u8) -> Option<Rule> {
+        Rule::ALL.into_iter().find(|r| r.number() == n)
+    }
+    pub fn description(self) -> &'static str {
+        match self {
+            Self::NearUnstableThrowDown => "near A_ur or A_ru: throw down",
+            Self::CatchAtRest => "W_r < c_r: catch at rest",
+            Self::SettledThrowUp => "W_r < c_r_to_u at rest: throw up",
+            Self::CatchAtUpright => "W_u < c_u: catch at upright",
+            Self::ThrowDownTimeout => "throw-down timer expired",
+            Self::LostRestCatch => "W_r > c_r_exit: left the rest basin",
+            Self::ThrowUpTimeout => "throw-up timer expired",
+            Self::LostUprightCatch => "W_u > c_u_exit: lost the upright catch",
+            Self::CalibrationDone => "calibration finished: angles re-zeroed",
+            Self::Stuck => "stuck: no progress for T_reset, recalibrate",
+            Self::PathUpdate => "path update near A_ur / A_ru",
+        }
+    }
+    /// Description of a rule number from a report or message ("unknown rule" for others).
+    pub fn describe_number(n: u8) -> &'static str {
+        Rule::from_number(n).map_or("unknown rule", Rule::description)
+    }
+}
+
+impl TryFrom<u8> for Rule {
+    type Error = ConfigError;
+    fn try_from(n: u8) -> Result<Self, ConfigError> {
+        Rule::from_number(n).ok_or_else(|| ConfigError::value(format!("rule {n}: expected 1..=11")))
+    }
+}
+
+impl From<Rule> for u8 {
+    fn from(r: Rule) -> u8 {
+        r.number()
     }
 }
 
@@ -287,6 +379,14 @@ pub struct StepOutcome {
 pub struct SupervisorConfig {
     pub thresholds: Thresholds,
     pub timers: Timers,
+}
+
+impl SupervisorConfig {
+    /// Checks thresholds and timers (error at `thresholds` or `timers`).
+    pub fn check(&self) -> Result<(), ConfigError> {
+        self.thresholds.check().map_err(|e| e.under("thresholds"))?;
+        self.timers.check().map_err(|e| e.under("timers"))
+    }
 }
 
 /// The hybrid automaton (x̂ is supplied each sample; this holds q, p, τ).
@@ -350,29 +450,61 @@ impl Supervisor {
             Path::FromRestUpright => t.t_ru_to_r,
         };
         let candidates = [
-            (4, q != CatchUpright && e.w_u < c.c_u, CatchUpright),
             (
-                2,
+                Rule::CatchAtUpright,
+                q != CatchUpright && e.w_u < c.c_u,
+                CatchUpright,
+            ),
+            (
+                Rule::CatchAtRest,
                 matches!(q, Recovery | ThrowDown) && e.w_r < c.c_r,
                 CatchRest,
             ),
-            (1, q != ThrowDown && (near_ur || near_ru), ThrowDown),
-            (3, q == CatchRest && e.w_r < c.c_r_to_u, ThrowUp),
-            (8, q == CatchUpright && e.w_u > c.c_u_exit, Recovery),
-            (6, q == CatchRest && e.w_r > c.c_r_exit, Recovery),
-            (5, q == ThrowDown && tau > throw_down_limit, Recovery),
-            (7, q == ThrowUp && tau > t.t_r_to_u, Recovery),
             (
-                10,
+                Rule::NearUnstableThrowDown,
+                q != ThrowDown && (near_ur || near_ru),
+                ThrowDown,
+            ),
+            (
+                Rule::SettledThrowUp,
+                q == CatchRest && e.w_r < c.c_r_to_u,
+                ThrowUp,
+            ),
+            (
+                Rule::LostUprightCatch,
+                q == CatchUpright && e.w_u > c.c_u_exit,
+                Recovery,
+            ),
+            (
+                Rule::LostRestCatch,
+                q == CatchRest && e.w_r > c.c_r_exit,
+                Recovery,
+            ),
+            (
+                Rule::ThrowDownTimeout,
+                q == ThrowDown && tau > throw_down_limit,
+                Recovery,
+            ),
+            (
+                Rule::ThrowUpTimeout,
+                q == ThrowUp && tau > t.t_r_to_u,
+                Recovery,
+            ),
+            (
+                Rule::Stuck,
                 matches!(q, Recovery | CatchRest) && tau > t.t_reset,
                 Reset,
             ),
-            (9, q == Reset && tau > t.t_calib, Recovery),
+            (
+                Rule::CalibrationDone,
+                q == Reset && tau > t.t_calib,
+                Recovery,
+            ),
         ];
         candidates
             .into_iter()
             .find(|(_, applies, _)| *applies)
-            .map(|(rule, _, to)| (Rule(rule), to))
+            .map(|(rule, _, to)| (rule, to))
     }
 
     /// One sample at time `t` with the energies of the estimated state. Advances τ.
@@ -398,7 +530,7 @@ impl Supervisor {
                 to: self.q,
                 from_path: self.p,
                 to_path: new_p,
-                rule: Rule(11),
+                rule: Rule::PathUpdate,
             });
             self.p = new_p;
             self.steps_in_mode = 0;
@@ -413,7 +545,7 @@ impl Supervisor {
                 to_path: self.p,
                 rule,
             });
-            out.rezero = rule.0 == 9;
+            out.rezero = rule == Rule::CalibrationDone;
             self.q = to;
             self.steps_in_mode = 0;
         }

@@ -1,4 +1,5 @@
 use super::*;
+use crate::laws::throw::ThrowKind;
 use crate::laws::Law;
 use crate::model::Energies;
 
@@ -44,7 +45,7 @@ fn expect_jump(s: &mut Supervisor, e: &Energies, from: Mode, to: Mode, rule: u8)
     let out = s.step(1.25, e);
     assert_eq!(out.path_jump, None);
     let j = out.mode_jump.expect("expected a mode jump");
-    assert_eq!((j.from, j.to, j.rule), (from, to, Rule(rule)));
+    assert_eq!((j.from, j.to, j.rule.number()), (from, to, rule));
     assert_eq!((j.from_path, j.to_path, j.t), (p, p, 1.25));
     assert_eq!(out.rezero, rule == 9);
     assert_eq!((s.mode(), s.path()), (to, p));
@@ -78,7 +79,7 @@ fn rule1_throw_down_near_a_ur_from_recovery() {
         Mode::ThrowDown,
         1,
     );
-    assert_eq!(s.law(), Law::AlphaUrR);
+    assert_eq!(s.law(), Law::Throw(ThrowKind::DownFromUr));
 }
 
 #[test]
@@ -88,15 +89,19 @@ fn rule1_throw_down_near_a_ru_from_catch_rest_uses_new_path() {
     let j = out.mode_jump.unwrap();
     assert_eq!(
         (j.from, j.to, j.rule),
-        (Mode::CatchRest, Mode::ThrowDown, Rule(1))
+        (
+            Mode::CatchRest,
+            Mode::ThrowDown,
+            Rule::NearUnstableThrowDown
+        )
     );
     // rule 11 ran first, so the throw down already uses p = 2
     assert_eq!(
         (j.from_path, j.to_path),
         (Path::FromRestUpright, Path::FromRestUpright)
     );
-    assert_eq!(out.path_jump.unwrap().rule, Rule(11));
-    assert_eq!(s.law(), Law::AlphaRuR);
+    assert_eq!(out.path_jump.unwrap().rule, Rule::PathUpdate);
+    assert_eq!(s.law(), Law::Throw(ThrowKind::DownFromRu));
 }
 
 #[test]
@@ -128,7 +133,7 @@ fn rule3_throw_up_from_catch_rest() {
         Mode::ThrowUp,
         3,
     );
-    assert_eq!(s.law(), Law::AlphaRU);
+    assert_eq!(s.law(), Law::Throw(ThrowKind::Up));
 }
 
 #[test]
@@ -236,12 +241,16 @@ fn rule11_path_2_when_w_ru_below_threshold_q_unchanged() {
             to: Mode::ThrowDown,
             from_path: Path::FromUprightRest,
             to_path: Path::FromRestUpright,
-            rule: Rule(11),
+            rule: Rule::PathUpdate,
         }
     );
     assert_eq!(
         (s.mode(), s.path(), s.law()),
-        (Mode::ThrowDown, Path::FromRestUpright, Law::AlphaRuR)
+        (
+            Mode::ThrowDown,
+            Path::FromRestUpright,
+            Law::Throw(ThrowKind::DownFromRu)
+        )
     );
 }
 
@@ -251,7 +260,11 @@ fn rule11_path_1_when_w_ur_below_threshold() {
     let j = s.step(0.0, &en(10.0, 10.0, 0.05, 10.0)).path_jump.unwrap();
     assert_eq!(
         (j.from_path, j.to_path, j.rule),
-        (Path::FromRestUpright, Path::FromUprightRest, Rule(11))
+        (
+            Path::FromRestUpright,
+            Path::FromUprightRest,
+            Rule::PathUpdate
+        )
     );
     assert_eq!(s.path(), Path::FromUprightRest);
 }
@@ -429,7 +442,7 @@ fn timeout_counts_alike_from_p_only_and_mode_jumps() {
             .find(|_| {
                 s.step(0.0, &FAR)
                     .mode_jump
-                    .is_some_and(|j| j.rule == Rule(5))
+                    .is_some_and(|j| j.rule == Rule::ThrowDownTimeout)
             })
             .unwrap()
     };
@@ -546,8 +559,12 @@ fn mode_law_mapping_for_every_q_and_p() {
         (-3, KappaU, KappaU),
         (-2, KappaR, KappaR),
         (0, KappaE, KappaE),
-        (1, AlphaUrR, AlphaRuR),
-        (2, AlphaRU, AlphaRU),
+        (
+            1,
+            Throw(ThrowKind::DownFromUr),
+            Throw(ThrowKind::DownFromRu),
+        ),
+        (2, Throw(ThrowKind::Up), Throw(ThrowKind::Up)),
         (4, Kappa0, Kappa0),
     ];
     for (q, l1, l2) in expect {

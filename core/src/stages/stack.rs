@@ -1,11 +1,12 @@
 //! The controller of one sample in one process: the three [`crate::stages`] chained exactly as
-//! the ROS 2 graph chains them across nodes.
+//! the ROS 2 graph chains them across nodes. A design assembles it for a scenario
+//! (`Design::assemble`); the nodes each take their stage out of it.
 
+use super::{ControllerStage, EstimatorStage, SupervisorStage};
 use crate::laws::set::LawSet;
 use crate::laws::Law;
 use crate::model::{Energies, Params, State};
 use crate::observers::Observer;
-use crate::stages::{ControllerStage, EstimatorStage, SupervisorStage};
 use crate::supervisor::{Jump, Supervisor};
 
 /// Result of one controller sample.
