@@ -5,11 +5,12 @@
 //! code. Layers, bottom up: [`model`] → [`laws`] → [`supervisor`] (+ [`observers`]) →
 //! [`plant`] (simulated hardware) → [`sim`] (closed loop); [`design`] computes what the
 //! supervisor needs for a given plant and assembles the controller [`stages`] of a scenario
-//! from it; [`config`] holds the validated configuration types; [`Error`] is the core's error.
+//! from it; [`config`] holds the validated configuration types and [`error`] the error of a
+//! configuration value that every layer's checks return.
 
 pub mod config;
 pub mod design;
-mod error;
+pub mod error;
 pub mod laws;
 pub mod linalg;
 pub mod model;
@@ -19,5 +20,3 @@ pub mod rng;
 pub mod sim;
 pub mod stages;
 pub mod supervisor;
-
-pub use error::Error;

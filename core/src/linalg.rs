@@ -57,26 +57,25 @@ pub fn dare<const N: usize>(
     let mut ak = *a;
     let mut gk = b * b.transpose() / r;
     let mut hk = *q;
-    for it in 0..200 {
+    const ITERATIONS: usize = 200;
+    let mut change = f64::INFINITY;
+    for _ in 0..ITERATIONS {
         let w = (id + gk * hk).try_inverse().ok_or(RiccatiError::Singular)?;
         let a_next = ak * w * ak;
         let g_next = gk + ak * w * gk * ak.transpose();
         let h_next = hk + ak.transpose() * hk * w * ak;
-        let change = (h_next - hk).norm() / h_next.norm().max(1e-300);
+        change = (h_next - hk).norm() / h_next.norm().max(1e-300);
         ak = a_next;
         gk = g_next;
         hk = h_next;
         if change < 1e-14 {
             return Ok((hk + hk.transpose()) * 0.5);
         }
-        if it == 199 {
-            return Err(RiccatiError::NoConvergence {
-                iterations: 200,
-                residual: change,
-            });
-        }
     }
-    unreachable!("loop returns")
+    Err(RiccatiError::NoConvergence {
+        iterations: ITERATIONS,
+        residual: change,
+    })
 }
 
 /// State-feedback gain `K = (R + BᵀPB)⁻¹ BᵀPA` (control `u = −K x`).

@@ -2,6 +2,7 @@
 //! validation. Parsing text into these types (and reporting the key path of a parse error)
 //! happens in the CLI; [`Scenario::validate`] reports the key path of bad values.
 
+use crate::error::ConfigError;
 use crate::laws::lqr::LqrWeights;
 use crate::laws::throw::ThrowMode;
 use crate::model::{Link, Params, ShoulderFriction, State};
@@ -9,47 +10,6 @@ use crate::observers::ObserverConfig;
 use crate::plant::{Disturbance, RigConfig};
 use crate::supervisor::{Mode, Path, SupervisorConfig};
 use serde::{Deserialize, Serialize};
-
-/// A validation failure: the key path (e.g. `plant.hardware.torque_limit`) and what was expected.
-/// Checks of a sub-table return the path relative to that table (empty: the table itself) and
-/// the caller places it with [`ConfigError::under`].
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{}", self.display())]
-pub struct ConfigError {
-    pub path: String,
-    pub message: String,
-}
-
-impl ConfigError {
-    pub fn new(path: impl Into<String>, message: impl Into<String>) -> Self {
-        Self {
-            path: path.into(),
-            message: message.into(),
-        }
-    }
-    /// An error about the value itself (no key path yet).
-    pub fn value(message: impl Into<String>) -> Self {
-        Self::new("", message)
-    }
-    /// The same error seen from the table `prefix` (`prefix.path`, or `prefix` for the table
-    /// itself).
-    pub fn under(self, prefix: &str) -> Self {
-        let path = match (prefix.is_empty(), self.path.is_empty()) {
-            (true, _) => self.path,
-            (false, true) => prefix.to_string(),
-            (false, false) if self.path.starts_with('[') => format!("{prefix}{}", self.path),
-            (false, false) => format!("{prefix}.{}", self.path),
-        };
-        Self { path, ..self }
-    }
-    fn display(&self) -> String {
-        if self.path.is_empty() {
-            self.message.clone()
-        } else {
-            format!("{}: {}", self.path, self.message)
-        }
-    }
-}
 
 fn err(path: impl Into<String>, message: impl Into<String>) -> ConfigError {
     ConfigError::new(path, message)

@@ -15,8 +15,8 @@ mod search;
 pub use basin::{BasinEstimate, BasinLevel};
 pub use search::{ThrowCandidate, ThrowSearch};
 
-use crate::config::{ConfigError, ControllerConfig, Initial, PlantConfig, Scenario};
-use crate::error::Error;
+use crate::config::{ControllerConfig, Initial, PlantConfig, Scenario};
+use crate::error::ConfigError;
 use crate::laws::lqr::{Lqr, LqrError, LqrWeights};
 use crate::laws::set::LawSet;
 use crate::laws::throw::{Throw, ThrowKind, ThrowSchedule};
@@ -34,7 +34,7 @@ pub const DESIGN_FORMAT: u32 = 2;
 
 /// What to do about a design that does not fit.
 const REGENERATE: &str =
-    "regenerate it with `pendubot design <plant or scenario file> -o <design file>`";
+    "regenerate the design with `pendubot design <plant or scenario file> -o <design file>`";
 
 fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-12 * (1.0 + a.abs().max(b.abs()))
@@ -263,9 +263,13 @@ impl Default for DesignOptions {
     }
 }
 
-/// Why a design could not be made, read or used.
+/// Why a design could not be made, read or used: the error of the design layer (it wraps the
+/// lower layers' errors it passes on).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DesignError {
+    /// The scenario to assemble a stack for is invalid.
+    #[error("{0}")]
+    Scenario(#[from] ConfigError),
     #[error("LQR design of {0} failed: {1}")]
     Lqr(&'static str, LqrError),
     #[error("no feasible throw {name}: {reason}")]
@@ -433,7 +437,7 @@ impl Design {
     /// this design: the one place the offline simulation and the nodes get their stages from.
     /// Fails if the scenario is invalid, the design unusable, or the design not made for the
     /// scenario's plant, sample time and catch weights.
-    pub fn assemble(&self, scenario: &Scenario) -> Result<ControlStack, Error> {
+    pub fn assemble(&self, scenario: &Scenario) -> Result<ControlStack, DesignError> {
         scenario.validate()?;
         self.validate()?;
         let c = &scenario.controller;
@@ -464,7 +468,7 @@ pub fn design(
     ts: f64,
     opts: &DesignOptions,
     mut progress: impl FnMut(&str),
-) -> Result<Design, Error> {
+) -> Result<Design, DesignError> {
     use std::f64::consts::PI;
     let params = plant.params();
     let limit = plant.hardware.torque_limit;
@@ -657,7 +661,7 @@ fn closed_loop_check(
     trials: usize,
     which: ThrowKind,
     rng: &mut Rng,
-) -> Result<ClosedLoopCheck, Error> {
+) -> Result<ClosedLoopCheck, DesignError> {
     let params = plant.params();
     let th = design.supervisor.thresholds;
     let timers = design.supervisor.timers;

@@ -7,7 +7,7 @@ pub mod reset;
 pub mod set;
 pub mod throw;
 
-use crate::config::ConfigError;
+use crate::error::ConfigError;
 use serde::{Deserialize, Serialize};
 use throw::ThrowKind;
 

@@ -1,6 +1,6 @@
 //! Plant parameters: the seven lumped θ of seed 002, or the physical link data they come from.
 
-use crate::config::ConfigError;
+use crate::error::ConfigError;
 use serde::{Deserialize, Serialize};
 
 /// Standard gravity used by seed 002's identification.

@@ -31,7 +31,7 @@ pub use high_gain::{HgoStart, HighGain, HighGainGains};
 pub use luenberger::{Luenberger, LuenbergerReduced};
 pub use sliding_mode::{SlidingMode, SlidingModeGains};
 
-use crate::config::ConfigError;
+use crate::error::ConfigError;
 use crate::model::{Equilibrium, Params, State};
 use serde::{Deserialize, Serialize};
 

@@ -2,7 +2,7 @@
 //! and offset faults, and scheduled disturbances. Torque saturation is applied here too because
 //! it is what the motor amplifier does; the DDS driver adds its own safety layer on top.
 
-use crate::config::ConfigError;
+use crate::error::ConfigError;
 use crate::model::integrate::rk4_step;
 use crate::model::{Params, State};
 use crate::rng::Rng;

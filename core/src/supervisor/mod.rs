@@ -16,7 +16,7 @@
 //! within one sample). The sets of rule 11 are disjoint for any sane thresholds (c < 2·θ5·g);
 //! were both to hold, p = 1 wins.
 
-use crate::config::ConfigError;
+use crate::error::ConfigError;
 use crate::laws::throw::ThrowKind;
 use crate::laws::Law;
 use crate::model::Energies;
