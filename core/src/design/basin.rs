@@ -2,31 +2,14 @@
 //! level sets {W_u = c} and the closed loop (quantized encoders, the configured observer, the
 //! torque limit) is run; the basin level is the largest c below which every sample was caught.
 
-use super::{state_on_level, DesignError, DesignOptions};
+use super::file::{BasinEstimate, BasinLevel, DesignError};
+use super::{state_on_level, DesignOptions};
 use crate::config::ControllerConfig;
 use crate::laws::lqr::Lqr;
 use crate::model::energy::w;
 use crate::model::{Equilibrium, Params};
 use crate::plant::{RigConfig, SimulatedPlant};
 use crate::rng::Rng;
-use serde::{Deserialize, Serialize};
-
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct BasinLevel {
-    pub w_u: f64,
-    pub caught_fraction: f64,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BasinEstimate {
-    pub samples_per_level: usize,
-    pub levels: Vec<BasinLevel>,
-    /// Largest tested level with every sample (at it and below) caught.
-    pub c_basin: f64,
-    /// Largest tested level up to which at least half of the samples at each level were
-    /// caught: beyond it continuing the catch is more likely to fail than not.
-    pub c_even_odds: f64,
-}
 
 pub fn estimate(
     params: &Params,
