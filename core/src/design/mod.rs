@@ -85,8 +85,8 @@ pub fn design(
     let cap = opts.throw_torque_fraction * limit;
     progress("throw up (PFL search)");
     let up_search = ThrowSearch {
-        from: Equilibrium::Rest,
-        to: Equilibrium::Upright,
+        from: ThrowKind::Up.from(),
+        to: ThrowKind::Up.to(),
         ref_offsets: vec![-PI],
         horizon_s: 3.0,
         torque_cap: cap,
@@ -102,9 +102,9 @@ pub fn design(
             reason: format!("no PFL gains reach the upright within {cap:.2} N·m"),
         })?;
     progress("throws down (PFL search)");
-    let down_ur = ThrowSearch {
-        from: Equilibrium::UprightRest,
-        to: Equilibrium::Rest,
+    let down_from_ur = ThrowSearch {
+        from: ThrowKind::DownFromUr.from(),
+        to: ThrowKind::DownFromUr.to(),
         ref_offsets: vec![-PI, PI],
         horizon_s: 1.8,
         torque_cap: cap,
@@ -115,9 +115,9 @@ pub fn design(
         name: ThrowKind::DownFromUr.name(),
         reason: format!("no PFL gains within {cap:.2} N·m"),
     })?;
-    let down_ru = ThrowSearch {
-        from: Equilibrium::RestUpright,
-        to: Equilibrium::Rest,
+    let down_from_ru = ThrowSearch {
+        from: ThrowKind::DownFromRu.from(),
+        to: ThrowKind::DownFromRu.to(),
         ref_offsets: (-4..=4).map(|i| i as f64 * PI / 4.0).collect(),
         horizon_s: 1.8,
         torque_cap: cap,
@@ -149,8 +149,8 @@ pub fn design(
         supervisor,
         throws: DesignedThrows {
             up: up_best.schedule.clone(),
-            down_from_ur: down_ur.schedule.clone(),
-            down_from_ru: down_ru.schedule.clone(),
+            down_from_ur: down_from_ur.schedule.clone(),
+            down_from_ru: down_from_ru.schedule.clone(),
         },
         evidence: None,
     };
@@ -201,8 +201,8 @@ pub fn design(
         basin,
         throws: vec![
             ev(ThrowKind::Up, &up_best, th.c_u, up_check),
-            ev(ThrowKind::DownFromUr, &down_ur, th.c_r, ur_check),
-            ev(ThrowKind::DownFromRu, &down_ru, th.c_r, ru_check),
+            ev(ThrowKind::DownFromUr, &down_from_ur, th.c_r, ur_check),
+            ev(ThrowKind::DownFromRu, &down_from_ru, th.c_r, ru_check),
         ],
     });
     Ok(design)
@@ -258,31 +258,29 @@ fn closed_loop_check(
     let mut landed = 0;
     let mut worst: f64 = 0.0;
     for i in 0..trials {
-        let (eq, level, q0, p0, limit) = match which {
+        // Start states around the throw's start equilibrium.
+        let (level, q0, p0, limit) = match which {
             // From anywhere in the rest catch set below c_r: κ_r settles it, then the throw.
             ThrowKind::Up => (
-                Equilibrium::Rest,
                 rng.range(th.c_r_to_u, th.c_r),
                 Mode::CatchRest,
                 Path::FromUprightRest,
                 timers.t_r_to_u,
             ),
             ThrowKind::DownFromUr => (
-                Equilibrium::UprightRest,
                 rng.range(0.0, th.c_ur_to_r),
                 Mode::Recovery,
                 Path::FromUprightRest,
                 timers.t_ur_to_r,
             ),
             ThrowKind::DownFromRu => (
-                Equilibrium::RestUpright,
                 rng.range(0.0, th.c_ru_to_r),
                 Mode::Recovery,
                 Path::FromRestUpright,
                 timers.t_ru_to_r,
             ),
         };
-        let x0 = state_on_level(&params, eq, level, rng);
+        let x0 = state_on_level(&params, which.from(), level, rng);
         let scenario = Scenario {
             name: "design-check".into(),
             description: String::new(),
@@ -304,7 +302,7 @@ fn closed_loop_check(
         };
         let mut throw_start = None;
         let mut done_at = None;
-        let target = if which == ThrowKind::Up {
+        let target = if which.to() == Equilibrium::Upright {
             Mode::CatchUpright
         } else {
             Mode::CatchRest
