@@ -393,6 +393,9 @@ mod tests {
         assert!(err("namespace: /\n").starts_with("namespace:"));
         assert!(err("namespace: pendubot\n").contains("absolute"));
         assert!(err("domain_id: 300\n").contains("0..=232"));
+        // The scenario's bounds (core config), for the overrides too.
+        assert!(err("ts: 1.0\n").starts_with("ts: 1: expected a sample time in [1e-5, 0.05] s"));
+        assert!(err("duration: 0\n").starts_with("duration: 0: expected 0 < duration <= 3600 s"));
         assert!(err("plant: { watchdog_periods: 0 }\n").starts_with("plant.watchdog_periods"));
         assert!(err("realtime_priority: 0\n").starts_with("realtime_priority"));
         let two_owners = "nodes:\n  plant: {kind: plant}\n  observer: {kind: observer}\n  supervisor: {kind: supervisor}\n  a: {kind: controller, laws: [kappa_u, kappa_r, kappa_e, alpha_ur_r, alpha_ru_r, alpha_r_u, kappa_0]}\n  b: {kind: controller, laws: [kappa_u]}\n";

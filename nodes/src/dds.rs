@@ -27,7 +27,10 @@ impl Network {
     /// `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` (Iron and later) or `ROS_LOCALHOST_ONLY=1`.
     pub fn resolve(domain_id: Option<u16>, localhost_only: Option<bool>) -> Result<Self> {
         let domain_id = match domain_id {
-            Some(d) => d,
+            Some(d) => {
+                config::check_domain_id(d.into())?;
+                d
+            }
             None => match std::env::var("ROS_DOMAIN_ID") {
                 Ok(v) if !v.trim().is_empty() => v
                     .trim()
@@ -324,6 +327,10 @@ mod tests {
             3,
             "the config wins"
         );
+        assert!(Network::resolve(Some(233), None)
+            .unwrap_err()
+            .to_string()
+            .contains("0..=232"));
         set("ROS_DOMAIN_ID", Some("999"));
         assert!(Network::resolve(None, None)
             .unwrap_err()
