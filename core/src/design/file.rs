@@ -282,7 +282,19 @@ fn format_message(found: Option<u32>) -> String {
     format!("{what}; this pendubot reads format {DESIGN_FORMAT}, which stores the catch laws (gains, Riccati matrices and their weights); {REGENERATE}")
 }
 
-/// Fails at `path` unless every value is finite.
+/// Fails at `path` unless `v` is finite.
+fn finite_scalar(path: &str, v: f64) -> Result<(), DesignError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(DesignError::Invalid(ConfigError::new(
+            path,
+            format!("{v}: expected a finite number"),
+        )))
+    }
+}
+
+/// Fails at `path[i]` unless every value is finite.
 fn finite(path: &str, v: &[f64]) -> Result<(), DesignError> {
     match v.iter().position(|x| !x.is_finite()) {
         None => Ok(()),
@@ -312,7 +324,7 @@ impl Design {
         }
         for (name, l) in [("upright", &self.catch.upright), ("rest", &self.catch.rest)] {
             finite(&format!("catch.{name}.x_eq"), &l.x_eq)?;
-            finite(&format!("catch.{name}.u_eq"), &[l.u_eq])?;
+            finite_scalar(&format!("catch.{name}.u_eq"), l.u_eq)?;
             finite(&format!("catch.{name}.k"), &l.k)?;
             for (i, row) in l.p.iter().enumerate() {
                 finite(&format!("catch.{name}.p[{i}]"), row)?;
@@ -344,10 +356,9 @@ impl Design {
                 return Err(invalid(format!("{at}.torque"), "empty schedule".into()));
             }
             finite(&format!("{at}.torque"), &s.torque)?;
-            finite(
-                &format!("{at}.gains"),
-                &[s.gains.jp, s.gains.jd, s.phi1_ref_offset],
-            )?;
+            finite_scalar(&format!("{at}.gains.jp"), s.gains.jp)?;
+            finite_scalar(&format!("{at}.gains.jd"), s.gains.jd)?;
+            finite_scalar(&format!("{at}.phi1_ref_offset"), s.phi1_ref_offset)?;
             if s.landing_step > s.torque.len() {
                 return Err(invalid(
                     format!("{at}.landing_step"),
