@@ -15,7 +15,7 @@ pub fn run(a: SimArgs) -> Result<bool> {
     }
     let mut samples: Vec<Sample> = Vec::new();
     let keep = !a.no_output;
-    let summary = run_sim(sc, &design, StopRule::FullDuration, |s| {
+    let summary = run_sim(sc, design.assemble(sc)?, StopRule::FullDuration, |s| {
         if keep {
             samples.push(*s)
         }

@@ -100,7 +100,7 @@ pub fn print_text(name: &str, s: &RunSummary) {
         "t [s]", "from", "to", "p", "rule"
     );
     for j in &s.jumps {
-        let why = pendubot_core::supervisor::Rule(j.rule).description();
+        let why = pendubot_core::supervisor::Rule::describe_number(j.rule);
         println!(
             "{:>9.4}  {:>5} -> {:<5} {:>2}  {:>4}  {why}",
             j.t, j.from, j.to, j.p, j.rule
@@ -178,7 +178,7 @@ fn write_bag(dir: &Path, summary: &RunSummary, samples: &[Sample], ts: f64) -> R
                 from_p: j.p,
                 to_p: j.p,
                 rule: j.rule,
-                reason: pendubot_core::supervisor::Rule(j.rule).description().into(),
+                reason: pendubot_core::supervisor::Rule::describe_number(j.rule).into(),
             };
             w.write_msg(jumps, log, log, &jm)?;
             last_jump = Some(j);
