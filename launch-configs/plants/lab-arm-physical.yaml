@@ -15,7 +15,8 @@ plant:
     noise_std: 0.0
     torque_limit: 8.0
 controller:
-  observer: { kind: finite_difference, pole: 100.0 }
+  # Model-based high-gain observer (the default; see plants/p1.yaml for why).
+  observer: { kind: high_gain }
   catch_weights: { q: [13.0, 5.0, 5.0, 3.0], r: 1.0 }
   energy_removal_gain: 0.2
   throw_mode: tracking

@@ -7,4 +7,7 @@ initial:
   q: 0
   p: 1
 controller:
-  design: ../designs/p1.design.yaml
+  # Seed-faithful: seed 002's finite-difference velocity estimate (the reproduction is checked
+  # against these jump sequences; the default high-gain observer reproduces the course too).
+  observer: { kind: finite_difference, pole: 100.0 }
+  design: ../designs/p1-seed002.design.yaml
