@@ -1,12 +1,11 @@
 //! `pendubot bench sim`: closed-loop steps per second on one core, beside the bare plant
 //! integration measured in the same run, and the allocations counted inside the step loop.
 
-use crate::config_file::LoadedScenario;
-use crate::design_cmd::obtain;
 use anyhow::Result;
 use clap::{Args, Subcommand};
 use pendubot_core::model::integrate::rk4_step;
 use pendubot_core::sim::build;
+use pendubot_nodes::files::LoadedScenario;
 use serde::Serialize;
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -159,19 +158,12 @@ fn sim(scenario: Option<PathBuf>, seconds: f64, repeat: usize, json: bool) -> Re
     let loaded = LoadedScenario::load(&path)?;
     let mut sc = loaded.scenario.clone();
     sc.duration = seconds;
-    let design = obtain(
-        None,
-        loaded.design_path(),
-        &sc.plant,
-        &sc.controller,
-        sc.ts,
-        true,
-    )?;
+    let design = loaded.design(None, true)?;
     let n = (seconds / sc.ts) as u64;
     let mut rates = Vec::new();
     let mut allocs = 0;
     for _ in 0..repeat.max(1) {
-        let mut r = build(&sc, &design);
+        let mut r = build(&sc, design.assemble(&sc)?);
         let before = ALLOCATIONS.load(Ordering::Relaxed);
         let t0 = Instant::now();
         for _ in 0..n {

@@ -2,8 +2,7 @@
 //! ±15 rad/s) with quantized, noisy encoders. Success = caught at A_u and held `hold` s within
 //! `max_time` s. Run i of campaign S uses seed S + i, so any failure can be replayed.
 
-use crate::config_file::LoadedScenario;
-use crate::sim_cmd::{finish, SimArgs};
+use crate::sim_output::{finish, SimArgs};
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
 use pendubot_core::config::Scenario;
@@ -11,6 +10,7 @@ use pendubot_core::design::Design;
 use pendubot_core::rng::Rng;
 use pendubot_core::sim::{run as run_sim, RunSummary, StopRule};
 use pendubot_core::supervisor::{Mode, Path};
+use pendubot_nodes::files::LoadedScenario;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::f64::consts::PI;
@@ -86,7 +86,8 @@ pub fn run(a: &SimArgs, loaded: &LoadedScenario, design: &Design) -> Result<bool
     if let Some(i) = a.replay {
         let s = campaign_scenario(base, a.seed, i, a.max_time);
         let mut samples = Vec::new();
-        let summary = run_sim(&s, design, StopRule::HeldFor(a.hold), |x| samples.push(*x));
+        let stack = design.assemble(&s)?;
+        let summary = run_sim(&s, stack, StopRule::HeldFor(a.hold), |x| samples.push(*x));
         let th = s
             .controller
             .supervisor
@@ -114,17 +115,17 @@ pub fn run(a: &SimArgs, loaded: &LoadedScenario, design: &Design) -> Result<bool
     );
     let results: Vec<(usize, Scenario, RunSummary, bool)> = (0..n)
         .into_par_iter()
-        .map(|i| {
+        .map(|i| -> Result<_> {
             let s = campaign_scenario(base, a.seed, i, a.max_time);
-            let summary = run_sim(&s, design, StopRule::HeldFor(a.hold), |_| {});
+            let summary = run_sim(&s, design.assemble(&s)?, StopRule::HeldFor(a.hold), |_| {});
             let held = summary.caught
                 && summary
                     .catch_time_s
                     .is_some_and(|t| summary.steps as f64 * s.ts - t >= a.hold - 1e-9);
             bar.inc(1);
-            (i, s, summary, held)
+            Ok((i, s, summary, held))
         })
-        .collect();
+        .collect::<Result<_>>()?;
     bar.finish_and_clear();
     let successes = results.iter().filter(|r| r.3).count();
     let mut times: Vec<f64> = results

@@ -2,8 +2,9 @@
 //!
 //! Plain serde structs whose field order and types follow the `.msg` definitions exactly, so
 //! that CDR (XCDR1, positional) encodes them byte for byte as rosidl-generated code does.
-//! Peers match on topic and type *name* only (no type hash is exchanged), so [`MsgDef`] carries
-//! the exact names plus the `.msg` text needed for rosbag2/MCAP schemas (`ros2msg` encoding).
+//! RustDDS peers match on topic and type *name* only (no type hash is exchanged), so [`MsgDef`]
+//! carries the exact names plus the `.msg` text needed for rosbag2/MCAP schemas (`ros2msg`
+//! encoding); [`type_hash`] computes the RIHS01 hashes ROS 2 Jazzy derives from that text.
 //!
 //! No DDS dependency here: nodes pass `T::PACKAGE` and `T::NAME` to
 //! `ros2_client::MessageTypeName::new`.
@@ -15,6 +16,7 @@ pub mod rcl_interfaces;
 pub mod rosgraph_msgs;
 pub mod sensor_msgs;
 pub mod std_msgs;
+pub mod type_hash;
 
 use serde::{de::DeserializeOwned, Serialize};
 
@@ -115,6 +117,10 @@ pub trait RosMessage: Serialize + DeserializeOwned {
     fn schema_text() -> String {
         Self::DEF.schema_text()
     }
+    /// RIHS01 type hash (see [`type_hash`]).
+    fn type_hash() -> Result<String, type_hash::TypeHashError> {
+        Self::DEF.type_hash()
+    }
 }
 
 /// Implements [`RosMessage`] for `$ty` as `$pkg/msg/$name` with `.msg` text `$text` and the
@@ -133,24 +139,38 @@ macro_rules! ros_message {
 }
 pub(crate) use ros_message;
 
+/// Calls `$callback!(T1, T2, ...)` with every message type of this crate: the one list of the
+/// types this build knows. [`all_definitions`] and the type-erased registry of the nodes
+/// (`pendubot_nodes::types`) are derived from it.
+#[macro_export]
+macro_rules! for_all_messages {
+    ($callback:ident) => {
+        $callback! {
+            $crate::pendubot_msgs::Jump,
+            $crate::builtin_interfaces::Time,
+            $crate::builtin_interfaces::Duration,
+            $crate::std_msgs::Header,
+            $crate::sensor_msgs::JointState,
+            $crate::rosgraph_msgs::Clock,
+            $crate::diagnostic_msgs::KeyValue,
+            $crate::diagnostic_msgs::DiagnosticStatus,
+            $crate::diagnostic_msgs::DiagnosticArray,
+            $crate::pendubot_msgs::StateEstimate,
+            $crate::pendubot_msgs::SupervisorStatus,
+            $crate::pendubot_msgs::TorqueCommand,
+            $crate::pendubot_msgs::DisturbanceRequest,
+            $crate::pendubot_msgs::DisturbanceAck,
+            $crate::rcl_interfaces::Log
+        }
+    };
+}
+
 /// Every message type of this crate, for tools that register schemas up front.
-pub fn all_definitions() -> [&'static MsgDef; 15] {
-    use pendubot_msgs::*;
-    [
-        Jump::DEF,
-        builtin_interfaces::Time::DEF,
-        builtin_interfaces::Duration::DEF,
-        std_msgs::Header::DEF,
-        sensor_msgs::JointState::DEF,
-        rosgraph_msgs::Clock::DEF,
-        diagnostic_msgs::KeyValue::DEF,
-        diagnostic_msgs::DiagnosticStatus::DEF,
-        diagnostic_msgs::DiagnosticArray::DEF,
-        StateEstimate::DEF,
-        SupervisorStatus::DEF,
-        TorqueCommand::DEF,
-        DisturbanceRequest::DEF,
-        DisturbanceAck::DEF,
-        rcl_interfaces::Log::DEF,
-    ]
+pub fn all_definitions() -> &'static [&'static MsgDef] {
+    macro_rules! defs {
+        ($($ty:ty),*) => {
+            &[$(<$ty as RosMessage>::DEF),*]
+        };
+    }
+    for_all_messages!(defs)
 }

@@ -5,161 +5,17 @@
 
 use crate::dds::{self, Network, Reactor};
 use crate::topic_tools::{discover_in, matching_qos, TopicInfo};
-use crate::warn_limited;
-use anyhow::{anyhow, Context as _, Result};
+use crate::types::{known_type, DynPub, DynSub};
+use anyhow::{Context as _, Result};
 use pendubot_bag::{BagReader, BagWriter, Qos, TopicId, WriterOptions};
-use pendubot_msgs::RosMessage;
 use ros2_client::{
     qos::{Durability, History, WhenFull},
-    Node, Publisher, QosProfile, Subscription,
+    QosProfile,
 };
-use std::cell::Cell;
 use std::collections::BTreeMap;
-use std::marker::PhantomData;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
-
-/// One received sample, type-erased.
-pub struct Taken {
-    pub cdr: Vec<u8>,
-    pub source_ns: Option<i64>,
-    pub received_ns: Option<i64>,
-    pub writer: String,
-    pub sequence: i64,
-}
-
-pub trait DynSub {
-    fn register(&mut self, reactor: &Reactor, token: usize) -> Result<()>;
-    /// The next sample; a sample that cannot be read or re-serialized is logged, counted
-    /// ([`Self::errors`]) and skipped (`None` for this call).
-    fn take(&self) -> Option<Taken>;
-    /// Samples lost so far: (read errors, re-serialization errors).
-    fn errors(&self) -> (u64, u64);
-}
-
-pub trait DynPub {
-    fn publish_cdr(&self, bytes: &[u8]) -> Result<()>;
-}
-
-/// A message type known at compile time, behind a type-erased interface.
-pub trait DynType {
-    fn full_name(&self) -> String;
-    fn schema_text(&self) -> String;
-    fn subscribe(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynSub>>;
-    fn publisher(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynPub>>;
-    /// Decodes a sample to JSON (for `topic echo`).
-    fn to_json(&self, cdr: &[u8]) -> Result<serde_json::Value>;
-}
-
-struct Typed<M>(PhantomData<M>);
-struct TypedSub<M: 'static> {
-    sub: Subscription<M>,
-    topic: String,
-    read_errors: Cell<u64>,
-    serialize_errors: Cell<u64>,
-}
-struct TypedPub<M: serde::Serialize>(Publisher<M>);
-
-impl<M: RosMessage + 'static> DynSub for TypedSub<M> {
-    fn register(&mut self, reactor: &Reactor, token: usize) -> Result<()> {
-        reactor.register(&mut self.sub, token)
-    }
-    fn take(&self) -> Option<Taken> {
-        match self.sub.take() {
-            Ok(Some((m, info))) => {
-                let cdr = match pendubot_bag::to_cdr(&m) {
-                    Ok(cdr) => cdr,
-                    Err(e) => {
-                        self.serialize_errors.set(self.serialize_errors.get() + 1);
-                        warn_limited!(
-                            "{}: cannot re-serialize a sample: {e:#}; skipped",
-                            self.topic
-                        );
-                        return None;
-                    }
-                };
-                Some(Taken {
-                    cdr,
-                    source_ns: info.source_timestamp().map(|t| t.to_nanos()),
-                    received_ns: info.received_timestamp().map(|t| t.to_nanos()),
-                    writer: format!("{:?}", info.publisher_gid()),
-                    sequence: info.sequence_number(),
-                })
-            }
-            Ok(None) => None,
-            Err(e) => {
-                self.read_errors.set(self.read_errors.get() + 1);
-                warn_limited!("{}: cannot read a sample: {e:?}; skipped", self.topic);
-                None
-            }
-        }
-    }
-    fn errors(&self) -> (u64, u64) {
-        (self.read_errors.get(), self.serialize_errors.get())
-    }
-}
-
-impl<M: RosMessage + 'static> DynPub for TypedPub<M> {
-    fn publish_cdr(&self, bytes: &[u8]) -> Result<()> {
-        let m: M = pendubot_bag::from_cdr(bytes)?;
-        self.0
-            .publish(m)
-            .map_err(|e| anyhow!("publish failed: {e}"))
-    }
-}
-
-impl<M: RosMessage + 'static> DynType for Typed<M> {
-    fn full_name(&self) -> String {
-        M::full_name()
-    }
-    fn schema_text(&self) -> String {
-        M::schema_text()
-    }
-    fn subscribe(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynSub>> {
-        Ok(Box::new(TypedSub {
-            sub: dds::subscription_at::<M>(node, topic, qos)?,
-            topic: topic.to_string(),
-            read_errors: Cell::new(0),
-            serialize_errors: Cell::new(0),
-        }))
-    }
-    fn publisher(&self, node: &mut Node, topic: &str, qos: &QosProfile) -> Result<Box<dyn DynPub>> {
-        Ok(Box::new(TypedPub(dds::publisher_at::<M>(
-            node, topic, qos,
-        )?)))
-    }
-    fn to_json(&self, cdr: &[u8]) -> Result<serde_json::Value> {
-        let m: M = pendubot_bag::from_cdr(cdr)?;
-        Ok(serde_json::to_value(&m)?)
-    }
-}
-
-/// The type named `pkg/msg/T`, if this build knows it.
-pub fn known_type(full_name: &str) -> Option<Box<dyn DynType>> {
-    use pendubot_msgs::rcl_interfaces::Log;
-    use pendubot_msgs::{diagnostic_msgs::*, pendubot_msgs::*, rosgraph_msgs::*, sensor_msgs::*};
-    macro_rules! find {
-        ($($ty:ty),*) => {
-            $(if full_name == <$ty as RosMessage>::full_name() {
-                return Some(Box::new(Typed::<$ty>(PhantomData)));
-            })*
-        };
-    }
-    find!(
-        JointState,
-        Clock,
-        DiagnosticArray,
-        StateEstimate,
-        SupervisorStatus,
-        Jump,
-        TorqueCommand,
-        DisturbanceRequest,
-        DisturbanceAck,
-        Log
-    );
-    None
-}
 
 /// The offered QoS of a topic as rosbag2 records it (from the first writer's description).
 fn offered(t: &TopicInfo) -> Vec<Qos> {
@@ -199,11 +55,7 @@ pub fn record(
     log: &mut dyn FnMut(&str),
 ) -> Result<RecordReport> {
     let ctx = dds::context(net)?;
-    let mut node = dds::node(
-        &ctx,
-        "/pendubot_tools",
-        &format!("bag_record_{}", std::process::id()),
-    )?;
+    let mut node = dds::tool_node(&ctx, "bag_record")?;
     let mut writer = BagWriter::create(out, WriterOptions::default())
         .with_context(|| format!("cannot create the bag {}", out.display()))?;
     let mut reactor = Reactor::new()?;
@@ -219,7 +71,7 @@ pub fn record(
     let mut recs: Vec<Rec> = Vec::new();
     let mut skipped: BTreeMap<String, String> = BTreeMap::new();
     let mut last_discovery = Instant::now() - Duration::from_secs(10);
-    let self_prefix = "/pendubot_tools";
+    let self_prefix = dds::TOOLS_NAMESPACE;
     loop {
         let stopping = stop.load(Ordering::Relaxed);
         if !stopping && last_discovery.elapsed() >= Duration::from_millis(500) {
@@ -300,12 +152,11 @@ pub fn record(
         writer.flush_due(now_ns().max(0) as u64)?;
         reactor.wait(Instant::now() + Duration::from_millis(20));
     }
-    let summary = writer.finish()?;
+    writer.finish()?;
     let topics = recs
         .iter()
         .map(|r| (r.name.clone(), r.type_name.clone(), r.count, r.dropped))
         .collect();
-    let _ = summary;
     Ok(RecordReport {
         topics,
         messages: recs.iter().map(|r| r.count).sum(),
@@ -353,11 +204,7 @@ pub fn play(
     let reader =
         BagReader::open(dir).with_context(|| format!("cannot open the bag {}", dir.display()))?;
     let ctx = dds::context(net)?;
-    let mut node = dds::node(
-        &ctx,
-        "/pendubot_tools",
-        &format!("bag_play_{}", std::process::id()),
-    )?;
+    let mut node = dds::tool_node(&ctx, "bag_play")?;
     let mut pubs: BTreeMap<String, Box<dyn DynPub>> = BTreeMap::new();
     for t in reader.topics() {
         match known_type(&t.type_name) {

@@ -4,6 +4,7 @@
 //! per node on top of RustDDS's own two).
 
 use anyhow::{anyhow, Context as _, Result};
+use pendubot_core::config;
 use pendubot_msgs::RosMessage;
 use ros2_client::{
     qos::{Durability, History, WhenFull},
@@ -26,14 +27,23 @@ impl Network {
     /// `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` (Iron and later) or `ROS_LOCALHOST_ONLY=1`.
     pub fn resolve(domain_id: Option<u16>, localhost_only: Option<bool>) -> Result<Self> {
         let domain_id = match domain_id {
-            Some(d) => d,
+            Some(d) => {
+                config::check_domain_id(d.into())?;
+                d
+            }
             None => match std::env::var("ROS_DOMAIN_ID") {
                 Ok(v) if !v.trim().is_empty() => v
                     .trim()
-                    .parse::<u16>()
+                    .parse::<i64>()
                     .ok()
-                    .filter(|d| *d <= 232)
-                    .ok_or_else(|| anyhow!("ROS_DOMAIN_ID={v:?}: expected an integer 0..=232"))?,
+                    .filter(|d| config::check_domain_id(*d).is_ok())
+                    .map(|d| d as u16)
+                    .ok_or_else(|| {
+                        anyhow!(
+                            "ROS_DOMAIN_ID={v:?}: expected an integer 0..={}",
+                            config::MAX_DOMAIN_ID
+                        )
+                    })?,
                 _ => 0,
             },
         };
@@ -77,6 +87,18 @@ pub fn node(ctx: &Context, namespace: &str, name: &str) -> Result<Node> {
             .start_parameter_services(false),
     )
     .map_err(|e| anyhow!("cannot create node {namespace}/{name}: {e:?}"))
+}
+
+/// Namespace of the command-line tools' own nodes (`bag record` leaves their topics out).
+pub const TOOLS_NAMESPACE: &str = "/pendubot_tools";
+
+/// The node of a command-line tool: `TOOLS_NAMESPACE/<what>_<pid>`.
+pub fn tool_node(ctx: &Context, what: &str) -> Result<Node> {
+    node(
+        ctx,
+        TOOLS_NAMESPACE,
+        &format!("{what}_{}", std::process::id()),
+    )
 }
 
 /// QoS of a topic (documented in docs/topics.md).
@@ -318,6 +340,10 @@ mod tests {
             3,
             "the config wins"
         );
+        assert!(Network::resolve(Some(233), None)
+            .unwrap_err()
+            .to_string()
+            .contains("0..=232"));
         set("ROS_DOMAIN_ID", Some("999"));
         assert!(Network::resolve(None, None)
             .unwrap_err()

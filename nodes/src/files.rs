@@ -28,6 +28,11 @@ pub fn parse_yaml<T: DeserializeOwned>(text: &str, file: &Path) -> Result<T> {
     })
 }
 
+/// Prefixes an error (a validation message that starts with its key path) with the file it is in.
+pub fn in_file<E: std::fmt::Display>(file: &Path) -> impl FnOnce(E) -> anyhow::Error + '_ {
+    move |e| anyhow!("{}: {e}", file.display())
+}
+
 pub fn read(file: &Path) -> Result<String> {
     std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))
 }
@@ -41,14 +46,26 @@ pub struct LoadedScenario {
 impl LoadedScenario {
     pub fn load(file: &Path) -> Result<Self> {
         let scenario: Scenario = parse_yaml(&read(file)?, file)?;
-        scenario
-            .validate()
-            .map_err(|e| anyhow!("{}: {e}", file.display()))?;
+        scenario.validate().map_err(in_file(file))?;
         Ok(Self {
             scenario,
             path: file.to_path_buf(),
         })
     }
+    /// The design this scenario runs with: `explicit`, else the file the scenario names, else
+    /// one computed on the spot (see [`obtain_design`]).
+    pub fn design(&self, explicit: Option<&Path>, quiet: bool) -> Result<Design> {
+        let sc = &self.scenario;
+        obtain_design(
+            explicit,
+            self.design_path(),
+            &sc.plant,
+            &sc.controller,
+            sc.ts,
+            quiet,
+        )
+    }
+
     /// The design file the scenario names, resolved against the scenario's directory.
     pub fn design_path(&self) -> Option<PathBuf> {
         self.scenario
@@ -93,8 +110,7 @@ pub fn load_plant_file(file: &Path) -> Result<PlantFile> {
     let is_scenario = value.get("initial").is_some();
     let pf = if is_scenario {
         let s: Scenario = parse_yaml(&text, file)?;
-        s.validate()
-            .map_err(|e| anyhow!("{}: {e}", file.display()))?;
+        s.validate().map_err(in_file(file))?;
         PlantFile {
             name: s.name,
             description: s.description,
@@ -104,12 +120,10 @@ pub fn load_plant_file(file: &Path) -> Result<PlantFile> {
         }
     } else {
         let pf: PlantFile = parse_yaml(&text, file)?;
-        pf.plant
-            .validate("plant")
-            .map_err(|e| anyhow!("{}: {e}", file.display()))?;
+        pf.plant.validate("plant").map_err(in_file(file))?;
         pf.controller
             .validate("controller")
-            .map_err(|e| anyhow!("{}: {e}", file.display()))?;
+            .map_err(in_file(file))?;
         pf
     };
     Ok(pf)
@@ -130,18 +144,13 @@ pub fn obtain_design(
     ts: f64,
     quiet: bool,
 ) -> Result<Design> {
-    use pendubot_core::design::{design, DesignOptions, PlantFingerprint};
+    use pendubot_core::design::{design, DesignOptions};
     let path = explicit.map(Path::to_path_buf).or(named);
-    let want = PlantFingerprint::of(&plant.params(), plant.hardware.torque_limit, ts);
     match path {
         Some(p) => {
             let d = load_design(&p)?;
-            if let Some(m) = d.plant.mismatch(&want) {
-                return Err(anyhow!(
-                    "{}: made for a different plant ({m}); rerun `pendubot design`",
-                    p.display()
-                ));
-            }
+            d.fits(plant, c, ts)
+                .map_err(|e| anyhow!("{}: {e}", p.display()))?;
             Ok(d)
         }
         None => {

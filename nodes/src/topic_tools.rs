@@ -4,7 +4,7 @@
 //! they were deserialized, so a fast topic is not under-reported by the reader's own delays, and
 //! it counts dropped samples from the writers' sequence numbers.
 
-use crate::dds::{self, Network, QosClass, Reactor};
+use crate::dds::{self, Network, Reactor};
 use crate::stats::Latency;
 use anyhow::{anyhow, Result};
 use ros2_client::{
@@ -30,6 +30,9 @@ pub struct TopicInfo {
 pub struct Endpoint {
     pub guid: String,
     pub qos: String,
+    /// RIHS01 type hash the endpoint announced in its USER_DATA (ROS 2 Iron and later do;
+    /// RustDDS endpoints, ours included, announce none).
+    pub type_hash: Option<String>,
 }
 
 /// `rt/ns/name` → `/ns/name` (non-ROS DDS topics are kept as they are).
@@ -99,6 +102,7 @@ pub fn discover_in(ctx: &Context) -> Vec<TopicInfo> {
         let e = Endpoint {
             guid: format!("{:?}", w.writer_proxy.remote_writer_guid),
             qos: describe_qos(&t.qos()),
+            type_hash: pendubot_msgs::type_hash::hash_from_user_data(&w.user_data),
         };
         entry(&mut topics, t.topic_name(), &t.type_name)
             .publishers
@@ -109,6 +113,7 @@ pub fn discover_in(ctx: &Context) -> Vec<TopicInfo> {
         let e = Endpoint {
             guid: format!("{:?}", r.reader_proxy.remote_reader_guid),
             qos: describe_qos(&t.qos()),
+            type_hash: pendubot_msgs::type_hash::hash_from_user_data(&r.user_data),
         };
         entry(&mut topics, t.topic_name(), t.type_name())
             .subscribers
@@ -167,8 +172,12 @@ pub fn run_on_topic(
         .find(|t| t.name == topic)
         .ok_or_else(|| anyhow!("topic {topic} not found on domain {} (after {:.1} s of discovery; `pendubot topic list` shows what is there)", net.domain_id, wait.as_secs_f64()))?
         .clone();
-    let ty = crate::bagging::known_type(&t.type_name).ok_or_else(|| {
-        anyhow!("{topic} has type {} which this build cannot decode (known: the pendubot_msgs types, sensor_msgs/JointState, rosgraph_msgs/Clock, diagnostic_msgs/DiagnosticArray, rcl_interfaces/Log)", t.type_name)
+    let ty = crate::types::known_type(&t.type_name).ok_or_else(|| {
+        anyhow!(
+            "{topic} has type {} which this build cannot decode (known: {})",
+            t.type_name,
+            crate::types::known_type_names().join(", ")
+        )
     })?;
     sample_loop(&ctx, &t, ty.as_ref(), action, stop)
 }
@@ -203,15 +212,11 @@ fn select<'a>(v: &'a serde_json::Value, field: &str) -> Option<&'a serde_json::V
 fn sample_loop(
     ctx: &Context,
     t: &TopicInfo,
-    ty: &dyn crate::bagging::DynType,
+    ty: &dyn crate::types::DynType,
     action: Action,
     stop: &AtomicBool,
 ) -> Result<()> {
-    let mut node = dds::node(
-        ctx,
-        "/pendubot_tools",
-        &format!("topic_{}", std::process::id()),
-    )?;
+    let mut node = dds::tool_node(ctx, "topic")?;
     let mut sub = ty.subscribe(&mut node, &t.name, &matching_qos(t, 1000))?;
     let reactor = Reactor::new()?;
     sub.register(&reactor, 0)?;
@@ -298,26 +303,6 @@ fn print_hz(stamps: &[i64], received: u64, dropped: u64) {
         gaps.mean_us(),
         100.0 * dropped as f64 / (received + dropped).max(1) as f64
     );
-}
-
-/// The QoS this project offers on a topic (for `info` of our own topics).
-pub fn our_qos(topic_suffix: &str) -> Option<QosClass> {
-    use crate::dds::topics::*;
-    [
-        JOINT_STATES,
-        STATE_ESTIMATE,
-        STATUS,
-        JUMPS,
-        TORQUE_COMMAND,
-        TRUE_STATE,
-        DISTURBANCE,
-        DISTURBANCE_ACK,
-        CLOCK,
-        DIAGNOSTICS,
-    ]
-    .into_iter()
-    .find(|(n, _)| topic_suffix.ends_with(n.trim_start_matches('/')))
-    .map(|(_, q)| q)
 }
 
 #[cfg(test)]
