@@ -109,6 +109,16 @@ fn p1_design_is_reproduced_and_verified() {
 }
 
 #[test]
+fn seed002_design_with_the_seed_observer_is_reproduced_and_verified() {
+    // The seed-faithful experiments run the seed's finite-difference estimate with a design whose
+    // closed-loop evidence was made with that same estimate.
+    check_design(
+        "launch-configs/plants/p1-seed002.yaml",
+        "launch-configs/designs/p1-seed002.design.yaml",
+    );
+}
+
+#[test]
 fn physical_parameter_plant_design_is_reproduced_and_verified() {
     check_design(
         "launch-configs/plants/lab-arm-physical.yaml",

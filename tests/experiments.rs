@@ -150,3 +150,86 @@ fn encoder_miscount_is_repaired_by_the_reset_path() {
         "{j:?}"
     );
 }
+
+/// RMS and peak of the applied torque of a run's trajectory.csv over `t0 <= t < t1`.
+fn torque_rms_max(dir: &std::path::Path, t0: f64, t1: f64) -> (f64, f64) {
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).expect("trajectory.csv");
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).expect(name);
+    let (it, iu) = (col("t"), col("u"));
+    let u: Vec<f64> = lines
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|f| {
+            let t: f64 = f[it].parse().unwrap();
+            t0 <= t && t < t1
+        })
+        .map(|f| f[iu].parse().unwrap())
+        .collect();
+    assert!(u.len() > 1000, "{} samples in [{t0}, {t1})", u.len());
+    let rms = (u.iter().map(|v| v * v).sum::<f64>() / u.len() as f64).sqrt();
+    (rms, u.iter().fold(0.0_f64, |m, v| m.max(v.abs())))
+}
+
+#[test]
+fn default_observer_holds_the_upright_with_far_less_torque_than_the_seed_fd() {
+    // Experiment 3's upright hold between its catch and the first push (11 s), once with the
+    // seed's finite difference (the committed seed-faithful scenario) and once with the default
+    // (model-based high-gain) observer and the default design: the FD estimate makes κ_u chatter.
+    let tmp = std::env::temp_dir().join(format!("pendubot-hold-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let exp3 =
+        std::fs::read_to_string(repo_root().join("launch-configs/scenarios/seed002-exp3.yaml"))
+            .unwrap();
+    let design = repo_root().join("launch-configs/designs/p1.design.yaml");
+    let default_observer = exp3
+        .lines()
+        .filter(|l| !l.trim_start().starts_with("observer:"))
+        .map(|l| {
+            if l.trim_start().starts_with("design:") {
+                format!("  design: {}", design.display())
+            } else {
+                l.replace("name: seed002-exp3", "name: exp3-default-observer")
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let hgo_file = tmp.join("exp3-default-observer.yaml");
+    std::fs::write(&hgo_file, default_observer).unwrap();
+    let mut hold = Vec::new();
+    for (scenario, out) in [
+        (
+            repo_root().join("launch-configs/scenarios/seed002-exp3.yaml"),
+            tmp.join("fd"),
+        ),
+        (hgo_file, tmp.join("default")),
+    ] {
+        let (v, o) = pendubot_json(&[
+            "sim",
+            scenario.to_str().unwrap(),
+            "--json",
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{v}");
+        let caught = mode_jumps(&v)
+            .into_iter()
+            .find(|j| j.1 == -3)
+            .expect("caught at the upright")
+            .3;
+        assert!(caught < 10.0, "first catch at {caught} s");
+        hold.push(torque_rms_max(&out, caught + 0.5, 11.0));
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    let ((fd_rms, fd_max), (hgo_rms, hgo_max)) = (hold[0], hold[1]);
+    // Measured: FD 0.65 N·m RMS (max 1.9), default 0.14 (max 0.4).
+    assert!(
+        hgo_rms < 0.25 && hgo_max < 0.8,
+        "default observer: {hgo_rms} / {hgo_max}"
+    );
+    assert!(
+        hgo_rms < 0.5 * fd_rms,
+        "default {hgo_rms} vs FD {fd_rms} N·m RMS"
+    );
+    assert!(fd_max > hgo_max, "FD max {fd_max}, default max {hgo_max}");
+}

@@ -895,11 +895,15 @@ fn observer_kinds_parse_with_documented_defaults() {
     );
     assert!(serde_yaml::from_str::<ObserverConfig>("kind: high_gain\neps: 0.01").is_err());
     assert!(serde_yaml::from_str::<ObserverConfig>("kind: ekf\npole: 3").is_err());
-    // The finite difference stays the default.
-    assert_eq!(
+    // The model-based high-gain observer is the default (issue 12: best measured).
+    assert_eq!(ObserverConfig::default(), ObserverConfig::high_gain());
+    assert!(matches!(
         ObserverConfig::default(),
-        ObserverConfig::FiniteDifference { pole: 100.0 }
-    );
+        ObserverConfig::HighGain {
+            model_term: true,
+            ..
+        }
+    ));
     for c in all_default_observers() {
         c.check().unwrap_or_else(|e| panic!("{c:?}: {e:?}"));
     }

@@ -26,9 +26,9 @@ fn fd_coefficients_at_seed_sample_time() {
     assert!((gain - 97.541_151).abs() < 1e-5, "(1-a)/Ts = {gain}");
     // SPEC §4 rounds these as "97.6 and 0.95".
     assert!((gain - 97.6).abs() < 0.1 && (a - 0.95).abs() < 0.005);
-    // The configured default is the seed's pole.
+    // `{kind: finite_difference}` without a pole is the seed's pole.
     assert_eq!(
-        ObserverConfig::default(),
+        serde_yaml::from_str::<ObserverConfig>("kind: finite_difference").unwrap(),
         ObserverConfig::FiniteDifference { pole: 100.0 }
     );
 }

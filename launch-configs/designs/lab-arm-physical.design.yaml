@@ -91,8 +91,8 @@ catch:
     - 0.9991768838413377
 supervisor:
   thresholds:
-    c_u: 0.02
-    c_u_exit: 0.25
+    c_u: 0.025
+    c_u_exit: 0.15
     c_r: 0.2
     c_r_exit: 2.0
     c_r_to_u: 0.01
@@ -16764,7 +16764,7 @@ evidence:
     - w_u: 0.04
       caught_fraction: 1.0
     - w_u: 0.05
-      caught_fraction: 0.9791666666666666
+      caught_fraction: 1.0
     - w_u: 0.06
       caught_fraction: 0.8958333333333334
     - w_u: 0.08
@@ -16772,35 +16772,35 @@ evidence:
     - w_u: 0.1
       caught_fraction: 0.7291666666666666
     - w_u: 0.12
-      caught_fraction: 0.5833333333333334
+      caught_fraction: 0.5625
     - w_u: 0.15
       caught_fraction: 0.5208333333333334
     - w_u: 0.2
-      caught_fraction: 0.5
+      caught_fraction: 0.4583333333333333
     - w_u: 0.25
-      caught_fraction: 0.5
+      caught_fraction: 0.4791666666666667
     - w_u: 0.3
-      caught_fraction: 0.2916666666666667
+      caught_fraction: 0.3125
     - w_u: 0.4
-      caught_fraction: 0.2708333333333333
+      caught_fraction: 0.2916666666666667
     - w_u: 0.55
       caught_fraction: 0.14583333333333334
-    c_basin: 0.04
-    c_even_odds: 0.25
+    c_basin: 0.05
+    c_even_odds: 0.15
   throws:
   - name: alpha_r_u
     jp: 12.50536734546688
     jd: 3.319542099578053
     phi1_ref_offset: -3.141592653589793
     min_w_target: 0.0013913869480899285
-    threshold: 0.02
-    margin: 0.018608613051910073
+    threshold: 0.025
+    margin: 0.023608613051910074
     peak_torque: 5.458519009691789
     landing_time_s: 2.938
     closed_loop:
       trials: 40
       landed: 40
-      worst_throw_time_s: 3.1155
+      worst_throw_time_s: 2.645
   - name: alpha_ur_r
     jp: 2.3507875799988462
     jd: 1.66266311264197
@@ -16813,7 +16813,7 @@ evidence:
     closed_loop:
       trials: 40
       landed: 40
-      worst_throw_time_s: 1.4315
+      worst_throw_time_s: 1.431
   - name: alpha_ru_r
     jp: 323.86568076251933
     jd: 4.286428910404813
@@ -16826,4 +16826,4 @@ evidence:
     closed_loop:
       trials: 40
       landed: 40
-      worst_throw_time_s: 1.4765
+      worst_throw_time_s: 1.4715

@@ -99,9 +99,9 @@ supervisor:
     c_ur_to_r: 0.1
     c_ru_to_r: 0.1
   timers:
-    t_r_to_u: 3.94
+    t_r_to_u: 3.3890000000000002
     t_ur_to_r: 2.0
-    t_ru_to_r: 3.552
+    t_ru_to_r: 3.526
     t_reset: 8.0
     t_calib: 7.0
 throws:
@@ -8790,15 +8790,15 @@ evidence:
     - w_u: 0.12
       caught_fraction: 0.3541666666666667
     - w_u: 0.15
-      caught_fraction: 0.3333333333333333
+      caught_fraction: 0.375
     - w_u: 0.2
       caught_fraction: 0.3541666666666667
     - w_u: 0.25
-      caught_fraction: 0.375
+      caught_fraction: 0.3541666666666667
     - w_u: 0.3
       caught_fraction: 0.20833333333333334
     - w_u: 0.4
-      caught_fraction: 0.2708333333333333
+      caught_fraction: 0.2916666666666667
     - w_u: 0.55
       caught_fraction: 0.10416666666666667
     c_basin: 0.02
@@ -8816,7 +8816,7 @@ evidence:
     closed_loop:
       trials: 40
       landed: 40
-      worst_throw_time_s: 3.64
+      worst_throw_time_s: 2.716
   - name: alpha_ur_r
     jp: 3.2561048914301227
     jd: 2.505721837231256
@@ -8829,7 +8829,7 @@ evidence:
     closed_loop:
       trials: 40
       landed: 40
-      worst_throw_time_s: 1.3610000000000002
+      worst_throw_time_s: 1.353
   - name: alpha_ru_r
     jp: 185.380741408488
     jd: 0.0458936539079692
@@ -8842,4 +8842,4 @@ evidence:
     closed_loop:
       trials: 40
       landed: 40
-      worst_throw_time_s: 3.2520000000000002
+      worst_throw_time_s: 3.226

@@ -101,7 +101,7 @@ supervisor:
   timers:
     t_r_to_u: 3.0655
     t_ur_to_r: 2.0
-    t_ru_to_r: 3.4899999999999998
+    t_ru_to_r: 3.2845
     t_reset: 8.0
     t_calib: 7.0
 throws:
@@ -16755,15 +16755,15 @@ evidence:
     - w_u: 0.12
       caught_fraction: 0.3541666666666667
     - w_u: 0.15
-      caught_fraction: 0.3333333333333333
+      caught_fraction: 0.375
     - w_u: 0.2
       caught_fraction: 0.3541666666666667
     - w_u: 0.25
-      caught_fraction: 0.375
+      caught_fraction: 0.3541666666666667
     - w_u: 0.3
       caught_fraction: 0.20833333333333334
     - w_u: 0.4
-      caught_fraction: 0.2708333333333333
+      caught_fraction: 0.2916666666666667
     - w_u: 0.55
       caught_fraction: 0.10416666666666667
     c_basin: 0.02
@@ -16781,7 +16781,7 @@ evidence:
     closed_loop:
       trials: 40
       landed: 40
-      worst_throw_time_s: 2.744
+      worst_throw_time_s: 2.3515
   - name: alpha_ur_r
     jp: 3.279080056357503
     jd: 2.523402278860777
@@ -16794,7 +16794,7 @@ evidence:
     closed_loop:
       trials: 40
       landed: 40
-      worst_throw_time_s: 1.36
+      worst_throw_time_s: 1.3535
   - name: alpha_ru_r
     jp: 185.380741408488
     jd: 0.013661861223647473
@@ -16807,4 +16807,4 @@ evidence:
     closed_loop:
       trials: 40
       landed: 40
-      worst_throw_time_s: 3.19
+      worst_throw_time_s: 2.9845

@@ -210,11 +210,13 @@ fn default_ekf_v0() -> f64 {
     5.0
 }
 
+/// The default is the model-based high-gain observer: on a recorded swing-up
+/// (`pendubot bench observers`) its velocity error is 0.03–0.05× the finite difference's with no
+/// lag, and the upright hold of experiment 3 needs 0.15 N·m RMS of torque instead of 0.63. The
+/// seed's finite difference stays available (`{kind: finite_difference}`, the seed-002 scenarios).
 impl Default for ObserverConfig {
     fn default() -> Self {
-        Self::FiniteDifference {
-            pole: default_fd_pole(),
-        }
+        Self::high_gain()
     }
 }
 
