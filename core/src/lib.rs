@@ -11,6 +11,7 @@ pub mod design;
 pub mod laws;
 pub mod linalg;
 pub mod model;
+pub mod mpc;
 pub mod observers;
 pub mod plant;
 pub mod rng;

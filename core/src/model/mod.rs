@@ -1,5 +1,6 @@
 //! The Pendubot plant model (SPEC §1–2): parameters, dynamics, energies, linearization, integrators.
 
+pub mod derivatives;
 pub mod dynamics;
 pub mod energy;
 pub mod integrate;
