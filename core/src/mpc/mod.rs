@@ -3,10 +3,19 @@
 //! * [`qp`] — the stage-structured QP of multiple shooting and the [`qp::QpSolver`] trait;
 //!   [`riccati`] (structure-exploiting interior point, allocation-free) and [`clarabel_qp`]
 //!   (reference) implement it.
+//! * [`nmpc`] — the controller: OCP, real-time iteration split into `prepare` / `feedback`.
+//! * [`config`] — validated configuration of both.
 
 pub mod clarabel_qp;
+pub mod config;
+pub mod nmpc;
 pub mod qp;
 pub mod riccati;
 
+pub use config::{ArrivalCost, Link2Angle, NmheConfig, NmpcConfig, QpSolverKind, WeightSet};
+pub use nmpc::{AugState, Nmpc, NmpcStats, Plan, Target, WeightMode};
+
+#[cfg(test)]
+mod nmpc_tests;
 #[cfg(test)]
 mod qp_tests;

@@ -14,7 +14,8 @@ use nalgebra::{Cholesky, SMatrix, SVector};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IpmSettings {
     pub max_iterations: usize,
-    /// Stationarity / feasibility tolerance (∞-norm).
+    /// Stationarity / feasibility tolerance (∞-norm, relative to the largest gradient,
+    /// defect or initial-value entry of the QP, at least 1).
     pub tol_residual: f64,
     /// Complementarity tolerance (mean s·λ).
     pub tol_mu: f64,
@@ -362,6 +363,7 @@ impl<const NX: usize, const NU: usize> RiccatiIpm<NX, NU> {
             let w = &mut self.ws[k];
             let pb = p * st.b;
             let rbar = st.r_uu + SMatrix::from_diagonal(&w.bu.sigma()) + st.b.transpose() * pb;
+            let rbar = 0.5 * (rbar + rbar.transpose());
             let sbar = st.s_ux + pb.transpose() * st.a;
             let chol = Cholesky::new(rbar).ok_or_else(|| {
                 QpError::Numerical(format!(
@@ -370,8 +372,15 @@ impl<const NX: usize, const NU: usize> RiccatiIpm<NX, NU> {
             })?;
             let rinv = chol.inverse();
             let kmat = -(rinv * sbar);
+            // Joseph form P = Q̃ + KᵀR̃K + KᵀS + SᵀK + (A+BK)ᵀP(A+BK): a sum of PSD terms
+            // (for S = 0), robust where the barrier makes Σ huge (the short form
+            // Q̃ + AᵀPA − SbarᵀRbar⁻¹Sbar cancels catastrophically there).
             let qx = st.q_xx + SMatrix::from_diagonal(&w.bx.sigma());
-            let mut pn = qx + st.a.transpose() * p * st.a + sbar.transpose() * kmat;
+            let ru = st.r_uu + SMatrix::from_diagonal(&w.bu.sigma());
+            let acl = st.a + st.b * kmat;
+            let ks = kmat.transpose() * st.s_ux;
+            let mut pn =
+                qx + kmat.transpose() * ru * kmat + ks + ks.transpose() + acl.transpose() * p * acl;
             pn = 0.5 * (pn + pn.transpose());
             w.rbar_inv = rinv;
             w.k_mat = kmat;
@@ -493,6 +502,18 @@ impl<const NX: usize, const NU: usize> QpSolver<NX, NU> for RiccatiIpm<NX, NU> {
             w.bu.setup(&st.u_lb, &st.u_ub, k < n, &u);
         }
         let s = self.settings;
+        // Residual tolerance relative to the size of the data (gradients, defects, x0).
+        let mut scale: f64 = 1.0;
+        for (k, st) in qp.stages.iter().enumerate() {
+            scale = scale.max(st.q.amax());
+            if k < n {
+                scale = scale.max(st.r.amax()).max(st.c.amax());
+            }
+        }
+        if let Some(x0) = &qp.x0 {
+            scale = scale.max(x0.amax());
+        }
+        let tol_res = s.tol_residual * scale;
         for it in 0..s.max_iterations {
             let (res, comp, m) = self.residuals(qp);
             let mu = if m > 0 { comp / m as f64 } else { 0.0 };
@@ -501,7 +522,7 @@ impl<const NX: usize, const NU: usize> QpSolver<NX, NU> for RiccatiIpm<NX, NU> {
                     "non-finite iterate at iteration {it}"
                 )));
             }
-            if res <= s.tol_residual && mu <= s.tol_mu {
+            if res <= tol_res && mu <= s.tol_mu {
                 for k in 0..=n {
                     sol.x[k] = self.ws[k].x;
                     if k < n {
@@ -518,14 +539,24 @@ impl<const NX: usize, const NU: usize> QpSolver<NX, NU> for RiccatiIpm<NX, NU> {
             let sigma_mu = if m > 0 {
                 let mu_aff = self.comp_after(n, alpha_aff) / m as f64;
                 let sigma = (mu_aff / mu).clamp(0.0, 1.0).powi(3);
-                sigma * mu
+                // Never aim below a tenth of the tolerance: a vanishing barrier only
+                // degrades the conditioning once the residuals sit at rounding level.
+                (sigma * mu).max(0.1 * s.tol_mu)
             } else {
                 0.0
             };
             // Corrector.
             self.set_rc(n, sigma_mu, true);
             self.direction(qp)?;
-            let alpha = (s.tau * self.max_step(n)).min(1.0);
+            let mut alpha = (s.tau * self.max_step(n)).min(1.0);
+            if m > 0 && self.comp_after(n, alpha) / m as f64 >= mu {
+                // Safeguard: the second-order correction did not reduce complementarity
+                // (it can cycle when both bounds of a variable carry large multipliers):
+                // take the plain centred Newton step instead.
+                self.set_rc(n, sigma_mu, false);
+                self.direction(qp)?;
+                alpha = (s.tau * self.max_step(n)).min(1.0);
+            }
             let alpha = if m == 0 { 1.0 } else { alpha };
             for k in 0..=n {
                 let w = &mut self.ws[k];

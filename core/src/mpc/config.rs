@@ -1,0 +1,282 @@
+//! Configuration of the NMPC and the NMHE (serde, `deny_unknown_fields`, validated with the
+//! key path of the first bad value).
+
+use crate::config::ConfigError;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+fn err(path: String, message: String) -> ConfigError {
+    ConfigError { path, message }
+}
+
+fn finite_nonneg(path: String, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(err(path, format!("{v}: expected a finite value >= 0")))
+    }
+}
+
+fn finite_pos(path: String, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(err(path, format!("{v}: expected a finite value > 0")))
+    }
+}
+
+/// Which QP solver the RTI uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum QpSolverKind {
+    /// Structure-exploiting interior point with a Riccati recursion (fast, allocation-free).
+    #[default]
+    Riccati,
+    /// clarabel on the sparse QP (reference).
+    Clarabel,
+}
+
+/// Which angle of link 2 the (cos, sin) cost terms use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Link2Angle {
+    /// The absolute angle φ1 + φ2 (from the upward vertical): a forced equilibrium is
+    /// "link 2 vertical" directly (0 or π), whatever φ1.
+    #[default]
+    Absolute,
+    /// The relative elbow angle φ2 (seed 004's x3).
+    Relative,
+}
+
+/// One NMPC weight set: stage weights on the residual
+/// `[cos φ1, sin φ1, φ̇1, cos θ2, sin θ2, φ̇2, u − u_ref]` (θ2 per [`Link2Angle`], each as a
+/// deviation from the target's), the rate weight `r` on u̇ and the terminal weights
+/// (default: equal to the stage weights, as seed 004).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WeightSet {
+    pub q: [f64; 7],
+    pub r: f64,
+    #[serde(default)]
+    pub terminal: Option<[f64; 7]>,
+}
+
+impl WeightSet {
+    /// Seed 004's swing-up weights with the rate-augmented model (Q_C1, R_C1).
+    pub fn seed004_swing() -> Self {
+        Self {
+            q: [200.0, 200.0, 1.0, 200.0, 200.0, 1.0, 1.5],
+            r: 0.75,
+            terminal: None,
+        }
+    }
+
+    /// Balancing weights used near the target (seed 004's Q_C2 for ↓↑ with a small rate
+    /// weight instead of its R_C2 = 0, which left the u̇ direction unpenalized).
+    pub fn seed004_balance() -> Self {
+        Self {
+            q: [2000.0, 2000.0, 1.0, 100.0, 100.0, 1.0, 800.0],
+            r: 0.75,
+            terminal: None,
+        }
+    }
+
+    pub fn terminal_weights(&self) -> [f64; 7] {
+        self.terminal.unwrap_or(self.q)
+    }
+
+    pub fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
+        for (i, v) in self.q.iter().enumerate() {
+            finite_nonneg(format!("{prefix}.q[{i}]"), *v)?;
+        }
+        finite_nonneg(format!("{prefix}.r"), self.r)?;
+        if let Some(t) = &self.terminal {
+            for (i, v) in t.iter().enumerate() {
+                finite_nonneg(format!("{prefix}.terminal[{i}]"), *v)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The NMPC (SPEC §6).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NmpcConfig {
+    /// Shooting intervals N.
+    pub horizon: usize,
+    /// Interval length Ts_mpc [s].
+    pub ts: f64,
+    /// |u| ≤ torque_limit [N·m] on every predicted input.
+    pub torque_limit: f64,
+    /// Optional |u̇| bound [N·m/s].
+    pub rate_limit: Option<f64>,
+    /// Optional bounds on φ1 [rad] (seed 004: cable twist).
+    pub phi1_bounds: Option<[f64; 2]>,
+    /// Weights while swinging (far from the target).
+    pub swing: WeightSet,
+    /// Weights near the target.
+    pub balance: WeightSet,
+    /// Switch to `balance` when both angle errors (wrapped) are below this [rad] ...
+    pub switch_radius: f64,
+    /// ... and back to `swing` when one exceeds this [rad] (hysteresis; ≥ switch_radius).
+    pub switch_exit_radius: f64,
+    pub link2_angle: Link2Angle,
+    pub qp_solver: QpSolverKind,
+    /// First guess from rest: this torque [N·m] held for `initial_push_time` (the cos/sin
+    /// cost has zero gradient at an exact rest, so the all-rest guess never moves).
+    pub initial_push: f64,
+    pub initial_push_time: f64,
+}
+
+impl Default for NmpcConfig {
+    fn default() -> Self {
+        Self {
+            horizon: 100,
+            ts: 0.01,
+            torque_limit: 10.0,
+            rate_limit: None,
+            phi1_bounds: Some([-3.0 * PI, 3.0 * PI]),
+            swing: WeightSet::seed004_swing(),
+            balance: WeightSet::seed004_balance(),
+            switch_radius: 0.3,
+            switch_exit_radius: 0.8,
+            link2_angle: Link2Angle::Absolute,
+            qp_solver: QpSolverKind::Riccati,
+            initial_push: 1.0,
+            initial_push_time: 0.2,
+        }
+    }
+}
+
+impl NmpcConfig {
+    pub fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
+        if !(2..=2000).contains(&self.horizon) {
+            return Err(err(
+                format!("{prefix}.horizon"),
+                format!("{}: expected 2..=2000 intervals", self.horizon),
+            ));
+        }
+        if !(self.ts.is_finite() && (1e-4..=0.1).contains(&self.ts)) {
+            return Err(err(
+                format!("{prefix}.ts"),
+                format!("{}: expected 1e-4 ..= 0.1 s", self.ts),
+            ));
+        }
+        finite_pos(format!("{prefix}.torque_limit"), self.torque_limit)?;
+        if let Some(r) = self.rate_limit {
+            finite_pos(format!("{prefix}.rate_limit"), r)?;
+        }
+        if let Some([lo, hi]) = self.phi1_bounds {
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err(err(
+                    format!("{prefix}.phi1_bounds"),
+                    format!("[{lo}, {hi}]: expected finite bounds with lower < upper"),
+                ));
+            }
+        }
+        self.swing.validate(&format!("{prefix}.swing"))?;
+        self.balance.validate(&format!("{prefix}.balance"))?;
+        finite_nonneg(format!("{prefix}.switch_radius"), self.switch_radius)?;
+        if !(self.switch_exit_radius.is_finite() && self.switch_exit_radius >= self.switch_radius) {
+            return Err(err(
+                format!("{prefix}.switch_exit_radius"),
+                format!(
+                    "{}: expected a finite value >= switch_radius ({})",
+                    self.switch_exit_radius, self.switch_radius
+                ),
+            ));
+        }
+        if !(self.initial_push.is_finite() && self.initial_push.abs() <= self.torque_limit) {
+            return Err(err(
+                format!("{prefix}.initial_push"),
+                format!(
+                    "{}: expected |initial_push| <= torque_limit ({})",
+                    self.initial_push, self.torque_limit
+                ),
+            ));
+        }
+        finite_nonneg(
+            format!("{prefix}.initial_push_time"),
+            self.initial_push_time,
+        )?;
+        Ok(())
+    }
+}
+
+/// Arrival cost of the NMHE.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ArrivalCost {
+    /// Seed 004: none (the first node of the window is free).
+    None,
+    /// Fixed diagonal weights on the deviation of the first node from the previous window's
+    /// estimate of it.
+    Fixed { weights: [f64; 4] },
+    /// EKF-style: the weight is the inverse of a covariance propagated through the
+    /// linearized dynamics and updated with the dropped measurement at every shift.
+    #[default]
+    Ekf,
+}
+
+/// The NMHE (SPEC §5).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NmheConfig {
+    /// Intervals in the window (nodes = horizon + 1 measurements).
+    pub horizon: usize,
+    pub ts: f64,
+    /// Weights of the angle residuals (seed 004: Q_E = diag(3, 3)).
+    pub q_meas: [f64; 2],
+    /// Weight of the input deviation (seed 004: R_E = 1e-3).
+    pub r_input: f64,
+    pub arrival: ArrivalCost,
+    /// Box on the estimated input [N·m] and velocities [rad/s].
+    pub torque_bound: f64,
+    pub velocity_bound: f64,
+    pub qp_solver: QpSolverKind,
+}
+
+impl Default for NmheConfig {
+    fn default() -> Self {
+        Self {
+            horizon: 50,
+            ts: 0.01,
+            q_meas: [3.0, 3.0],
+            r_input: 1e-3,
+            arrival: ArrivalCost::Ekf,
+            torque_bound: 20.0,
+            velocity_bound: 60.0,
+            qp_solver: QpSolverKind::Riccati,
+        }
+    }
+}
+
+impl NmheConfig {
+    pub fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
+        if !(2..=1000).contains(&self.horizon) {
+            return Err(err(
+                format!("{prefix}.horizon"),
+                format!("{}: expected 2..=1000 intervals", self.horizon),
+            ));
+        }
+        if !(self.ts.is_finite() && (1e-4..=0.1).contains(&self.ts)) {
+            return Err(err(
+                format!("{prefix}.ts"),
+                format!("{}: expected 1e-4 ..= 0.1 s", self.ts),
+            ));
+        }
+        for (i, v) in self.q_meas.iter().enumerate() {
+            finite_pos(format!("{prefix}.q_meas[{i}]"), *v)?;
+        }
+        finite_pos(format!("{prefix}.r_input"), self.r_input)?;
+        if let ArrivalCost::Fixed { weights } = &self.arrival {
+            for (i, v) in weights.iter().enumerate() {
+                finite_pos(format!("{prefix}.arrival.weights[{i}]"), *v)?;
+            }
+        }
+        finite_pos(format!("{prefix}.torque_bound"), self.torque_bound)?;
+        finite_pos(format!("{prefix}.velocity_bound"), self.velocity_bound)?;
+        Ok(())
+    }
+}
