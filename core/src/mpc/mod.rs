@@ -4,17 +4,22 @@
 //!   [`riccati`] (structure-exploiting interior point, allocation-free) and [`clarabel_qp`]
 //!   (reference) implement it.
 //! * [`nmpc`] — the controller: OCP, real-time iteration split into `prepare` / `feedback`.
+//! * [`nmhe`] — the moving-horizon estimator (RTI, arrival cost).
 //! * [`config`] — validated configuration of both.
 
 pub mod clarabel_qp;
 pub mod config;
+pub mod nmhe;
 pub mod nmpc;
 pub mod qp;
 pub mod riccati;
 
 pub use config::{ArrivalCost, Link2Angle, NmheConfig, NmpcConfig, QpSolverKind, WeightSet};
+pub use nmhe::{Nmhe, NmheStats};
 pub use nmpc::{AugState, Nmpc, NmpcStats, Plan, Target, WeightMode};
 
+#[cfg(test)]
+mod nmhe_tests;
 #[cfg(test)]
 mod nmpc_tests;
 #[cfg(test)]
