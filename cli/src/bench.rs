@@ -34,6 +34,11 @@ unsafe impl std::alloc::GlobalAlloc for CountingAlloc {
 #[global_allocator]
 static GLOBAL: CountingAlloc = CountingAlloc;
 
+/// Heap allocations so far (process-wide).
+pub fn allocation_count() -> u64 {
+    ALLOCATIONS.load(Ordering::Relaxed)
+}
+
 #[derive(Args)]
 pub struct BenchArgs {
     #[command(subcommand)]
@@ -76,6 +81,19 @@ pub enum BenchWhat {
         runs: usize,
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
+    /// NMHE(50) + NMPC(100) per-sample cost over seed 004's unforced sequence: preparation,
+    /// feedback, total (mean, p99, max), QP iterations, each QP solver side by side, beside
+    /// seed 004's figures.
+    Mpc {
+        /// Torque limit of the NMPC [N·m].
+        #[arg(long, default_value_t = 10.0)]
+        torque_limit: f64,
+        /// Repetitions per solver (alternating; the fastest mean is reported).
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
         #[arg(long)]
         json: bool,
     },
@@ -142,6 +160,11 @@ pub fn run(a: BenchArgs) -> Result<bool> {
             seed,
             json,
         } => crate::bench_observers::run(scenario, runs, seed, json),
+        BenchWhat::Mpc {
+            torque_limit,
+            repeat,
+            json,
+        } => crate::bench_mpc::run(torque_limit, repeat, json),
         BenchWhat::Pong => {
             let stop = pendubot_nodes::stop_flag()?;
             let net = pendubot_nodes::dds::Network {

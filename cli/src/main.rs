@@ -3,6 +3,7 @@
 mod bag_cmd;
 mod bench;
 mod bench_loop;
+mod bench_mpc;
 mod bench_observers;
 mod config_file;
 mod design_cmd;

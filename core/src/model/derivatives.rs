@@ -97,6 +97,7 @@ pub struct StepSensitivity {
 
 /// RK4 step (the same arithmetic as [`super::integrate::rk4_step`] with τ_d = 0) with the
 /// sensitivities propagated through every stage.
+#[allow(clippy::needless_range_loop)]
 pub fn rk4_step_sens(p: &Params, x: &State, u: f64, h: f64) -> StepSensitivity {
     // Stage sensitivities: dk/d(x,u) as 4×5 (last column: u).
     let mut xs = *x;

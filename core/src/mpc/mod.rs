@@ -5,6 +5,7 @@
 //!   (reference) implement it.
 //! * [`nmpc`] — the controller: OCP, real-time iteration split into `prepare` / `feedback`.
 //! * [`nmhe`] — the moving-horizon estimator (RTI, arrival cost).
+//! * [`timing`] — a timed NMHE + NMPC closed loop (clock passed in) for `pendubot bench mpc`.
 //! * [`config`] — validated configuration of both.
 
 pub mod clarabel_qp;
@@ -13,6 +14,7 @@ pub mod nmhe;
 pub mod nmpc;
 pub mod qp;
 pub mod riccati;
+pub mod timing;
 
 pub use config::{ArrivalCost, Link2Angle, NmheConfig, NmpcConfig, QpSolverKind, WeightSet};
 pub use nmhe::{Nmhe, NmheStats};

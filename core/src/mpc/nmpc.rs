@@ -345,6 +345,7 @@ impl Nmpc {
     }
 
     /// Linearizes at the current trajectory and fills the QP (all but x0).
+    #[allow(clippy::needless_range_loop)]
     fn linearize(&mut self) {
         let n = self.cfg.horizon;
         let ts = self.cfg.ts;
