@@ -252,6 +252,44 @@ impl Nmpc {
         &self.qp
     }
 
+    /// First-stage feedback gain `K = ∂u/∂ẑ` of the torque for the next interval with respect
+    /// to the embedded state `ẑ = [x̂, u_prev]`, from the last QP's linearization with its
+    /// bounds left out (an unconstrained Riccati recursion, allocation-free). A loop faster
+    /// than Ts_mpc answers with `u + K·(ẑ(t) − ẑ_plan(t))` between solves.
+    pub fn feedback_gain(&self) -> [f64; 5] {
+        let n = self.cfg.horizon;
+        let mut p = self.qp.stages[n].q_xx;
+        let mut k0 = SMatrix::<f64, 1, 5>::zeros();
+        for k in (0..n).rev() {
+            let st = &self.qp.stages[k];
+            let pb = p * st.b;
+            let rbar = st.r_uu + st.b.transpose() * pb;
+            let sbar = st.s_ux + pb.transpose() * st.a;
+            let r = rbar[(0, 0)];
+            if !(r.is_finite() && r > 0.0) {
+                return [0.0; 5];
+            }
+            let kmat = -sbar / r;
+            let acl = st.a + st.b * kmat;
+            let ks = kmat.transpose() * st.s_ux;
+            let pn = st.q_xx
+                + kmat.transpose() * st.r_uu * kmat
+                + ks
+                + ks.transpose()
+                + acl.transpose() * p * acl;
+            p = 0.5 * (pn + pn.transpose());
+            k0 = kmat;
+        }
+        let mut g = [0.0; 5];
+        for (i, gi) in g.iter_mut().enumerate() {
+            *gi = self.cfg.ts * k0[(0, i)] + if i == 4 { 1.0 } else { 0.0 };
+            if !gi.is_finite() {
+                return [0.0; 5];
+            }
+        }
+        g
+    }
+
     /// The predicted rates `w̄_0..w̄_{N−1}`.
     pub fn rates(&self) -> &[f64] {
         &self.w

@@ -314,3 +314,158 @@ fn real_nmpc_qps_solved_by_both_solvers_agree() {
     assert_eq!(compared, 15);
     assert!(active > 0, "no QP had an active torque bound");
 }
+
+#[test]
+fn first_stage_feedback_gain_matches_the_qp_sensitivity() {
+    use super::qp::{QpSolution, QpSolver};
+    use super::riccati::{IpmSettings, RiccatiIpm};
+    let cfg = NmpcConfig {
+        horizon: 60,
+        torque_limit: 50.0,
+        phi1_bounds: None,
+        ..NmpcConfig::default()
+    };
+    let mut mpc = Nmpc::new(Params::p1(), cfg).unwrap();
+    let x: State = [0.4, -1.0, -0.3, 2.0];
+    mpc.set_applied_torque(0.3);
+    mpc.feedback(&x);
+    mpc.prepare();
+    mpc.feedback(&[0.38, -1.1, -0.28, 2.1]);
+    let gain = mpc.feedback_gain();
+    let qp0 = mpc.last_qp().clone();
+    let mut ipm = RiccatiIpm::<5, 1>::new(60, IpmSettings::default());
+    let mut sol = QpSolution::new(60);
+    let u_of =
+        |qp: &super::qp::StageQp<5, 1>, ipm: &mut RiccatiIpm<5, 1>, sol: &mut QpSolution<5, 1>| {
+            ipm.solve(qp, sol).expect("qp");
+            sol.x[0][4] + 0.01 * sol.u[0][0]
+        };
+    let base = u_of(&qp0, &mut ipm, &mut sol);
+    for (i, g) in gain.iter().enumerate() {
+        let mut qp = qp0.clone();
+        let h = 1e-5;
+        if let Some(x0) = qp.x0.as_mut() {
+            x0[i] += h;
+        }
+        let du = (u_of(&qp, &mut ipm, &mut sol) - base) / h;
+        assert!(
+            (du - g).abs() < 1e-4 * (1.0 + g.abs()),
+            "dU/dz{i}: gain {g} vs QP {du}"
+        );
+    }
+    assert!(
+        gain[..4].iter().all(|g| g.abs() > 0.05),
+        "degenerate gain {gain:?}"
+    );
+}
+
+#[test]
+fn property_torque_is_finite_and_within_the_limit_for_any_estimate() {
+    use crate::rng::Rng;
+    let p = Params::p1();
+    let mut rng = Rng::new(2024);
+    let targets = [
+        Target::upright(),
+        Target::equilibrium(&p, PI, PI).unwrap(),
+        Target::equilibrium(&p, FRAC_PI_4, -FRAC_PI_4).unwrap(),
+    ];
+    for (case, limit) in [(0, 10.0), (1, 2.0), (2, 0.5)] {
+        let cfg = NmpcConfig {
+            torque_limit: limit,
+            initial_push: limit.min(1.0),
+            rate_limit: if case == 1 { Some(30.0) } else { None },
+            ..NmpcConfig::default()
+        };
+        let mut mpc = Nmpc::new(p, cfg).unwrap();
+        for k in 0..400 {
+            let mut x: State = [
+                rng.range(-12.0, 12.0),
+                rng.range(-40.0, 40.0),
+                rng.range(-12.0, 12.0),
+                rng.range(-60.0, 60.0),
+            ];
+            match k % 23 {
+                0 => x[1] = f64::NAN,
+                1 => x[3] = f64::INFINITY,
+                2 => x[0] = 1e12,
+                _ => {}
+            }
+            if k % 50 == 0 {
+                mpc.set_target(targets[(k / 50) % 3]);
+            }
+            if k % 37 == 0 {
+                mpc.set_applied_torque(rng.range(-3.0 * limit, 3.0 * limit));
+            }
+            let plan = mpc.feedback(&x);
+            assert!(
+                plan.u.is_finite(),
+                "case {case} sample {k}: non-finite torque"
+            );
+            assert!(
+                plan.u.abs() <= limit,
+                "case {case} sample {k}: |u| = {} > {limit}",
+                plan.u
+            );
+            assert!(mpc.feedback_gain().iter().all(|g| g.is_finite()));
+            mpc.prepare();
+        }
+    }
+}
+
+#[test]
+fn rate_and_shoulder_bounds_hold_in_closed_loop() {
+    let p = Params::p1();
+    // Shoulder kept to φ1 ≥ −0.2 rad (no swinging through the left side), |u̇| ≤ 40 N·m/s.
+    let cfg = NmpcConfig {
+        torque_limit: 3.0,
+        rate_limit: Some(40.0),
+        phi1_bounds: Some([-0.2, 2.0 * PI]),
+        ..NmpcConfig::default()
+    };
+    let mut mpc = Nmpc::new(p, cfg).unwrap();
+    let mut x = rest();
+    let mut u_prev = 0.0;
+    let mut max_rate: f64 = 0.0;
+    let mut min_phi1 = f64::INFINITY;
+    let mut held = 0;
+    for _ in 0..500 {
+        let plan = mpc.feedback(&x);
+        assert!(plan.error.is_none(), "{:?}", plan.error);
+        max_rate = max_rate.max((plan.u - u_prev).abs() / TS);
+        u_prev = plan.u;
+        x = rk4_step(&p, &x, plan.u, [0.0; 2], TS);
+        min_phi1 = min_phi1.min(x[0]);
+        held = if near(&x, &Target::upright()) {
+            held + 1
+        } else {
+            0
+        };
+        mpc.prepare();
+    }
+    assert!(max_rate <= 40.0 + 1e-6, "rate {max_rate} > 40 N·m/s");
+    assert!(max_rate > 30.0, "rate bound never approached ({max_rate})");
+    assert!(min_phi1 >= -0.2 - 0.01, "φ1 went to {min_phi1} < −0.2");
+    assert!(held > 100, "not upright at the end: {x:?}");
+}
+
+#[test]
+fn swings_up_with_the_seed004_friction_model() {
+    let mut p = Params::p1();
+    p.shoulder_friction = crate::model::ShoulderFriction::Seed004 {
+        gamma: crate::model::params::SEED004_FRICTION_GAMMA,
+    };
+    let mut mpc = Nmpc::new(p, NmpcConfig::default()).unwrap();
+    let mut x = rest();
+    let mut held = 0;
+    for _ in 0..600 {
+        let plan = mpc.feedback(&x);
+        x = rk4_step(&p, &x, plan.u, [0.0; 2], TS);
+        held = if near(&x, &Target::upright()) {
+            held + 1
+        } else {
+            0
+        };
+        mpc.prepare();
+    }
+    assert!(held > 100, "not upright with seed-004 friction: {x:?}");
+}

@@ -183,3 +183,12 @@ fn infeasible_and_malformed_qps_are_errors_not_panics() {
         Err(QpError::Dimensions(_))
     ));
 }
+
+#[test]
+fn solvers_and_estimators_are_send() {
+    fn send<T: Send>() {}
+    send::<ClarabelQp<5, 1>>();
+    send::<RiccatiIpm<5, 1>>();
+    send::<crate::mpc::Nmpc>();
+    send::<crate::mpc::Nmhe>();
+}
