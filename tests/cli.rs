@@ -193,3 +193,39 @@ fn help_lists_the_commands() {
         "{text}"
     );
 }
+
+#[test]
+fn bench_mpc_reports_both_solvers_and_the_riccati_loop_allocates_nothing() {
+    let (v, out) = pendubot_json(&[
+        "bench",
+        "mpc",
+        "--json",
+        "--seconds",
+        "2.5",
+        "--torque-limit",
+        "6",
+    ]);
+    assert!(out.status.success(), "{v}");
+    let solvers = v["solvers"].as_array().expect("solvers");
+    let names: Vec<_> = solvers
+        .iter()
+        .map(|s| s["solver"].as_str().unwrap_or(""))
+        .collect();
+    assert_eq!(names, ["riccati", "clarabel"]);
+    for s in solvers {
+        assert_eq!(s["samples"], 250, "{s}");
+        assert_eq!(s["qp_failures"], 0, "{s}");
+        assert!(s["max_abs_torque"].as_f64().unwrap() <= 6.0);
+        let t = &s["total"];
+        assert!(
+            t["mean_ms"].as_f64().unwrap() > 0.0 && t["max_ms"].as_f64() >= t["p99_ms"].as_f64()
+        );
+        // ↓↑ is commanded at 0 s and reached within the 2.5 s.
+        assert_eq!(s["setpoints"][0]["held"], true, "{s}");
+    }
+    assert_eq!(
+        solvers[0]["allocations_in_loop"], 0,
+        "the Riccati NMHE + NMPC loop allocated"
+    );
+    assert!(solvers[1]["allocations_in_loop"].as_u64().unwrap() > 0);
+}

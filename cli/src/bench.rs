@@ -91,9 +91,13 @@ pub enum BenchWhat {
         /// Torque limit of the NMPC [N·m].
         #[arg(long, default_value_t = 10.0)]
         torque_limit: f64,
-        /// Repetitions per solver (alternating; the fastest mean is reported).
+        /// Repetitions per solver (alternating); with more than one, the per-sample minimum
+        /// over repetitions (the deterministic work without preemption) is reported too.
         #[arg(long, default_value_t = 1)]
         repeat: usize,
+        /// Simulated seconds (the sequence's setpoints commanded before the end are used).
+        #[arg(long, default_value_t = 15.0)]
+        seconds: f64,
         #[arg(long)]
         json: bool,
     },
@@ -163,8 +167,9 @@ pub fn run(a: BenchArgs) -> Result<bool> {
         BenchWhat::Mpc {
             torque_limit,
             repeat,
+            seconds,
             json,
-        } => crate::bench_mpc::run(torque_limit, repeat, json),
+        } => crate::bench_mpc::run(torque_limit, repeat, seconds, json),
         BenchWhat::Pong => {
             let stop = pendubot_nodes::stop_flag()?;
             let net = pendubot_nodes::dds::Network {

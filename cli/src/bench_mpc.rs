@@ -77,6 +77,7 @@ struct SolverRow {
 #[derive(Serialize)]
 struct Report {
     scenario: &'static str,
+    seconds: f64,
     torque_limit: f64,
     nmpc_horizon: usize,
     nmhe_horizon: usize,
@@ -139,10 +140,19 @@ fn row(name: &'static str, run: &TimedRun, allocs: u64) -> SolverRow {
     }
 }
 
-pub fn run(torque_limit: f64, repeat: usize, json: bool) -> Result<bool> {
+pub fn run(torque_limit: f64, repeat: usize, seconds: f64, json: bool) -> Result<bool> {
     let params = Params::p1();
-    let schedule = seed004_unforced_schedule();
-    let duration = 15.0;
+    if !(seconds.is_finite() && seconds > 0.0 && seconds <= 3600.0) {
+        anyhow::bail!("--seconds {seconds}: expected 0 < seconds <= 3600");
+    }
+    if !(torque_limit.is_finite() && torque_limit > 0.0) {
+        anyhow::bail!("--torque-limit {torque_limit}: expected a limit > 0 N·m");
+    }
+    let duration = seconds;
+    let schedule: Vec<_> = seed004_unforced_schedule()
+        .into_iter()
+        .filter(|(at, _)| *at < duration)
+        .collect();
     let solvers = [
         ("riccati", QpSolverKind::Riccati),
         ("clarabel", QpSolverKind::Clarabel),
@@ -208,6 +218,7 @@ pub fn run(torque_limit: f64, repeat: usize, json: bool) -> Result<bool> {
     let nmpc = NmpcConfig::default();
     let report = Report {
         scenario: "seed004-unforced (rest; ↓↑ at 0 s, ↑↑ at 5 s, ↓↓ at 10 s; 15 s; 5000-count encoders; plant = model)",
+        seconds: duration,
         torque_limit,
         nmpc_horizon: nmpc.horizon,
         nmhe_horizon: NmheConfig::default().horizon,
