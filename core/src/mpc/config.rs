@@ -71,8 +71,10 @@ impl WeightSet {
         }
     }
 
-    /// Balancing weights used near the target (seed 004's Q_C2 for ↓↑ with a small rate
-    /// weight instead of its R_C2 = 0, which left the u̇ direction unpenalized).
+    /// Balancing weights used near the target: seed 004's Q_C2 (given for ↓↑, used for every
+    /// target) with the swing set's rate weight 0.75 instead of its R_C2 = 0. Both work on
+    /// the P-1 sequence ↓↓ → ↓↑ → ↑↑ → ↓↓ at 6 N·m; R = 0 settles ↓↓ later (4.1 s against
+    /// 3.8 s) and leaves the QP's rate direction with only the torque weight's curvature.
     pub fn seed004_balance() -> Self {
         Self {
             q: [2000.0, 2000.0, 1.0, 100.0, 100.0, 1.0, 800.0],
