@@ -113,7 +113,8 @@ pub struct NmpcConfig {
     pub torque_limit: f64,
     /// Optional |u̇| bound [N·m/s].
     pub rate_limit: Option<f64>,
-    /// Optional bounds on φ1 [rad] (seed 004: cable twist).
+    /// Optional bounds on φ1 [rad] (seed 004: cable twist). Default ±4π: two turns either
+    /// way, every equilibrium branch (0, ±π, ±2π, ±3π) strictly inside.
     pub phi1_bounds: Option<[f64; 2]>,
     /// Weights while swinging (far from the target).
     pub swing: WeightSet,
@@ -138,7 +139,7 @@ impl Default for NmpcConfig {
             ts: 0.01,
             torque_limit: 10.0,
             rate_limit: None,
-            phi1_bounds: Some([-3.0 * PI, 3.0 * PI]),
+            phi1_bounds: Some([-4.0 * PI, 4.0 * PI]),
             swing: WeightSet::seed004_swing(),
             balance: WeightSet::seed004_balance(),
             switch_radius: 0.3,

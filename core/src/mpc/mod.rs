@@ -30,7 +30,9 @@
 //! * **Forced equilibria.** Link 2 vertical, u_ref = −θ4 g sin φ1 (±1.26 N·m for the P-1 at
 //!   φ1 = ±π/4; seed 004's ±0.52 N·m is its own rig).
 //! * **φ1 bounds.** Seed 004's −3π ≤ q1 ≤ 0 protects its cable; the default here is
-//!   ±3π around the zero of φ1 (estimates are taken modulo 2π nearest the plan).
+//!   ±4π around the zero of φ1, so that no equilibrium branch lies on a bound (with ±3π the
+//!   sequence ↓↑ → ↑↑ (reached at φ1 = 2π) → ↓↓ went for φ1 = 3π, on the bound, and did not
+//!   settle). Estimates are taken modulo 2π nearest the plan.
 //! * **First guess.** From rest the cos/sin cost has zero gradient: the first plan is a
 //!   rollout of `initial_push` (1 N·m for 0.2 s) towards the target side.
 //! * **NMHE.** Inputs are decision variables with seed 004's R_E; velocity and torque boxes;

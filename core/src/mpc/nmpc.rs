@@ -84,6 +84,8 @@ pub struct NmpcStats {
     pub failures: u64,
     pub qp_iterations_total: u64,
     pub qp_iterations_max: usize,
+    /// Plans started over because the estimate jumped away from the prediction.
+    pub reseeds: u64,
 }
 
 /// The NMPC controller.
@@ -181,6 +183,12 @@ fn shoot(
     b[4] = ts;
     ([s.x[0], s.x[1], s.x[2], s.x[3], u], a, b)
 }
+
+/// Estimates beyond this magnitude (rad, rad/s) are rejected like non-finite ones.
+const MAX_PLAUSIBLE: f64 = 1e4;
+/// An estimate this far from the predicted state re-seeds the plan [rad, rad/s].
+const JUMP_ANGLE: f64 = 1.0;
+const JUMP_VELOCITY: f64 = 10.0;
 
 fn nearest(angle: f64, reference: f64) -> f64 {
     reference + wrap_pi(angle - reference)
@@ -400,12 +408,15 @@ impl Nmpc {
             // Bounds on stages 1..N (stage 0 is fixed by the initial value).
             let mut lb = SVector::<f64, 5>::repeat(f64::NEG_INFINITY);
             let mut ub = SVector::<f64, 5>::repeat(f64::INFINITY);
+            // A trajectory outside a bound (an estimate beyond the φ1 bounds, a torque from
+            // another law above the limit) only has to stop violating it further: Δ = 0 stays
+            // feasible. The torque sent is clamped to the limit in any case.
             if k > 0 {
-                lb[4] = -lim - zk[4];
-                ub[4] = lim - zk[4];
+                lb[4] = (-lim - zk[4]).min(0.0);
+                ub[4] = (lim - zk[4]).max(0.0);
                 if let Some([lo, hi]) = self.cfg.phi1_bounds {
-                    lb[0] = lo - zk[0];
-                    ub[0] = hi - zk[0];
+                    lb[0] = (lo - zk[0]).min(0.0);
+                    ub[0] = (hi - zk[0]).max(0.0);
                 }
             }
             st.x_lb = lb;
@@ -421,8 +432,8 @@ impl Nmpc {
                 st.r[0] = ws.r * self.w[k];
                 st.s_ux = SMatrix::zeros();
                 if let Some(rl) = self.cfg.rate_limit {
-                    st.u_lb[0] = -rl - self.w[k];
-                    st.u_ub[0] = rl - self.w[k];
+                    st.u_lb[0] = (-rl - self.w[k]).min(0.0);
+                    st.u_ub[0] = (rl - self.w[k]).max(0.0);
                 } else {
                     st.u_lb[0] = f64::NEG_INFINITY;
                     st.u_ub[0] = f64::INFINITY;
@@ -457,6 +468,14 @@ impl Nmpc {
         self.prepared = true;
     }
 
+    fn jumped(&self, x_hat: &State) -> bool {
+        let z0 = &self.z[0];
+        wrap_pi(x_hat[0] - z0[0]).abs() > JUMP_ANGLE
+            || wrap_pi(x_hat[2] - z0[2]).abs() > JUMP_ANGLE
+            || (x_hat[1] - z0[1]).abs() > JUMP_VELOCITY
+            || (x_hat[3] - z0[3]).abs() > JUMP_VELOCITY
+    }
+
     fn embed(&self, x_hat: &State) -> AugState {
         let z0 = &self.z[0];
         [
@@ -469,10 +488,15 @@ impl Nmpc {
     }
 
     /// Feedback phase: embeds the estimate, solves the QP, returns the torque for the next
-    /// interval. The first call (or after [`reset`](Self::reset)) seeds and linearizes first.
+    /// interval. The first call (or after [`reset`](Self::reset), or when the estimate is more
+    /// than 1 rad / 10 rad/s from the prediction) seeds and linearizes first. A non-finite or
+    /// implausible (|·| ≥ 1e4) estimate keeps the plan and reports `NonFiniteData`.
     pub fn feedback(&mut self, x_hat: &State) -> Plan {
         let lim = self.cfg.torque_limit;
-        if !x_hat.iter().all(|v| v.is_finite()) {
+        let plausible = x_hat
+            .iter()
+            .all(|v| v.is_finite() && v.abs() < MAX_PLAUSIBLE);
+        if !plausible {
             self.stats.failures += 1;
             let u = if self.initialized { self.z[1][4] } else { 0.0 };
             let u = if u.is_finite() {
@@ -488,9 +512,16 @@ impl Nmpc {
                 mode: self.mode,
             };
         }
+        if self.initialized && self.jumped(x_hat) {
+            // The estimate is far from the prediction (a jump, a hand-over from another law):
+            // one linearized step from the old plan would be meaningless; start over.
+            self.stats.reseeds += 1;
+            self.initialized = false;
+        }
         if !self.initialized {
             self.seed(x_hat);
             self.update_mode();
+            self.prepared = false;
         }
         if !self.prepared {
             self.linearize();
@@ -533,7 +564,20 @@ impl Nmpc {
             }
             Err(e) => {
                 self.stats.failures += 1;
-                // Keep the (shifted) plan: its first input, from the embedded state.
+                // Keep the (shifted) plan's inputs, re-simulated from the embedded state so
+                // the next linearization starts consistent with the estimate.
+                self.z[0] = ze;
+                for k in 0..self.cfg.horizon {
+                    if let Some(r) = self.cfg.rate_limit {
+                        self.w[k] = self.w[k].clamp(-r, r);
+                    }
+                    let next = shoot(&self.params, &self.z[k], self.w[k], self.cfg.ts).0;
+                    self.z[k + 1] = next;
+                }
+                if !self.z.iter().flatten().all(|v| v.is_finite()) {
+                    // Nothing usable: start over from the estimate at the next feedback.
+                    self.initialized = false;
+                }
                 let u = self.z[1][4];
                 let u = if u.is_finite() {
                     u.clamp(-lim, lim)

@@ -409,7 +409,30 @@ fn property_torque_is_finite_and_within_the_limit_for_any_estimate() {
             assert!(mpc.feedback_gain().iter().all(|g| g.is_finite()));
             mpc.prepare();
         }
+        eprintln!("case {case}: {:?}", mpc.stats());
     }
+}
+
+#[test]
+fn estimate_beyond_the_shoulder_bounds_is_recovered_without_failures() {
+    let p = Params::p1();
+    let cfg = NmpcConfig {
+        phi1_bounds: Some([-1.0, 4.0]),
+        ..NmpcConfig::default()
+    };
+    let mut mpc = Nmpc::new(p, cfg).unwrap();
+    // Link 1 beyond the upper bound, moving further out.
+    let mut x: State = [4.3, 1.0, 0.0, 0.0];
+    for _ in 0..300 {
+        let plan = mpc.feedback(&x);
+        assert!(plan.error.is_none(), "{:?}", plan.error);
+        x = rk4_step(&p, &x, plan.u, [0.0; 2], TS);
+        mpc.prepare();
+    }
+    assert!(
+        x[0] <= 4.0 + 0.01,
+        "not brought back within the bound: {x:?}"
+    );
 }
 
 #[test]

@@ -40,6 +40,9 @@ pub struct SampleRecord {
     /// Heap allocations counted during the four phases.
     pub allocations: u64,
     pub u: f64,
+    /// True plant state at the measurement and the estimate of it.
+    pub x: State,
+    pub x_hat: State,
 }
 
 /// Outcome of one setpoint of a schedule.
@@ -145,6 +148,7 @@ pub fn run_timed(
         let t5 = now();
         let a1 = allocations();
         se += (xh[1] - xs_last(&xs, &x0)[1]).powi(2) + (xh[3] - xs_last(&xs, &x0)[3]).powi(2);
+        let x_meas = *xs_last(&xs, &x0);
         xs.push(x);
         max_u = max_u.max(u.abs());
         samples.push(SampleRecord {
@@ -160,6 +164,8 @@ pub fn run_timed(
             mpc_failed: plan.error.is_some(),
             allocations: a1.saturating_sub(a0),
             u,
+            x: x_meas,
+            x_hat: xh,
         });
     }
     let mut setpoints = Vec::new();
