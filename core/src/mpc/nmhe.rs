@@ -131,6 +131,11 @@ impl Nmhe {
         self.x[self.cfg.horizon]
     }
 
+    /// The QP of the last estimation phase (for diagnostics and solver comparisons).
+    pub fn last_qp(&self) -> &StageQp<4, 1> {
+        &self.qp
+    }
+
     /// The estimated window x_0..x_N.
     pub fn window(&self) -> &[State] {
         &self.x

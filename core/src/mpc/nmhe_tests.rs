@@ -171,3 +171,40 @@ fn arrival_cost_matters_for_short_windows() {
         "N=50: arrival cost should hardly matter"
     );
 }
+
+#[test]
+fn real_nmhe_qps_solved_by_both_solvers_agree() {
+    use super::clarabel_qp::ClarabelQp;
+    use super::qp::{QpSolution, QpSolver};
+    use super::riccati::{IpmSettings, RiccatiIpm};
+    let (xs, us) = reference_run(1.5);
+    let cfg = NmheConfig {
+        torque_bound: 2.5,
+        ..NmheConfig::default()
+    };
+    let mut mhe = Nmhe::new(Params::p1(), cfg, &xs[0]).unwrap();
+    let mut ric = RiccatiIpm::<4, 1>::new(50, IpmSettings::default());
+    let mut cla = ClarabelQp::<4, 1>::new();
+    let (mut s1, mut s2) = (QpSolution::new(50), QpSolution::new(50));
+    let mut compared = 0;
+    for k in 1..xs.len() {
+        let y = [quantize(xs[k][0]), quantize(xs[k][2])];
+        mhe.update(y, us[k - 1]);
+        if k % 15 == 0 {
+            let qp = mhe.last_qp().clone();
+            assert!(qp.x0.is_none(), "the MHE's first node is free");
+            ric.solve(&qp, &mut s1).expect("riccati");
+            cla.solve(&qp, &mut s2).expect("clarabel");
+            let mut d: f64 = 0.0;
+            for (a, b) in s1.x.iter().zip(&s2.x) {
+                d = d.max((a - b).amax());
+            }
+            for (a, b) in s1.u.iter().zip(&s2.u) {
+                d = d.max((a - b).amax());
+            }
+            assert!(d < 1e-6, "sample {k}: solvers differ by {d}");
+            compared += 1;
+        }
+    }
+    assert!(compared >= 9);
+}

@@ -201,6 +201,8 @@ fn setpoint_sequence_unforced_and_forced() {
     ];
     for (name, sched, limit) in [
         ("unforced", &unforced[..], 6.0),
+        ("unforced", &unforced[..], 10.0),
+        ("forced", &forced[..], 6.0),
         ("forced", &forced[..], 10.0),
     ] {
         let cfg = NmpcConfig {
@@ -208,7 +210,8 @@ fn setpoint_sequence_unforced_and_forced() {
             ..NmpcConfig::default()
         };
         let mut mpc = Nmpc::new(p, cfg).unwrap();
-        let secs = sched.last().unwrap().0 + 5.0;
+        // 5 s per setpoint; the last (rest, the slowest to settle) gets 8 s.
+        let secs = sched.last().unwrap().0 + 8.0;
         let (traj, umax) = closed_loop(&mut mpc, rest(), sched, secs);
         assert!(umax <= limit + 1e-12);
         for (i, (at, tgt)) in sched.iter().enumerate() {

@@ -15,9 +15,9 @@ use nalgebra::{Cholesky, SMatrix, SVector};
 pub struct IpmSettings {
     pub max_iterations: usize,
     /// Stationarity / feasibility tolerance (∞-norm, relative to the largest gradient,
-    /// defect or initial-value entry of the QP, at least 1).
+    /// defect or initial-value entry of the QP, floored at 1e-6).
     pub tol_residual: f64,
-    /// Complementarity tolerance (mean s·λ).
+    /// Complementarity tolerance (mean s·λ; scaled down with data smaller than 1).
     pub tol_mu: f64,
     /// Fraction-to-boundary factor.
     pub tau: f64,
@@ -503,7 +503,7 @@ impl<const NX: usize, const NU: usize> QpSolver<NX, NU> for RiccatiIpm<NX, NU> {
         }
         let s = self.settings;
         // Residual tolerance relative to the size of the data (gradients, defects, x0).
-        let mut scale: f64 = 1.0;
+        let mut scale: f64 = 0.0;
         for (k, st) in qp.stages.iter().enumerate() {
             scale = scale.max(st.q.amax());
             if k < n {
@@ -513,7 +513,11 @@ impl<const NX: usize, const NU: usize> QpSolver<NX, NU> for RiccatiIpm<NX, NU> {
         if let Some(x0) = &qp.x0 {
             scale = scale.max(x0.amax());
         }
+        // Relative to the data both ways: a QP whose gradients are 1e-5 (an MHE window that
+        // already fits) needs correspondingly tighter absolute tolerances.
+        let scale = scale.max(1e-6);
         let tol_res = s.tol_residual * scale;
+        let tol_mu = s.tol_mu * scale.min(1.0);
         for it in 0..s.max_iterations {
             let (res, comp, m) = self.residuals(qp);
             let mu = if m > 0 { comp / m as f64 } else { 0.0 };
@@ -522,7 +526,7 @@ impl<const NX: usize, const NU: usize> QpSolver<NX, NU> for RiccatiIpm<NX, NU> {
                     "non-finite iterate at iteration {it}"
                 )));
             }
-            if res <= tol_res && mu <= s.tol_mu {
+            if res <= tol_res && mu <= tol_mu {
                 for k in 0..=n {
                     sol.x[k] = self.ws[k].x;
                     if k < n {
@@ -541,7 +545,7 @@ impl<const NX: usize, const NU: usize> QpSolver<NX, NU> for RiccatiIpm<NX, NU> {
                 let sigma = (mu_aff / mu).clamp(0.0, 1.0).powi(3);
                 // Never aim below a tenth of the tolerance: a vanishing barrier only
                 // degrades the conditioning once the residuals sit at rounding level.
-                (sigma * mu).max(0.1 * s.tol_mu)
+                (sigma * mu).max(0.1 * tol_mu)
             } else {
                 0.0
             };
