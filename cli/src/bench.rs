@@ -95,9 +95,14 @@ pub enum BenchWhat {
         /// over repetitions (the deterministic work without preemption) is reported too.
         #[arg(long, default_value_t = 1)]
         repeat: usize,
-        /// Simulated seconds (the sequence's setpoints commanded before the end are used).
-        #[arg(long, default_value_t = 15.0)]
-        seconds: f64,
+        /// Setpoint sequence: `unforced` (↓↑ at 0 s, ↑↑ at 5 s, ↓↓ at 10 s) or `forced` (the
+        /// four forced equilibria at ±π/4, 5 s apart, then rest at 20 s).
+        #[arg(long, default_value = "unforced")]
+        sequence: String,
+        /// Simulated seconds (default: 15 unforced, 28 forced; the setpoints commanded before
+        /// the end are used).
+        #[arg(long)]
+        seconds: Option<f64>,
         #[arg(long)]
         json: bool,
     },
@@ -167,9 +172,10 @@ pub fn run(a: BenchArgs) -> Result<bool> {
         BenchWhat::Mpc {
             torque_limit,
             repeat,
+            sequence,
             seconds,
             json,
-        } => crate::bench_mpc::run(torque_limit, repeat, seconds, json),
+        } => crate::bench_mpc::run(torque_limit, repeat, &sequence, seconds, json),
         BenchWhat::Pong => {
             let stop = pendubot_nodes::stop_flag()?;
             let net = pendubot_nodes::dds::Network {

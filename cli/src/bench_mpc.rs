@@ -1,10 +1,13 @@
 //! `pendubot bench mpc`: per-sample cost of NMHE(50) + NMPC(100) by real-time iteration over
-//! seed 004's unforced sequence (↓↓ → ↓↑ → ↑↑ → ↓↓, 5 s apart, 5000-count encoders), each QP
+//! seed 004's unforced sequence (↓↓ → ↓↑ → ↑↑ → ↓↓, 5 s apart, 5000-count encoders; or the
+//! forced one), each QP
 //! solver side by side in the same run, beside seed 004's figures.
 
 use anyhow::Result;
 use pendubot_core::model::Params;
-use pendubot_core::mpc::timing::{run_timed, seed004_unforced_schedule, TimedRun};
+use pendubot_core::mpc::timing::{
+    run_timed, seed004_forced_schedule, seed004_unforced_schedule, TimedRun,
+};
 use pendubot_core::mpc::{NmheConfig, NmpcConfig, QpSolverKind};
 use serde::Serialize;
 use std::time::Instant;
@@ -140,8 +143,20 @@ fn row(name: &'static str, run: &TimedRun, allocs: u64) -> SolverRow {
     }
 }
 
-pub fn run(torque_limit: f64, repeat: usize, seconds: f64, json: bool) -> Result<bool> {
+pub fn run(
+    torque_limit: f64,
+    repeat: usize,
+    sequence: &str,
+    seconds: Option<f64>,
+    json: bool,
+) -> Result<bool> {
     let params = Params::p1();
+    let (full, default_secs, scenario): (Vec<_>, f64, &'static str) = match sequence {
+        "unforced" => (seed004_unforced_schedule(), 15.0, "seed004-unforced (rest; ↓↑ at 0 s, ↑↑ at 5 s, ↓↓ at 10 s; 5000-count encoders; plant = model)"),
+        "forced" => (seed004_forced_schedule(&params), 28.0, "seed004-forced (rest; link 1 at 3π/4, π/4, −π/4, −3π/4 with link 2 up, 5 s apart; rest at 20 s; 5000-count encoders; plant = model)"),
+        other => anyhow::bail!("--sequence {other}: expected unforced or forced"),
+    };
+    let seconds = seconds.unwrap_or(default_secs);
     if !(seconds.is_finite() && seconds > 0.0 && seconds <= 3600.0) {
         anyhow::bail!("--seconds {seconds}: expected 0 < seconds <= 3600");
     }
@@ -149,10 +164,7 @@ pub fn run(torque_limit: f64, repeat: usize, seconds: f64, json: bool) -> Result
         anyhow::bail!("--torque-limit {torque_limit}: expected a limit > 0 N·m");
     }
     let duration = seconds;
-    let schedule: Vec<_> = seed004_unforced_schedule()
-        .into_iter()
-        .filter(|(at, _)| *at < duration)
-        .collect();
+    let schedule: Vec<_> = full.into_iter().filter(|(at, _)| *at < duration).collect();
     let solvers = [
         ("riccati", QpSolverKind::Riccati),
         ("clarabel", QpSolverKind::Clarabel),
@@ -217,7 +229,7 @@ pub fn run(torque_limit: f64, repeat: usize, seconds: f64, json: bool) -> Result
     }
     let nmpc = NmpcConfig::default();
     let report = Report {
-        scenario: "seed004-unforced (rest; ↓↑ at 0 s, ↑↑ at 5 s, ↓↓ at 10 s; 15 s; 5000-count encoders; plant = model)",
+        scenario,
         seconds: duration,
         torque_limit,
         nmpc_horizon: nmpc.horizon,

@@ -79,6 +79,31 @@ pub fn seed004_unforced_schedule() -> Vec<(f64, Target)> {
     vec![(0.0, t(PI, PI)), (5.0, t(0.0, 0.0)), (10.0, t(PI, 0.0))]
 }
 
+/// Seed 004's forced sequence, rest to rest: link 1 at ±π/4 from the downward and the upward
+/// vertical with link 2 up, 5 s apart (3π/4, π/4, −π/4, −3π/4), then rest at 20 s.
+pub fn seed004_forced_schedule(p: &Params) -> Vec<(f64, Target)> {
+    use std::f64::consts::FRAC_PI_4;
+    let up = |phi1: f64| Target {
+        phi1,
+        phi2: -phi1,
+        u_ref: -p.theta[3] * p.g * phi1.sin(),
+    };
+    vec![
+        (0.0, up(PI - FRAC_PI_4)),
+        (5.0, up(FRAC_PI_4)),
+        (10.0, up(-FRAC_PI_4)),
+        (15.0, up(-PI + FRAC_PI_4)),
+        (
+            20.0,
+            Target {
+                phi1: PI,
+                phi2: 0.0,
+                u_ref: 0.0,
+            },
+        ),
+    ]
+}
+
 /// Within the "reached" tolerances of a target.
 pub fn at_target(x: &State, t: &Target) -> bool {
     wrap_pi(x[0] - t.phi1).abs() < 0.05
