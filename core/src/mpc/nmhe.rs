@@ -107,14 +107,47 @@ impl Nmhe {
         self.cov = Matrix4::from_diagonal(&Vector4::new(1.0 / q1, 100.0, 1.0 / q2, 100.0));
     }
 
-    /// Restarts from a known state (window at rest there).
+    /// Restarts from a known state: the window is the unforced trajectory that ends at
+    /// `x_init` (integrated backwards over the window; at rest it is the constant state), its
+    /// angles taken as the past measurements.
     pub fn reset(&mut self, x_init: &State) {
-        self.x.iter_mut().for_each(|v| *v = *x_init);
+        let n = self.cfg.horizon;
+        self.x[n] = *x_init;
+        for k in (0..n).rev() {
+            let back = crate::model::integrate::rk4_step(
+                &self.params,
+                &self.x[k + 1],
+                0.0,
+                [0.0; 2],
+                -self.cfg.ts,
+            );
+            self.x[k] = if back.iter().all(|v| v.is_finite()) {
+                back
+            } else {
+                self.x[k + 1]
+            };
+        }
+        for k in 0..=n {
+            self.y[k] = [self.x[k][0], self.x[k][2]];
+        }
         self.u.iter_mut().for_each(|v| *v = 0.0);
         self.u_meas.iter_mut().for_each(|v| *v = 0.0);
-        self.y.iter_mut().for_each(|v| *v = [x_init[0], x_init[2]]);
-        self.x_prior = *x_init;
+        self.x_prior = self.x[0];
         self.reset_covariance();
+        self.prepared = false;
+    }
+
+    /// The angle reference changed by `delta` (encoder re-zero): shift the window, its
+    /// measurements and the prior so the estimate's velocities are not disturbed.
+    pub fn shift_angles(&mut self, delta: [f64; 2]) {
+        for x in self.x.iter_mut().chain(std::iter::once(&mut self.x_prior)) {
+            x[0] += delta[0];
+            x[2] += delta[1];
+        }
+        for y in self.y.iter_mut() {
+            y[0] += delta[0];
+            y[1] += delta[1];
+        }
         self.prepared = false;
     }
 

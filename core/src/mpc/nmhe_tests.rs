@@ -208,3 +208,36 @@ fn real_nmhe_qps_solved_by_both_solvers_agree() {
     }
     assert!(compared >= 9);
 }
+
+#[test]
+fn reset_on_a_moving_state_and_angle_shift_keep_the_velocity_estimate() {
+    let (xs, us) = reference_run(2.0);
+    let k0 = 60; // mid-swing
+    assert!(
+        xs[k0][1].abs() > 1.0,
+        "not moving at the reset: {:?}",
+        xs[k0]
+    );
+    let mut mhe = Nmhe::new(Params::p1(), NmheConfig::default(), &xs[0]).unwrap();
+    mhe.reset(&xs[k0]);
+    let mut worst: f64 = 0.0;
+    for k in k0 + 1..k0 + 40 {
+        let mut y = [quantize(xs[k][0]), quantize(xs[k][2])];
+        if k >= k0 + 20 {
+            y[0] += 2.0 * PI;
+            y[1] -= 2.0 * PI;
+        }
+        if k == k0 + 20 {
+            mhe.shift_angles([2.0 * PI, -2.0 * PI]);
+        }
+        let xh = mhe.update(y, us[k - 1]);
+        worst = worst
+            .max((xh[1] - xs[k][1]).abs())
+            .max((xh[3] - xs[k][3]).abs());
+    }
+    assert!(
+        worst < 0.2,
+        "velocity error after a moving reset / angle shift: {worst}"
+    );
+    assert_eq!(mhe.stats().failures, 0);
+}
