@@ -152,6 +152,7 @@ pub fn rk4_step_sens(p: &Params, x: &State, u: f64, h: f64) -> StepSensitivity {
 }
 
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)]
 mod tests {
     use super::*;
     use crate::model::dynamics::derivative;
