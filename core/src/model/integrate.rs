@@ -4,8 +4,9 @@ use super::dynamics::derivative;
 use super::params::Params;
 use super::State;
 
+/// x + h·k (the RK stages of the plant and of the model-based observers).
 #[inline]
-fn axpy(x: &State, h: f64, k: &State) -> State {
+pub(crate) fn axpy(x: &State, h: f64, k: &State) -> State {
     [
         x[0] + h * k[0],
         x[1] + h * k[1],

@@ -36,6 +36,7 @@
 
 use super::Observer;
 use crate::model::dynamics::accelerations;
+use crate::model::integrate::axpy;
 use crate::model::{Params, State};
 use nalgebra::Matrix2;
 use serde::{Deserialize, Serialize};
@@ -158,16 +159,6 @@ impl HighGain {
             acc[1] + self.kv[1] * r[1],
         ]
     }
-}
-
-#[inline]
-fn axpy(x: &State, h: f64, k: &State) -> State {
-    [
-        x[0] + h * k[0],
-        x[1] + h * k[1],
-        x[2] + h * k[2],
-        x[3] + h * k[3],
-    ]
 }
 
 #[inline]
