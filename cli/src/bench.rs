@@ -33,6 +33,11 @@ unsafe impl std::alloc::GlobalAlloc for CountingAlloc {
 #[global_allocator]
 static GLOBAL: CountingAlloc = CountingAlloc;
 
+/// Heap allocations so far (process-wide).
+pub fn allocation_count() -> u64 {
+    ALLOCATIONS.load(Ordering::Relaxed)
+}
+
 #[derive(Args)]
 pub struct BenchArgs {
     #[command(subcommand)]
@@ -75,6 +80,28 @@ pub enum BenchWhat {
         runs: usize,
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
+    /// NMHE(50) + NMPC(100) per-sample cost over seed 004's unforced sequence: preparation,
+    /// feedback, total (mean, p99, max), QP iterations, each QP solver side by side, beside
+    /// seed 004's figures.
+    Mpc {
+        /// Torque limit of the NMPC [N·m].
+        #[arg(long, default_value_t = 10.0)]
+        torque_limit: f64,
+        /// Repetitions per solver (alternating); with more than one, the per-sample minimum
+        /// over repetitions (the deterministic work without preemption) is reported too.
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
+        /// Setpoint sequence: `unforced` (↓↑ at 0 s, ↑↑ at 5 s, ↓↓ at 10 s) or `forced` (the
+        /// four forced equilibria at ±π/4, 5 s apart, then rest at 20 s).
+        #[arg(long, default_value = "unforced")]
+        sequence: String,
+        /// Simulated seconds (default: 15 unforced, 28 forced; the setpoints commanded before
+        /// the end are used).
+        #[arg(long)]
+        seconds: Option<f64>,
         #[arg(long)]
         json: bool,
     },
@@ -141,6 +168,13 @@ pub fn run(a: BenchArgs) -> Result<bool> {
             seed,
             json,
         } => crate::bench_observers::run(scenario, runs, seed, json),
+        BenchWhat::Mpc {
+            torque_limit,
+            repeat,
+            sequence,
+            seconds,
+            json,
+        } => crate::bench_mpc::run(torque_limit, repeat, &sequence, seconds, json),
         BenchWhat::Pong => {
             let stop = pendubot_nodes::stop_flag()?;
             let net = pendubot_nodes::dds::Network {

@@ -14,6 +14,7 @@ pub mod error;
 pub mod laws;
 pub mod linalg;
 pub mod model;
+pub mod mpc;
 pub mod observers;
 pub mod plant;
 pub mod rng;
