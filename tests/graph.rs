@@ -126,7 +126,7 @@ fn lockstep_experiment_2_equals_offline_and_itself() {
 fn realtime_1khz_reaches_upright(scenario: &str) {
     let cfg = launch_config(
         &format!("rt-{scenario}"),
-        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nrate_hz: 1000\nts: 0.001\ndesign: ROOT/launch-configs/designs/p1-1khz.design.yaml\nscenario: ROOT/launch-configs/scenarios/{scenario}.yaml\n"),
+        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nrate_hz: 1000\nts: 0.001\ndesign: ROOT/launch-configs/designs/p1-seed002-1khz.design.yaml\nscenario: ROOT/launch-configs/scenarios/{scenario}.yaml\n"),
     );
     let (log, out) = run_launch(&cfg);
     assert!(out.status.success(), "launch failed:\n{log}");

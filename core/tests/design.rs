@@ -299,3 +299,23 @@ fn shared_bounds_of_ts_duration_and_domain_id() {
     assert!(e.to_string().contains("0..=232"), "{e}");
     assert!(check_domain_id(-1).is_err());
 }
+
+#[test]
+fn a_scenario_with_another_observer_than_the_designs_evidence_gets_a_caveat() {
+    let d = design();
+    let mut sc = scenario();
+    // The committed P-1 design was measured with the default (model-based high-gain) observer.
+    assert_eq!(
+        d.evidence.as_ref().and_then(|e| e.observer),
+        Some(pendubot_core::observers::ObserverConfig::default())
+    );
+    assert_eq!(d.observer_caveat(&sc.controller), None);
+    sc.controller.observer = serde_yaml::from_str("kind: finite_difference").unwrap();
+    let caveat = d.observer_caveat(&sc.controller).expect("a caveat");
+    assert!(
+        caveat.contains("finite_difference") && caveat.contains("high_gain"),
+        "{caveat}"
+    );
+    // A caveat, not a refusal: comparing observers under one design stays possible.
+    assert!(d.assemble(&sc).is_ok());
+}

@@ -8843,3 +8843,16 @@ evidence:
       trials: 40
       landed: 40
       worst_throw_time_s: 3.226
+  observer:
+    kind: high_gain
+    epsilon: 0.01
+    h_p:
+    - 2.0
+    - 2.0
+    h_v:
+    - 1.0
+    - 1.0
+    model_term: true
+    start: measured
+    velocity_limit: 40.0
+    substeps: 1

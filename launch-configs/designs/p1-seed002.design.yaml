@@ -16808,3 +16808,6 @@ evidence:
       trials: 40
       landed: 40
       worst_throw_time_s: 3.19
+  observer:
+    kind: finite_difference
+    pole: 100.0

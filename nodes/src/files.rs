@@ -151,6 +151,9 @@ pub fn obtain_design(
             let d = load_design(&p)?;
             d.fits(plant, c, ts)
                 .map_err(|e| anyhow!("{}: {e}", p.display()))?;
+            if let Some(caveat) = d.observer_caveat(c) {
+                tracing::warn!("{}: {caveat}", p.display());
+            }
             Ok(d)
         }
         None => {

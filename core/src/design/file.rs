@@ -8,6 +8,7 @@ use crate::laws::lqr::{Lqr, LqrError, LqrWeights};
 use crate::laws::set::LawSet;
 use crate::laws::throw::{Throw, ThrowKind, ThrowSchedule};
 use crate::model::{Equilibrium, Params, ShoulderFriction};
+use crate::observers::ObserverConfig;
 use crate::stages::ControlStack;
 use crate::supervisor::{Supervisor, SupervisorConfig};
 use serde::{Deserialize, Serialize};
@@ -176,6 +177,12 @@ pub struct Evidence {
     pub catch_rest_moduli: [f64; 4],
     pub basin: BasinEstimate,
     pub throws: Vec<ThrowEvidence>,
+    /// The observer every closed-loop figure above (basin, throw trials, the timers proposed from
+    /// them) was measured with; a scenario running another observer is refused by
+    /// [`Design::observer_caveat`]: a throw timed with one estimate can outlast its timer with
+    /// another.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub observer: Option<ObserverConfig>,
 }
 
 /// The basin estimate in the evidence, in W_u levels (see `basin.rs`).
@@ -401,6 +408,21 @@ impl Design {
             }
         }
         Ok(())
+    }
+
+    /// A warning when the scenario runs another observer than the one this design's basin,
+    /// throw trials and proposed timers were measured with. Not an error: comparing observers
+    /// under one design is a legitimate experiment (`bench observers`), but a throw timed with
+    /// one estimate can outlast its timer with another.
+    pub fn observer_caveat(&self, c: &ControllerConfig) -> Option<String> {
+        let made_with = self.evidence.as_ref()?.observer.as_ref()?;
+        (made_with != &c.observer).then(|| {
+            format!(
+                "the scenario runs observer {} but the design's basin, throw trials and timers were measured with {}; its timers may not fit ({REGENERATE} with that observer for figures that do)",
+                c.observer.describe(),
+                made_with.describe()
+            )
+        })
     }
 
     /// The runtime law set from what this design stored (catch gains as stored; the throws'

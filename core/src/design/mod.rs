@@ -204,6 +204,7 @@ pub fn design(
             ev(ThrowKind::DownFromUr, &down_from_ur, th.c_r, ur_check),
             ev(ThrowKind::DownFromRu, &down_from_ru, th.c_r, ru_check),
         ],
+        observer: Some(c.observer),
     });
     Ok(design)
 }

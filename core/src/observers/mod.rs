@@ -392,6 +392,23 @@ impl ObserverConfig {
         Ok(())
     }
 
+    /// The `kind` key of this configuration.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Self::FiniteDifference { .. } => "finite_difference",
+            Self::HighGain { .. } => "high_gain",
+            Self::SlidingMode { .. } => "sliding_mode",
+            Self::Luenberger { .. } => "luenberger",
+            Self::LuenbergerReduced { .. } => "luenberger_reduced",
+            Self::Ekf { .. } => "ekf",
+        }
+    }
+
+    /// For messages: the kind, and every parameter.
+    pub fn describe(&self) -> String {
+        format!("`{}` ({self:?})", self.kind())
+    }
+
     /// Builds the observer for the plant `params` at sample time `ts` (the configuration must
     /// have passed [`Self::check`]).
     pub fn build(&self, params: &Params, ts: f64) -> Box<dyn Observer> {
