@@ -30,7 +30,7 @@ const CANDIDATES: [(&str, &str); 8] = [
     ("Luenberger full order", "{kind: luenberger}"),
     ("Luenberger reduced order", "{kind: luenberger_reduced}"),
     ("EKF (LQG with kappa_u)", "{kind: ekf}"),
-    ("moving-horizon", "{kind: moving_horizon}"),
+    ("NMHE (50 x 10 ms)", "{kind: mhe}"),
 ];
 
 /// Angle-noise levels on top of quantization [rad].

@@ -11,6 +11,7 @@
 //! | `luenberger` | [`luenberger`] | full-order observer on the linearization, poles placed (seed 001 §3.3) |
 //! | `luenberger_reduced` (alias `reduced_luenberger`) | [`luenberger`] | reduced-order (velocity) observer on the linearization |
 //! | `ekf` (alias `lqg`) | [`ekf`] | extended Kalman filter on the nonlinear model (seeds 001, 003) |
+//! | `mhe` (alias `moving_horizon`) | [`mhe`] | the NMHE of seed 004 at Ts_mhe, model prediction between its steps |
 //!
 //! Model-based observers take the torque applied over the previous sample (`u_prev`) and the
 //! plant parameters ([`ObserverConfig::build`]); none allocates in `update`.
@@ -23,16 +24,19 @@ pub mod ekf;
 pub mod finite_difference;
 pub mod high_gain;
 pub mod luenberger;
+pub mod mhe;
 pub mod sliding_mode;
 
 pub use ekf::{Ekf, EkfNoise};
 pub use finite_difference::FiniteDifference;
 pub use high_gain::{HgoStart, HighGain, HighGainGains};
 pub use luenberger::{Luenberger, LuenbergerReduced};
+pub use mhe::MovingHorizon;
 pub use sliding_mode::{SlidingMode, SlidingModeGains};
 
 use crate::error::ConfigError;
 use crate::model::{Equilibrium, Params, State};
+use crate::mpc::{ArrivalCost, NmheConfig, QpSolverKind};
 use serde::{Deserialize, Serialize};
 
 /// An observer of the Pendubot state from angle measurements.
@@ -150,6 +154,54 @@ pub enum ObserverConfig {
         #[serde(default = "default_ekf_v0")]
         initial_velocity_std: f64,
     },
+    /// Nonlinear moving-horizon estimation ([`mhe`], seed 004's NMHE by real-time iteration);
+    /// the keys are those of [`NmheConfig`] with its defaults (window 50 × 10 ms).
+    #[serde(alias = "moving_horizon")]
+    Mhe {
+        /// Intervals in the window (default 50).
+        #[serde(default = "default_mhe_horizon")]
+        horizon: usize,
+        /// Window step Ts_mhe [s] (default 0.01); rounded to a whole number of loop samples.
+        #[serde(default = "default_mhe_ts")]
+        ts: f64,
+        /// Weights of the angle residuals (default [3, 3], seed 004's Q_E).
+        #[serde(default = "default_mhe_q_meas")]
+        q_meas: [f64; 2],
+        /// Weight of the input deviation (default 1e-3, seed 004's R_E).
+        #[serde(default = "default_mhe_r_input")]
+        r_input: f64,
+        /// Arrival cost (default `{kind: ekf}`; `{kind: none}` is seed 004's).
+        #[serde(default)]
+        arrival: ArrivalCost,
+        /// Box on the estimated input [N·m] (default 20).
+        #[serde(default = "default_mhe_torque_bound")]
+        torque_bound: f64,
+        /// Box on the estimated velocities [rad/s] (default 60).
+        #[serde(default = "default_mhe_velocity_bound")]
+        velocity_bound: f64,
+        /// QP solver (default `riccati`; `clarabel` is the reference).
+        #[serde(default)]
+        qp_solver: QpSolverKind,
+    },
+}
+
+fn default_mhe_horizon() -> usize {
+    NmheConfig::default().horizon
+}
+fn default_mhe_ts() -> f64 {
+    NmheConfig::default().ts
+}
+fn default_mhe_q_meas() -> [f64; 2] {
+    NmheConfig::default().q_meas
+}
+fn default_mhe_r_input() -> f64 {
+    NmheConfig::default().r_input
+}
+fn default_mhe_torque_bound() -> f64 {
+    NmheConfig::default().torque_bound
+}
+fn default_mhe_velocity_bound() -> f64 {
+    NmheConfig::default().velocity_bound
 }
 
 fn default_fd_pole() -> f64 {
@@ -267,6 +319,51 @@ impl ObserverConfig {
             counts_per_rev: default_ekf_counts(),
             measurement_noise_std: 0.0,
             initial_velocity_std: default_ekf_v0(),
+        }
+    }
+
+    /// The moving-horizon estimator with the NMHE defaults.
+    pub fn mhe() -> Self {
+        Self::from_nmhe(NmheConfig::default())
+    }
+
+    /// The moving-horizon observer with the NMHE configuration `c`.
+    pub fn from_nmhe(c: NmheConfig) -> Self {
+        Self::Mhe {
+            horizon: c.horizon,
+            ts: c.ts,
+            q_meas: c.q_meas,
+            r_input: c.r_input,
+            arrival: c.arrival,
+            torque_bound: c.torque_bound,
+            velocity_bound: c.velocity_bound,
+            qp_solver: c.qp_solver,
+        }
+    }
+
+    /// The NMHE configuration of a `mhe` observer.
+    pub fn nmhe_config(&self) -> Option<NmheConfig> {
+        match *self {
+            Self::Mhe {
+                horizon,
+                ts,
+                q_meas,
+                r_input,
+                arrival,
+                torque_bound,
+                velocity_bound,
+                qp_solver,
+            } => Some(NmheConfig {
+                horizon,
+                ts,
+                q_meas,
+                r_input,
+                arrival,
+                torque_bound,
+                velocity_bound,
+                qp_solver,
+            }),
+            _ => None,
         }
     }
 
@@ -388,6 +485,19 @@ impl ObserverConfig {
                     "a standard deviation [rad/s]",
                 )?;
             }
+            Self::Mhe { .. } => {
+                if let Some(c) = self.nmhe_config() {
+                    // NmheConfig::validate names keys under its prefix; report them relative.
+                    c.validate("mhe").map_err(|e| ConfigError {
+                        path: e
+                            .path
+                            .strip_prefix("mhe.")
+                            .map(str::to_string)
+                            .unwrap_or(e.path),
+                        message: e.message,
+                    })?;
+                }
+            }
         }
         Ok(())
     }
@@ -458,6 +568,11 @@ impl ObserverConfig {
                     measurement_noise_std,
                     initial_velocity_std,
                 },
+                ts,
+            )),
+            Self::Mhe { .. } => Box::new(MovingHorizon::new(
+                params,
+                self.nmhe_config().unwrap_or_default(),
                 ts,
             )),
         }
