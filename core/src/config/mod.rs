@@ -4,8 +4,10 @@
 
 use crate::error::ConfigError;
 use crate::laws::lqr::LqrWeights;
+use crate::laws::mpc::CatchLaw;
 use crate::laws::throw::ThrowMode;
 use crate::model::{Link, Params, ShoulderFriction, State};
+use crate::mpc::NmpcConfig;
 use crate::observers::ObserverConfig;
 use crate::plant::{Disturbance, RigConfig};
 use crate::supervisor::{Mode, Path, SupervisorConfig};
@@ -184,6 +186,11 @@ pub struct ControllerConfig {
     /// Design file made by `pendubot design` (relative to the scenario file). When absent the
     /// design is computed at start-up.
     pub design: Option<String>,
+    /// The law of the upright catch (q = −3): `kappa_u` (default) or `nmpc`.
+    pub catch_law: CatchLaw,
+    /// The NMPC of the `nmpc` catch law (its torque limit is capped by the hardware's;
+    /// defaults: [`NmpcConfig::catch_upright`]).
+    pub nmpc: NmpcConfig,
 }
 
 impl Default for ControllerConfig {
@@ -199,6 +206,8 @@ impl Default for ControllerConfig {
             },
             supervisor: None,
             design: None,
+            catch_law: CatchLaw::default(),
+            nmpc: NmpcConfig::catch_upright(),
         }
     }
 }
@@ -242,6 +251,7 @@ impl ControllerConfig {
             s.check()
                 .map_err(|e| e.under(&format!("{prefix}.supervisor")))?;
         }
+        self.nmpc.validate(&format!("{prefix}.nmpc"))?;
         Ok(())
     }
 }

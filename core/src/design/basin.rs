@@ -1,11 +1,14 @@
 //! Estimate of the basin of the saturated upright catch κ_u, in W_u levels: states are sampled on
 //! level sets {W_u = c} and the closed loop (quantized encoders, the configured observer, the
 //! torque limit) is run; the basin level is the largest c below which every sample was caught.
+//! The catch is the configured one (`controller.catch_law`): κ_u, or the NMPC law entered at
+//! the sampled state as the supervisor enters it.
 
 use super::file::{BasinEstimate, BasinLevel, DesignError};
 use super::{state_on_level, DesignOptions};
 use crate::config::ControllerConfig;
 use crate::laws::lqr::Lqr;
+use crate::laws::mpc::{CatchLaw, MpcLaw};
 use crate::model::energy::w;
 use crate::model::{Equilibrium, Params};
 use crate::plant::{RigConfig, SimulatedPlant};
@@ -38,12 +41,28 @@ pub fn estimate(
             // The observer starts at the true state: a catch follows a throw during which the
             // estimate has converged.
             obs.initialize(&x0, ts);
+            let mut mpc = match c.catch_law {
+                CatchLaw::KappaU => None,
+                CatchLaw::Nmpc => {
+                    let cfg = super::file::nmpc_config(c, rig.torque_limit);
+                    Some(MpcLaw::upright(params, cfg, ts))
+                }
+            };
             let mut u_prev = 0.0;
             let mut ok = true;
-            for _ in 0..steps {
+            for k in 0..steps {
                 let y = plant.measure();
                 let x_hat = obs.update(y, u_prev);
-                let u = plant.saturate(lqr.torque(&x_hat));
+                let raw = match mpc.as_mut() {
+                    Some(m) => {
+                        if k == 0 {
+                            m.enter(&x_hat, rig.torque_limit);
+                        }
+                        m.torque(&x_hat)
+                    }
+                    None => lqr.torque(&x_hat),
+                };
+                let u = plant.saturate(raw);
                 u_prev = plant.advance(u);
                 if w(params, Equilibrium::Upright, &plant.state()) > 5.0 {
                     ok = false;

@@ -5,8 +5,10 @@
 use crate::config::{ControllerConfig, PlantConfig, Scenario};
 use crate::error::ConfigError;
 use crate::laws::lqr::{Lqr, LqrError, LqrWeights};
+use crate::laws::mpc::{CatchLaw, MpcLaw};
 use crate::laws::set::LawSet;
 use crate::laws::throw::{Throw, ThrowKind, ThrowSchedule};
+use crate::laws::Law;
 use crate::model::{Equilibrium, Params, ShoulderFriction};
 use crate::stages::ControlStack;
 use crate::supervisor::{Supervisor, SupervisorConfig};
@@ -406,7 +408,7 @@ impl Design {
     /// The runtime law set from what this design stored (catch gains as stored; the throws'
     /// tracking gains from the stored schedules with the stored catch cost-to-go as terminal
     /// cost) and the scenario's runtime choices (throw mode, tracking weights, κ_e's λ).
-    fn law_set(&self, params: &Params, c: &ControllerConfig) -> LawSet {
+    fn law_set(&self, params: &Params, c: &ControllerConfig, ts: f64, limit: f64) -> LawSet {
         let throw = |k: ThrowKind| {
             Throw::new(
                 params,
@@ -421,6 +423,10 @@ impl Design {
             catch_upright: self.catch.upright,
             catch_rest: self.catch.rest,
             energy_removal_gain: c.energy_removal_gain,
+            mpc: match c.catch_law {
+                CatchLaw::KappaU => None,
+                CatchLaw::Nmpc => Some(MpcLaw::upright(params, nmpc_config(c, limit), ts)),
+            },
         }
     }
 
@@ -434,19 +440,26 @@ impl Design {
         let c = &scenario.controller;
         self.fits(&scenario.plant, c, scenario.ts)?;
         let params = scenario.plant.params();
-        let laws = self.law_set(&params, c);
+        let limit = scenario.plant.hardware.torque_limit;
+        let laws = self.law_set(&params, c, scenario.ts, limit);
         let sup_cfg = c.supervisor.unwrap_or(self.supervisor);
         let supervisor =
             Supervisor::new(sup_cfg, scenario.ts, scenario.initial.q, scenario.initial.p);
         let observer = c.observer.build(&params, scenario.ts);
-        let limit = scenario.plant.hardware.torque_limit;
-        Ok(ControlStack::new(
-            params,
-            scenario.ts,
-            limit,
-            observer,
-            supervisor,
-            laws,
-        ))
+        let mut stack = ControlStack::new(params, scenario.ts, limit, observer, supervisor, laws);
+        if c.catch_law == CatchLaw::Nmpc {
+            stack.supervision.set_catch_law(Law::Mpc);
+        }
+        Ok(stack)
     }
+}
+
+/// The catch NMPC's configuration: the scenario's, its torque limit capped by the hardware's.
+pub fn nmpc_config(c: &ControllerConfig, hardware_limit: f64) -> crate::mpc::NmpcConfig {
+    let mut cfg = c.nmpc;
+    if hardware_limit.is_finite() && hardware_limit > 0.0 {
+        cfg.torque_limit = cfg.torque_limit.min(hardware_limit);
+        cfg.initial_push = cfg.initial_push.clamp(-cfg.torque_limit, cfg.torque_limit);
+    }
+    cfg
 }

@@ -10,6 +10,7 @@
 //! from what it stored, refusing a scenario the design was not made for.
 
 mod basin;
+pub use basin::estimate as estimate_basin;
 mod file;
 mod search;
 

@@ -2,6 +2,7 @@
 //! Each is a function of the estimated state (and, for throws, of the time since they began).
 
 pub mod lqr;
+pub mod mpc;
 pub mod pfl;
 pub mod reset;
 pub mod set;
@@ -25,6 +26,8 @@ pub enum Law {
     Throw(ThrowKind),
     /// κ_0 — reset / calibration (zero torque).
     Kappa0,
+    /// The NMPC catch at the upright ([`mpc`]); replaces κ_u when `controller.catch_law: nmpc`.
+    Mpc,
 }
 
 impl From<Law> for &'static str {
@@ -37,7 +40,7 @@ impl TryFrom<String> for Law {
     type Error = ConfigError;
     fn try_from(name: String) -> Result<Self, ConfigError> {
         Law::from_name(&name).ok_or_else(|| {
-            let names: Vec<&str> = Law::ALL.iter().map(|l| l.name()).collect();
+            let names: Vec<&str> = Law::EVERY.iter().map(|l| l.name()).collect();
             ConfigError::value(format!(
                 "unknown law {name:?}: expected one of {}",
                 names.join(", ")
@@ -51,7 +54,7 @@ mod tests {
     use super::Law;
     #[test]
     fn serde_names_are_the_law_names() {
-        for law in Law::ALL {
+        for law in Law::EVERY {
             let yaml = serde_yaml::to_string(&law).unwrap();
             assert_eq!(yaml.trim(), law.name());
             assert_eq!(Law::from_name(law.name()), Some(law));
@@ -60,6 +63,7 @@ mod tests {
 }
 
 impl Law {
+    /// The laws of seed 002's hybrid controller, which every controller graph must serve.
     pub const ALL: [Law; 7] = [
         Law::KappaU,
         Law::KappaR,
@@ -69,9 +73,20 @@ impl Law {
         Law::Throw(ThrowKind::Up),
         Law::Kappa0,
     ];
+    /// Every law, the optional ones ([`Law::Mpc`]) included.
+    pub const EVERY: [Law; 8] = [
+        Law::KappaU,
+        Law::KappaR,
+        Law::KappaE,
+        Law::Throw(ThrowKind::DownFromUr),
+        Law::Throw(ThrowKind::DownFromRu),
+        Law::Throw(ThrowKind::Up),
+        Law::Kappa0,
+        Law::Mpc,
+    ];
     /// The law named as by [`Law::name`].
     pub fn from_name(name: &str) -> Option<Law> {
-        Law::ALL.into_iter().find(|l| l.name() == name)
+        Law::EVERY.into_iter().find(|l| l.name() == name)
     }
     pub fn name(self) -> &'static str {
         match self {
@@ -80,6 +95,7 @@ impl Law {
             Self::KappaE => "kappa_e",
             Self::Throw(k) => k.name(),
             Self::Kappa0 => "kappa_0",
+            Self::Mpc => "nmpc",
         }
     }
 }

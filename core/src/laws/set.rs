@@ -1,6 +1,7 @@
 //! All laws of one plant, dispatched by the supervisor's active law.
 
 use super::lqr::Lqr;
+use super::mpc::MpcLaw;
 use super::throw::{Throw, ThrowKind};
 use super::{energy_removal, reset::reset_torque, Law};
 use crate::model::State;
@@ -12,6 +13,8 @@ pub struct LawSet {
     pub energy_removal_gain: f64,
     /// The throws, indexed by [`ThrowKind::index`].
     pub throws: [Throw; 3],
+    /// The NMPC catch ([`Law::Mpc`]); when absent that law falls back to κ_u.
+    pub mpc: Option<MpcLaw>,
 }
 
 impl LawSet {
@@ -25,8 +28,14 @@ impl LawSet {
 
     /// Called when `law` becomes active with estimate `x` (throws anchor themselves here).
     pub fn enter(&mut self, law: Law, x: &State, limit: f64) {
-        if let Law::Throw(k) = law {
-            self.throw_mut(k).enter(x, limit);
+        match law {
+            Law::Throw(k) => self.throw_mut(k).enter(x, limit),
+            Law::Mpc => {
+                if let Some(m) = self.mpc.as_mut() {
+                    m.enter(x, limit);
+                }
+            }
+            _ => {}
         }
     }
 
@@ -39,6 +48,10 @@ impl LawSet {
             Law::KappaE => energy_removal(self.energy_removal_gain, x),
             Law::Throw(k) => self.throw_mut(k).torque(step, x),
             Law::Kappa0 => reset_torque(x),
+            Law::Mpc => match self.mpc.as_mut() {
+                Some(m) => m.torque(x),
+                None => self.catch_upright.torque(x),
+            },
         }
     }
 }

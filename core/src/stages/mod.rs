@@ -102,6 +102,8 @@ pub struct SupervisorStage {
     rest: RestEstimator,
     offsets: [f64; 2],
     started: bool,
+    /// The law of the upright catch (q = −3): κ_u or [`Law::Mpc`].
+    catch_law: Law,
 }
 
 impl SupervisorStage {
@@ -113,7 +115,18 @@ impl SupervisorStage {
             rest: RestEstimator::default(),
             offsets: [0.0; 2],
             started: false,
+            catch_law: Law::KappaU,
         }
+    }
+
+    /// The law applied in q = −3 instead of κ_u (`controller.catch_law`).
+    pub fn set_catch_law(&mut self, law: Law) {
+        self.catch_law = law;
+    }
+
+    /// The law applied in q = −3.
+    pub fn catch_law(&self) -> Law {
+        self.catch_law
     }
 
     /// Length of the end of the calibration over which the rest position is estimated [s]
@@ -158,7 +171,10 @@ impl SupervisorStage {
             energies,
             mode: sup.mode(),
             path: sup.path(),
-            law: sup.law(),
+            law: match sup.law() {
+                Law::KappaU => self.catch_law,
+                l => l,
+            },
             law_entered,
             steps_in_mode: sup.steps_in_mode(),
             path_jump: outcome.path_jump,
