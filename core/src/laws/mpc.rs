@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
 
 /// Extra Gauss–Newton iterations at entry.
-pub const ENTRY_ITERATIONS: usize = 3;
+pub const ENTRY_ITERATIONS: usize = 10;
 
 /// Which law catches at the upright (`controller.catch_law`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]

@@ -154,12 +154,13 @@ impl Default for NmpcConfig {
 
 impl NmpcConfig {
     /// The catch at the upright (`controller.nmpc`, the `nmpc` catch law): one weight set
-    /// (no switching), heavy on the two angles, light on torque and rate so that the torque
+    /// (no switching), heavy on the two angles, damping on both velocities (without it the
+    /// catch from W_u = 0.55 succeeds half as often), light on torque and rate so that the torque
     /// can move as fast as the saturated κ_u's; horizon 0.5 s; no initial push (the catch
     /// starts moving, and the entry iterations shape the plan).
     pub fn catch_upright() -> Self {
         let w = WeightSet {
-            q: [1000.0, 1000.0, 5.0, 300.0, 300.0, 3.0, 1.0],
+            q: [1000.0, 1000.0, 20.0, 300.0, 300.0, 10.0, 1.0],
             r: 1e-3,
             terminal: None,
         };
