@@ -79,3 +79,29 @@ fn campaign_succeeds_with_high_gain_and_ekf_observers() {
         assert_eq!(v["success_rate"], 1.0, "{kind}: {}", v["failures"]);
     }
 }
+
+/// The campaign with the NMPC catch at the upright (issue 8, `nmpc-catch.yaml`): 30 random
+/// starts all caught and held, and caught no slower than with κ_u on the same starts.
+#[test]
+fn campaign_with_the_nmpc_catch_succeeds_and_catches_no_slower_than_kappa_u() {
+    let run = |name: &str| {
+        let p = repo_root()
+            .join(format!("launch-configs/scenarios/{name}.yaml"))
+            .to_string_lossy()
+            .to_string();
+        pendubot_json(&["sim", &p, "--monte-carlo", "30", "--seed", "5", "--json"]).0
+    };
+    let lqr = run("swing-up-from-rest");
+    let mpc = run("nmpc-catch");
+    assert_eq!(mpc["runs"], 30);
+    assert_eq!(mpc["success_rate"], 1.0, "{}", mpc["failures"]);
+    assert_eq!(lqr["success_rate"], 1.0, "{}", lqr["failures"]);
+    for key in ["mean", "p50", "p90", "max"] {
+        let (a, b) = (
+            mpc["catch_time_s"][key].as_f64().unwrap(),
+            lqr["catch_time_s"][key].as_f64().unwrap(),
+        );
+        eprintln!("catch time {key}: nmpc {a} s, kappa_u {b} s");
+        assert!(a <= b + 1e-9, "{key}: nmpc {a} s > kappa_u {b} s");
+    }
+}
