@@ -23,7 +23,9 @@ fn table(law: CatchLaw, samples: usize) -> Vec<(f64, f64)> {
         catch_law: law,
         ..ControllerConfig::default()
     };
-    let d = c.nmpc;
+    let d = c
+        .nmpc
+        .unwrap_or_else(pendubot_core::mpc::NmpcConfig::catch_upright);
     let w = pendubot_core::mpc::WeightSet {
         q: [
             env("Q1", d.swing.q[0]),
@@ -37,10 +39,12 @@ fn table(law: CatchLaw, samples: usize) -> Vec<(f64, f64)> {
         r: env("R", d.swing.r),
         terminal: None,
     };
-    c.nmpc.horizon = env("N", d.horizon as f64) as usize;
-    c.nmpc.ts = env("TSM", d.ts);
-    c.nmpc.swing = w;
-    c.nmpc.balance = w;
+    let mut n = d;
+    n.horizon = env("N", d.horizon as f64) as usize;
+    n.ts = env("TSM", d.ts);
+    n.swing = w;
+    n.balance = w;
+    c.nmpc = Some(n);
     let lqr = Lqr::design(&p, 0.0, 0.0, TS, &c.catch_weights).unwrap();
     let opts = DesignOptions {
         basin_samples: samples,

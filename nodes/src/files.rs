@@ -56,6 +56,13 @@ impl LoadedScenario {
     /// one computed on the spot (see [`obtain_design`]).
     pub fn design(&self, explicit: Option<&Path>, quiet: bool) -> Result<Design> {
         let sc = &self.scenario;
+        if sc.unified() {
+            // Unified mode runs the NMPC alone: the design's laws are not used, so any design
+            // file will do (no plant check; e.g. the 10 N·m design for a 6 N·m run).
+            if let Some(p) = explicit.map(Path::to_path_buf).or(self.design_path()) {
+                return load_design(&p);
+            }
+        }
         obtain_design(
             explicit,
             self.design_path(),

@@ -7,7 +7,7 @@ use crate::laws::lqr::LqrWeights;
 use crate::laws::mpc::CatchLaw;
 use crate::laws::throw::ThrowMode;
 use crate::model::{Link, Params, ShoulderFriction, State};
-use crate::mpc::NmpcConfig;
+use crate::mpc::{NmpcConfig, Setpoint, Target};
 use crate::observers::ObserverConfig;
 use crate::plant::{Disturbance, RigConfig};
 use crate::supervisor::{Mode, Path, SupervisorConfig};
@@ -188,9 +188,10 @@ pub struct ControllerConfig {
     pub design: Option<String>,
     /// The law of the upright catch (q = −3): `kappa_u` (default) or `nmpc`.
     pub catch_law: CatchLaw,
-    /// The NMPC of the `nmpc` catch law (its torque limit is capped by the hardware's;
-    /// defaults: [`NmpcConfig::catch_upright`]).
-    pub nmpc: NmpcConfig,
+    /// The NMPC (its torque limit is capped by the hardware's). Absent: for the `nmpc` catch
+    /// law [`NmpcConfig::catch_upright`], in the unified mode (`setpoints`) seed 004's
+    /// [`NmpcConfig::default`].
+    pub nmpc: Option<NmpcConfig>,
 }
 
 impl Default for ControllerConfig {
@@ -207,7 +208,7 @@ impl Default for ControllerConfig {
             supervisor: None,
             design: None,
             catch_law: CatchLaw::default(),
-            nmpc: NmpcConfig::catch_upright(),
+            nmpc: None,
         }
     }
 }
@@ -251,7 +252,9 @@ impl ControllerConfig {
             s.check()
                 .map_err(|e| e.under(&format!("{prefix}.supervisor")))?;
         }
-        self.nmpc.validate(&format!("{prefix}.nmpc"))?;
+        if let Some(n) = &self.nmpc {
+            n.validate(&format!("{prefix}.nmpc"))?;
+        }
         Ok(())
     }
 }
@@ -297,6 +300,10 @@ pub struct Scenario {
     pub controller: ControllerConfig,
     #[serde(default)]
     pub disturbances: Vec<Disturbance>,
+    /// Unified mode (seed 004): when given, the NMPC alone controls the plant (no hybrid
+    /// supervisor) and tracks these equilibria in turn (times increasing from 0).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub setpoints: Vec<Setpoint>,
 }
 
 pub fn default_ts() -> f64 {
@@ -319,6 +326,38 @@ impl Scenario {
             d.check()
                 .map_err(|e| e.under(&format!("disturbances[{i}]")))?;
         }
+        self.setpoint_schedule()?;
         Ok(())
+    }
+
+    /// Unified mode: the NMPC alone, tracking [`Scenario::setpoints`].
+    pub fn unified(&self) -> bool {
+        !self.setpoints.is_empty()
+    }
+
+    /// The resolved setpoint schedule (checked: finite, non-negative, increasing times;
+    /// equilibria).
+    pub fn setpoint_schedule(&self) -> Result<Vec<(f64, Target)>, ConfigError> {
+        let params = self.plant.params();
+        let mut out = Vec::with_capacity(self.setpoints.len());
+        let mut last = f64::NEG_INFINITY;
+        for (i, sp) in self.setpoints.iter().enumerate() {
+            if !(sp.at.is_finite() && sp.at >= 0.0 && sp.at > last) {
+                return Err(err(
+                    format!("setpoints[{i}].at"),
+                    format!(
+                        "{}: expected a time >= 0 after the previous setpoint's",
+                        sp.at
+                    ),
+                ));
+            }
+            last = sp.at;
+            let t = sp
+                .target
+                .resolve(&params)
+                .map_err(|m| err(format!("setpoints[{i}].target"), m))?;
+            out.push((sp.at, t));
+        }
+        Ok(out)
     }
 }

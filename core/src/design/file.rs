@@ -438,7 +438,10 @@ impl Design {
         scenario.validate()?;
         self.validate()?;
         let c = &scenario.controller;
-        self.fits(&scenario.plant, c, scenario.ts)?;
+        if !scenario.unified() {
+            // (Unified mode runs the NMPC alone; the design's laws are built but never used.)
+            self.fits(&scenario.plant, c, scenario.ts)?;
+        }
         let params = scenario.plant.params();
         let limit = scenario.plant.hardware.torque_limit;
         let laws = self.law_set(&params, c, scenario.ts, limit);
@@ -447,19 +450,33 @@ impl Design {
             Supervisor::new(sup_cfg, scenario.ts, scenario.initial.q, scenario.initial.p);
         let observer = c.observer.build(&params, scenario.ts);
         let mut stack = ControlStack::new(params, scenario.ts, limit, observer, supervisor, laws);
-        if c.catch_law == CatchLaw::Nmpc {
+        if scenario.unified() {
+            let schedule = scenario.setpoint_schedule()?;
+            let first = schedule
+                .first()
+                .map_or(crate::mpc::Target::upright(), |(_, t)| *t);
+            let mut cfg = c.nmpc.unwrap_or_default();
+            cap_limit(&mut cfg, limit);
+            stack.controller.laws.mpc = Some(MpcLaw::unified(&params, cfg, first, scenario.ts));
+            stack.supervision.set_unified(true);
+        } else if c.catch_law == CatchLaw::Nmpc {
             stack.supervision.set_catch_law(Law::Mpc);
         }
         Ok(stack)
     }
 }
 
-/// The catch NMPC's configuration: the scenario's, its torque limit capped by the hardware's.
+/// The catch NMPC's configuration: the scenario's (default
+/// [`crate::mpc::NmpcConfig::catch_upright`]), its torque limit capped by the hardware's.
 pub fn nmpc_config(c: &ControllerConfig, hardware_limit: f64) -> crate::mpc::NmpcConfig {
-    let mut cfg = c.nmpc;
+    let mut cfg = c.nmpc.unwrap_or_else(crate::mpc::NmpcConfig::catch_upright);
+    cap_limit(&mut cfg, hardware_limit);
+    cfg
+}
+
+fn cap_limit(cfg: &mut crate::mpc::NmpcConfig, hardware_limit: f64) {
     if hardware_limit.is_finite() && hardware_limit > 0.0 {
         cfg.torque_limit = cfg.torque_limit.min(hardware_limit);
         cfg.initial_push = cfg.initial_push.clamp(-cfg.torque_limit, cfg.torque_limit);
     }
-    cfg
 }

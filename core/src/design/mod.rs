@@ -300,6 +300,7 @@ fn closed_loop_check(
                 ..c.clone()
             },
             disturbances: vec![],
+            setpoints: vec![],
         };
         let mut throw_start = None;
         let mut done_at = None;

@@ -47,6 +47,7 @@ pub struct MpcLaw {
     offsets: [f64; 2],
     u_sum: f64,
     limit: f64,
+    entry_iterations: usize,
 }
 
 impl std::fmt::Debug for MpcLaw {
@@ -62,7 +63,9 @@ impl std::fmt::Debug for MpcLaw {
 /// A clone starts fresh (same configuration, no plan).
 impl Clone for MpcLaw {
     fn clone(&self) -> Self {
-        Self::new(&self.params, self.cfg, self.target, self.ts)
+        let mut m = Self::new(&self.params, self.cfg, self.target, self.ts);
+        m.entry_iterations = self.entry_iterations;
+        m
     }
 }
 
@@ -92,12 +95,33 @@ impl MpcLaw {
             offsets: [0.0; 2],
             u_sum: 0.0,
             limit: cfg.torque_limit,
+            entry_iterations: 0,
         }
     }
 
-    /// The upright catch.
+    /// The upright catch (with [`ENTRY_ITERATIONS`]).
     pub fn upright(params: &Params, cfg: NmpcConfig, ts: f64) -> Self {
-        Self::new(params, cfg, Target::upright(), ts)
+        let mut m = Self::new(params, cfg, Target::upright(), ts);
+        m.entry_iterations = ENTRY_ITERATIONS;
+        m
+    }
+
+    /// Unified mode: the NMPC alone, from `target` (no entry iterations: seed 004's RTI).
+    pub fn unified(params: &Params, cfg: NmpcConfig, target: Target, ts: f64) -> Self {
+        Self::new(params, cfg, target, ts)
+    }
+
+    /// A new target (a setpoint); the plan continues and the weights restart from the swing
+    /// set ([`Nmpc::set_target`]).
+    pub fn set_target(&mut self, target: Target) {
+        self.target = target;
+        if let Some(n) = self.nmpc.as_mut() {
+            n.set_target(target);
+        }
+    }
+
+    pub fn target(&self) -> Target {
+        self.target
     }
 
     /// Loop samples per solve.
@@ -151,7 +175,7 @@ impl MpcLaw {
         n.set_applied_torque(u_applied);
         let mut plan = n.feedback(&xs);
         if entry {
-            for _ in 0..ENTRY_ITERATIONS {
+            for _ in 0..self.entry_iterations {
                 n.prepare_in_place();
                 n.set_applied_torque(u_applied);
                 plan = n.feedback(&xs);

@@ -44,11 +44,13 @@ pub mod nmhe;
 pub mod nmpc;
 pub mod qp;
 pub mod riccati;
+pub mod setpoint;
 pub mod timing;
 
 pub use config::{ArrivalCost, Link2Angle, NmheConfig, NmpcConfig, QpSolverKind, WeightSet};
 pub use nmhe::{Nmhe, NmheStats};
 pub use nmpc::{AugState, Nmpc, NmpcStats, Plan, Target, WeightMode};
+pub use setpoint::{Setpoint, SetpointTarget, SetpointTracker};
 
 #[cfg(test)]
 mod nmhe_tests;

@@ -193,28 +193,16 @@ pub fn run_timed(
             x_hat: xh,
         });
     }
-    let mut setpoints = Vec::new();
-    for (i, (at, tgt)) in schedule.iter().enumerate() {
-        let from = ((at / ts).round() as usize).min(steps);
-        let to = schedule
-            .get(i + 1)
-            .map_or(steps, |(b, _)| ((b / ts).round() as usize).min(steps));
-        let mut first = None;
-        for (k, xk) in xs.iter().enumerate().take(to).skip(from) {
-            if at_target(xk, tgt) {
-                first.get_or_insert(k);
-            } else {
-                first = None;
-            }
-        }
-        // xs[k] is the state at (k+1)·ts.
-        setpoints.push(SetpointOutcome {
-            target: *tgt,
-            commanded_at_s: *at,
-            reached_at_s: first.map(|k| (k + 1) as f64 * ts),
-            held: first.is_some(),
-        });
+    // xs[k] is the state at (k+1)·ts.
+    let mut tracker = super::setpoint::SetpointTracker::new(schedule.to_vec());
+    for (k, xk) in xs.iter().enumerate() {
+        let t = (k + 1) as f64 * ts;
+        // A change at t takes effect for the states from t on (the sample at t is commanded
+        // with the new target).
+        while tracker.change_at(t - 0.5 * ts).is_some() {}
+        tracker.observe(t, xk);
     }
+    let setpoints = tracker.finish();
     Ok(TimedRun {
         samples,
         setpoints,

@@ -6,6 +6,7 @@
 use crate::config::Scenario;
 use crate::laws::Law;
 use crate::model::{Energies, Equilibrium, Params, State};
+use crate::mpc::SetpointTracker;
 use crate::plant::SimulatedPlant;
 use crate::stages::ControlStack;
 use crate::supervisor::{Jump, Mode};
@@ -45,6 +46,21 @@ pub struct RunSummary {
     pub final_state: State,
     pub max_abs_torque: f64,
     pub steps: u64,
+    /// Unified mode: each setpoint of the schedule, reached and held or not.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub setpoints: Vec<SetpointRecord>,
+}
+
+/// One setpoint of a unified-mode run (`pendubot sim --json`: `setpoints`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SetpointRecord {
+    /// The name, or `[φ1, φ2]`.
+    pub target: String,
+    pub commanded_at_s: f64,
+    /// Since when the state stayed at the target (|angle errors| < 0.05 rad, |velocities|
+    /// < 0.5 rad/s) until the next change; None: not reached, or not held.
+    pub reached_at_s: Option<f64>,
+    pub held: bool,
 }
 
 /// A jump in report form: `{t, from, to, rule}` with q codes and p.
@@ -76,6 +92,7 @@ pub struct Run {
     pub jumps: Vec<Jump>,
     pub max_abs_torque: f64,
     catch_since: Option<f64>,
+    setpoints: Option<(SetpointTracker, Vec<String>)>,
 }
 
 /// The simulated plant of a scenario in closed loop with `stack` (assembled for the scenario).
@@ -95,6 +112,18 @@ pub fn build(scenario: &Scenario, stack: ControlStack) -> Run {
         jumps: Vec::with_capacity(64),
         max_abs_torque: 0.0,
         catch_since: None,
+        setpoints: if scenario.unified() {
+            Some((
+                SetpointTracker::new(scenario.setpoint_schedule().unwrap_or_default()),
+                scenario
+                    .setpoints
+                    .iter()
+                    .map(|s| s.target.label())
+                    .collect(),
+            ))
+        } else {
+            None
+        },
     }
 }
 
@@ -105,6 +134,14 @@ impl Run {
         let t = self.plant.time();
         let y = self.plant.measure();
         let x = self.plant.state();
+        if let Some((tracker, _)) = self.setpoints.as_mut() {
+            if let Some(target) = tracker.change_at(t) {
+                if let Some(m) = self.stack.controller.laws.mpc.as_mut() {
+                    m.set_target(target);
+                }
+            }
+            tracker.observe(t, &x);
+        }
         let c = self.stack.step(t, y, &mut self.jumps);
         let applied = self.plant.advance(c.u);
         self.max_abs_torque = self.max_abs_torque.max(applied.abs());
@@ -136,8 +173,28 @@ impl Run {
     pub fn summary(&self, params: &Params, upright_threshold: f64) -> RunSummary {
         let x = self.plant.state();
         let upright = crate::model::energy::w(params, Equilibrium::Upright, &x) < upright_threshold;
-        let caught = self.catch_since.is_some() && upright;
+        let mut caught = self.catch_since.is_some() && upright;
+        let setpoints: Vec<SetpointRecord> = match &self.setpoints {
+            Some((tracker, labels)) => tracker
+                .clone()
+                .finish()
+                .iter()
+                .zip(labels)
+                .map(|(o, label)| SetpointRecord {
+                    target: label.clone(),
+                    commanded_at_s: o.commanded_at_s,
+                    reached_at_s: o.reached_at_s,
+                    held: o.held,
+                })
+                .collect(),
+            None => Vec::new(),
+        };
+        if self.setpoints.is_some() {
+            // Unified mode: success is every setpoint reached and held.
+            caught = setpoints.iter().all(|s| s.held);
+        }
         RunSummary {
+            setpoints,
             caught,
             catch_time_s: if caught { self.catch_since } else { None },
             jumps: self.jumps.iter().map(JumpRecord::from).collect(),

@@ -104,6 +104,8 @@ pub struct SupervisorStage {
     started: bool,
     /// The law of the upright catch (q = −3): κ_u or [`Law::Mpc`].
     catch_law: Law,
+    /// Unified mode: the automaton does not run, [`Law::Mpc`] is always active.
+    unified: bool,
 }
 
 impl SupervisorStage {
@@ -116,7 +118,17 @@ impl SupervisorStage {
             offsets: [0.0; 2],
             started: false,
             catch_law: Law::KappaU,
+            unified: false,
         }
+    }
+
+    /// Unified mode (seed 004): no jumps, no calibration; the NMPC law at every sample.
+    pub fn set_unified(&mut self, on: bool) {
+        self.unified = on;
+    }
+
+    pub fn unified(&self) -> bool {
+        self.unified
     }
 
     /// The law applied in q = −3 instead of κ_u (`controller.catch_law`).
@@ -138,6 +150,25 @@ impl SupervisorStage {
     /// Sample at time `t` with the observer's estimate.
     #[inline]
     pub fn step(&mut self, t: f64, x_hat: State) -> Decision {
+        if self.unified {
+            let law_entered = !self.started;
+            self.started = true;
+            let sup = &self.supervisor;
+            return Decision {
+                t,
+                x_hat,
+                energies: Energies::of(&self.params, &x_hat),
+                mode: sup.mode(),
+                path: sup.path(),
+                law: Law::Mpc,
+                law_entered,
+                steps_in_mode: sup.steps_in_mode(),
+                path_jump: None,
+                mode_jump: None,
+                offsets: self.offsets,
+                rezeroed: false,
+            };
+        }
         let mut x_hat = x_hat;
         let mut energies = Energies::of(&self.params, &x_hat);
         let outcome = self.supervisor.step(t, &energies);
