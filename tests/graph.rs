@@ -75,9 +75,14 @@ fn offline(scenario: &str, extra: &[&str]) -> serde_json::Value {
 }
 
 fn lockstep_equals_offline(scenario: &str) {
+    lockstep_with_nodes_equals_offline(scenario, "");
+}
+
+/// As [`lockstep_equals_offline`] with extra launch-config text (e.g. a `nodes:` map).
+fn lockstep_with_nodes_equals_offline(scenario: &str, nodes: &str) {
     let cfg = launch_config(
         &format!("ls-{scenario}"),
-        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nscenario: ROOT/launch-configs/scenarios/{scenario}.yaml\n"),
+        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nscenario: ROOT/launch-configs/scenarios/{scenario}.yaml\n{nodes}"),
     );
     let (log_a, out_a) = run_launch(&cfg);
     assert!(out_a.status.success(), "launch failed:\n{log_a}");
@@ -121,6 +126,28 @@ fn lockstep_experiment_1_equals_offline_and_itself() {
 fn lockstep_experiment_2_equals_offline_and_itself() {
     let _g = serial();
     lockstep_equals_offline("seed002-exp2");
+}
+
+/// The NMPC catch (issue 8) on its own controller node: lockstep == offline, bit for bit.
+#[test]
+fn lockstep_with_the_mpc_controller_node_equals_offline_and_itself() {
+    let _g = serial();
+    let launch =
+        std::fs::read_to_string(repo_root().join("launch-configs/nmpc-catch.yaml")).unwrap();
+    let nodes = &launch[launch.find("nodes:").expect("nodes in nmpc-catch.yaml")..];
+    assert!(nodes.contains("laws: [nmpc]"));
+    lockstep_with_nodes_equals_offline("nmpc-catch", nodes);
+}
+
+#[test]
+fn a_scenario_with_the_nmpc_catch_needs_a_node_for_law_nmpc() {
+    let cfg = launch_config(
+        "no-mpc-node",
+        "name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nscenario: ROOT/launch-configs/scenarios/nmpc-catch.yaml\n",
+    );
+    let (log, out) = run_launch(&cfg);
+    assert!(!out.status.success());
+    assert!(log.contains("must compute law nmpc"), "{log}");
 }
 
 fn realtime_1khz_reaches_upright(scenario: &str) {

@@ -311,6 +311,17 @@ impl LaunchConfig {
                 bail!("nodes: expected exactly one {kind:?} node, found {n}");
             }
         }
+        let mpc_owners = self
+            .nodes
+            .values()
+            .filter(|s| s.laws.contains(&Law::Mpc))
+            .count();
+        if mpc_owners > 1 {
+            bail!(
+                "nodes: law {} must be computed by at most one controller, found {mpc_owners}",
+                Law::Mpc.name()
+            );
+        }
         for law in Law::ALL {
             let owners: Vec<&String> = self
                 .nodes

@@ -42,6 +42,25 @@ impl Setup {
             )
         })?;
         let c = &launch.config;
+        if scenario.unified() {
+            bail!(
+                "{}: unified mode (setpoints) is not available as a DDS graph yet: run it with `pendubot sim`",
+                sc_path.display()
+            );
+        }
+        let needs_mpc = scenario.controller.catch_law == pendubot_core::laws::mpc::CatchLaw::Nmpc;
+        if needs_mpc
+            && !c
+                .nodes
+                .values()
+                .any(|n| n.laws.contains(&pendubot_core::laws::Law::Mpc))
+        {
+            bail!(
+                "{}: nodes: the scenario {} catches with the NMPC (controller.catch_law: nmpc): a controller node must compute law nmpc (e.g. an mpc_controller node with laws: [nmpc])",
+                path.display(),
+                sc_path.display()
+            );
+        }
         if let (ClockMode::Realtime, Some(rate)) = (c.clock, c.rate_hz) {
             let ts_rate = 1.0 / scenario.ts;
             if (rate - ts_rate).abs() > 1e-6 * ts_rate {
