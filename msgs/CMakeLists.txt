@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TorqueCommand.msg"
   "msg/DisturbanceRequest.msg"
   "msg/DisturbanceAck.msg"
+  "msg/Setpoint.msg"
   DEPENDENCIES std_msgs
 )
 

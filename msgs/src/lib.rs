@@ -158,7 +158,8 @@ macro_rules! for_all_messages {
             $crate::pendubot_msgs::SupervisorStatus,
             $crate::pendubot_msgs::TorqueCommand,
             $crate::pendubot_msgs::DisturbanceRequest,
-            $crate::pendubot_msgs::DisturbanceAck
+            $crate::pendubot_msgs::DisturbanceAck,
+            $crate::pendubot_msgs::Setpoint
         }
     };
 }

@@ -126,6 +126,18 @@ impl DisturbanceRequest {
     pub const SENSOR_NOISE: u8 = 3;
 }
 
+/// `pendubot_msgs/msg/Setpoint`: the NMPC's target equilibrium in unified mode.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Setpoint {
+    pub header: Header,
+    /// A named equilibrium; empty: the explicit angles.
+    pub name: String,
+    /// rad, from the upward vertical.
+    pub phi1: f64,
+    /// rad, relative.
+    pub phi2: f64,
+}
+
 /// `pendubot_msgs/msg/DisturbanceAck`: the plant's answer to a request.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct DisturbanceAck {
@@ -185,6 +197,13 @@ ros_message!(
     "pendubot_msgs",
     "DisturbanceRequest",
     include_str!("../msg/DisturbanceRequest.msg"),
+    [Header]
+);
+ros_message!(
+    Setpoint,
+    "pendubot_msgs",
+    "Setpoint",
+    include_str!("../msg/Setpoint.msg"),
     [Header]
 );
 ros_message!(

@@ -479,6 +479,31 @@ fn disturbance_ack() {
     );
 }
 
+#[test]
+fn setpoint() {
+    check(
+        &Setpoint {
+            header: Header {
+                stamp: stamp_1_5(),
+                frame_id: String::new(),
+            },
+            name: "up_up".into(),
+            phi1: 0.5,
+            phi2: -0.5,
+        },
+        &[
+            &ENCAP,
+            &HEADER_1_5,                     // @0..13 header
+            &[0, 0, 0],                      // @13 pad to 4 for the string length
+            &[0x06, 0x00, 0x00, 0x00],       // @16 name length = 6 ("up_up" + NUL)
+            b"up_up\0",                      // @20..26
+            &[0, 0, 0, 0, 0, 0],             // @26 pad to 8
+            &F_05,                           // @32 phi1 = 0.5
+            &[0, 0, 0, 0, 0, 0, 0xe0, 0xbf], // @40 phi2 = -0.5 -> ends @48
+        ],
+    );
+}
+
 /// Round trip of richer values (non-ASCII strings, long sequences, extreme numbers).
 #[test]
 fn round_trips() {

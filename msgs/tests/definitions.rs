@@ -136,6 +136,11 @@ fn names() {
         DisturbanceAck::dds_type_name(),
         "pendubot_msgs::msg::dds_::DisturbanceAck_"
     );
+    assert_eq!(Setpoint::full_name(), "pendubot_msgs/msg/Setpoint");
+    assert_eq!(
+        Setpoint::dds_type_name(),
+        "pendubot_msgs::msg::dds_::Setpoint_"
+    );
     let all: BTreeSet<String> = all_definitions().iter().map(|d| d.full_name()).collect();
     assert_eq!(all.len(), all_definitions().len(), "no duplicates");
 }
@@ -148,6 +153,7 @@ fn own_texts_are_the_msg_files() {
         (TorqueCommand::DEF, "TorqueCommand"),
         (DisturbanceRequest::DEF, "DisturbanceRequest"),
         (DisturbanceAck::DEF, "DisturbanceAck"),
+        (Setpoint::DEF, "Setpoint"),
     ] {
         let path = format!("{}/msg/{file}.msg", env!("CARGO_MANIFEST_DIR"));
         assert_eq!(def.text, std::fs::read_to_string(&path).unwrap(), "{path}");
@@ -323,6 +329,7 @@ fn rust_fields_follow_msg_text() {
     fields_of(&TorqueCommand::none(h, 0, "c".into()));
     fields_of(&DisturbanceRequest::default());
     fields_of(&DisturbanceAck::default());
+    fields_of(&Setpoint::default());
 }
 
 #[test]
