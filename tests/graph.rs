@@ -139,6 +139,41 @@ fn lockstep_with_the_mpc_controller_node_equals_offline_and_itself() {
     lockstep_with_nodes_equals_offline("nmpc-catch", nodes);
 }
 
+/// Unified mode (seed 004) on the mpc_controller node, setpoints by sample time: lockstep ==
+/// offline, bit for bit, and the offline run reaches and holds every setpoint.
+#[test]
+fn lockstep_unified_mode_equals_offline() {
+    let _g = serial();
+    let launch =
+        std::fs::read_to_string(repo_root().join("launch-configs/seed004-unforced.yaml")).unwrap();
+    let nodes = &launch[launch
+        .find("nodes:")
+        .expect("nodes in seed004-unforced.yaml")..];
+    let cfg = launch_config(
+        "ls-seed004-unforced",
+        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nscenario: ROOT/launch-configs/scenarios/seed004-unforced.yaml\n{nodes}"),
+    );
+    let (log, out) = run_launch(&cfg);
+    assert!(out.status.success(), "launch failed:\n{log}");
+    let off = offline("seed004-unforced", &[]);
+    let foff: Vec<f64> = off["final_state"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(
+        logged_final_state(&log),
+        foff,
+        "final state differs from the offline run (bit for bit)"
+    );
+    assert_eq!(off["caught"], true, "{}", off["setpoints"]);
+    assert!(
+        log.contains("timeouts 0"),
+        "a lockstep sample timed out:\n{log}"
+    );
+}
+
 #[test]
 fn a_scenario_with_the_nmpc_catch_needs_a_node_for_law_nmpc() {
     let cfg = launch_config(

@@ -42,13 +42,8 @@ impl Setup {
             )
         })?;
         let c = &launch.config;
-        if scenario.unified() {
-            bail!(
-                "{}: unified mode (setpoints) is not available as a DDS graph yet: run it with `pendubot sim`",
-                sc_path.display()
-            );
-        }
-        let needs_mpc = scenario.controller.catch_law == pendubot_core::laws::mpc::CatchLaw::Nmpc;
+        let needs_mpc = scenario.unified()
+            || scenario.controller.catch_law == pendubot_core::laws::mpc::CatchLaw::Nmpc;
         if needs_mpc
             && !c
                 .nodes
@@ -56,7 +51,7 @@ impl Setup {
                 .any(|n| n.laws.contains(&pendubot_core::laws::Law::Mpc))
         {
             bail!(
-                "{}: nodes: the scenario {} catches with the NMPC (controller.catch_law: nmpc): a controller node must compute law nmpc (e.g. an mpc_controller node with laws: [nmpc])",
+                "{}: nodes: the scenario {} uses the NMPC (controller.catch_law: nmpc, or setpoints): a controller node must compute law nmpc (e.g. an mpc_controller node with laws: [nmpc])",
                 path.display(),
                 sc_path.display()
             );

@@ -293,6 +293,18 @@ pub fn controller(setup: &Setup, name: &str, laws: &[Law], stop: &AtomicBool) ->
     let mut reactor = Reactor::new()?;
     reactor.register(&mut status_sub, 0)?;
     let mut stage = setup.stack()?.controller;
+    // Unified mode: the node computing the NMPC follows the scenario's setpoint schedule by
+    // sample time, as the offline run does (changes take effect at the sample of their time).
+    let mut schedule = if setup.scenario.unified() && laws.contains(&Law::Mpc) {
+        Some(pendubot_core::mpc::SetpointTracker::new(
+            setup
+                .scenario
+                .setpoint_schedule()
+                .map_err(|e| anyhow::anyhow!("{name}: setpoints: {e}"))?,
+        ))
+    } else {
+        None
+    };
     eprintln!(
         "{name}: computes {}",
         laws.iter().map(|l| l.name()).collect::<Vec<_>>().join(", ")
@@ -331,6 +343,13 @@ pub fn controller(setup: &Setup, name: &str, laws: &[Law], stop: &AtomicBool) ->
                     }
                     // Gaps count only within this node's own laws' stretches.
                     stats.input(hop, k, if last_law.is_some() { last } else { None });
+                    if let Some(tr) = schedule.as_mut() {
+                        if let Some(target) = tr.change_at(d.t) {
+                            if let Some(m) = stage.laws.mpc.as_mut() {
+                                m.set_target(target);
+                            }
+                        }
+                    }
                     let t0 = Instant::now();
                     let u = stage.step(&d);
                     stats.cost.record(t0.elapsed().as_nanos() as u64);
