@@ -113,3 +113,23 @@ fn malformed_setpoints_are_rejected_with_the_key_path() {
         assert!(err.contains(key), "{to}: {err}");
     }
 }
+
+#[test]
+fn setpoint_command_checks_its_target_before_publishing() {
+    for args in [
+        vec!["setpoint", "up_sideways"],
+        vec!["setpoint", "--phi1", "0.5", "--phi2", "0.0"],
+        vec!["setpoint"],
+    ] {
+        let out = pendubot(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains("setpoint") || err.contains("NAME"),
+            "{args:?}: {err}"
+        );
+    }
+    let out = pendubot(&["setpoint", "up_sideways"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("forced_up_plus"), "names listed: {err}");
+}

@@ -10,6 +10,7 @@ mod inject_cmd;
 mod monte_carlo;
 mod plot;
 mod plot_cmd;
+mod setpoint_cmd;
 mod sim_cmd;
 mod sim_output;
 mod topic_cmd;
@@ -47,6 +48,9 @@ enum Command {
     /// Inject a disturbance into the running graph's plant (acknowledged with the time it
     /// takes effect; exit 0 applied, 1 rejected, 2 no answer or bad arguments).
     Inject(inject_cmd::InjectArgs),
+    /// New target of the NMPC of a running graph in unified mode (seed 004): a named
+    /// equilibrium or --phi1/--phi2, published on the setpoint topic.
+    Setpoint(setpoint_cmd::SetpointArgs),
     /// Figures of a run or a bag: angles and mode vs time, the (φ1, φ2) plane by mode,
     /// energies against thresholds (SVG).
     Plot(plot_cmd::PlotArgs),
@@ -80,6 +84,7 @@ fn main() -> ExitCode {
         }
         Command::Node { name, config } => pendubot_nodes::run_node(&config, &name),
         Command::Inject(a) => inject_cmd::run(a),
+        Command::Setpoint(a) => setpoint_cmd::run(a),
         Command::Topic(a) => topic_cmd::run(a),
         Command::Plot(a) => plot_cmd::run(a),
         Command::Watch(a) => watch_cmd::run(a),

@@ -156,6 +156,9 @@ pub mod topics {
     pub const TRUE_STATE: (&str, QosClass) = ("plant/true_state", QosClass::Loop);
     pub const DISTURBANCE: (&str, QosClass) = ("plant/disturbance", QosClass::Command);
     pub const DISTURBANCE_ACK: (&str, QosClass) = ("plant/disturbance_ack", QosClass::Command);
+    /// Target of the NMPC in unified mode (`pendubot setpoint`), taken by the node computing
+    /// law nmpc.
+    pub const SETPOINT: (&str, QosClass) = ("setpoint", QosClass::Command);
     pub const CLOCK: (&str, QosClass) = ("/clock", QosClass::Loop);
     pub const DIAGNOSTICS: (&str, QosClass) = ("/diagnostics", QosClass::Diagnostics);
 }

@@ -292,6 +292,16 @@ pub fn controller(setup: &Setup, name: &str, laws: &[Law], stop: &AtomicBool) ->
     let cmd_pub = dds::publisher::<TorqueCommand>(&mut node, &ns, topics::TORQUE_COMMAND)?;
     let mut reactor = Reactor::new()?;
     reactor.register(&mut status_sub, 0)?;
+    // The node computing the NMPC takes live targets from the setpoint topic.
+    let setpoint_sub = if laws.contains(&Law::Mpc) {
+        Some(dds::subscription::<pendubot_msgs::pendubot_msgs::Setpoint>(
+            &mut node,
+            &ns,
+            topics::SETPOINT,
+        )?)
+    } else {
+        None
+    };
     let mut stage = setup.stack()?.controller;
     // Unified mode: the node computing the NMPC follows the scenario's setpoint schedule by
     // sample time, as the offline run does (changes take effect at the sample of their time).
@@ -315,6 +325,34 @@ pub fn controller(setup: &Setup, name: &str, laws: &[Law], stop: &AtomicBool) ->
     let mut last_steps = 0u64;
     let mut stats = NodeStats::new(&mut node, &ns, name)?;
     while !stop.load(Ordering::Relaxed) {
+        if let Some(sub) = setpoint_sub.as_ref() {
+            while let Some(sp) = dds::take(sub, "setpoint") {
+                let target = if sp.name.is_empty() {
+                    pendubot_core::mpc::SetpointTarget::Angles {
+                        phi1: sp.phi1,
+                        phi2: sp.phi2,
+                    }
+                } else {
+                    pendubot_core::mpc::SetpointTarget::Name(sp.name.clone())
+                };
+                match target.resolve(&setup.params) {
+                    Ok(t) => {
+                        if let Some(m) = stage.laws.mpc.as_mut().filter(|m| m.target() != t) {
+                            // (The command repeats its message; only a change is applied.)
+                            m.set_target(t);
+                            eprintln!(
+                                "{name}: setpoint {} (phi1 {:.4}, phi2 {:.4}, u_ref {:.3} N·m)",
+                                target.label(),
+                                t.phi1,
+                                t.phi2,
+                                t.u_ref
+                            );
+                        }
+                    }
+                    Err(e) => eprintln!("{name}: setpoint: {e}: ignored"),
+                }
+            }
+        }
         while let Some((status, hop)) = dds::take_timed(&status_sub, "supervisor/status") {
             let k = status.sample;
             let mut d = match convert::decision(&status, &setup.clock) {

@@ -206,8 +206,8 @@ impl MpcLaw {
             self.x_pred = rk4_step(&self.params, &self.x_pred, self.u_plan, [0.0; 2], self.ts);
             let xs = self.local(x);
             let mut u = self.u_plan;
-            for i in 0..4 {
-                u += self.gain[i] * (xs[i] - self.x_pred[i]);
+            for ((g, a), b) in self.gain.iter().zip(xs.iter()).zip(self.x_pred.iter()) {
+                u += g * (a - b);
             }
             u
         };
