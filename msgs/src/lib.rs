@@ -160,7 +160,8 @@ macro_rules! for_all_messages {
             $crate::pendubot_msgs::TorqueCommand,
             $crate::pendubot_msgs::DisturbanceRequest,
             $crate::pendubot_msgs::DisturbanceAck,
-            $crate::rcl_interfaces::Log
+            $crate::rcl_interfaces::Log,
+            $crate::pendubot_msgs::Setpoint
         }
     };
 }

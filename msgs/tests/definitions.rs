@@ -139,6 +139,11 @@ fn names() {
     );
     assert_eq!(Log::full_name(), "rcl_interfaces/msg/Log");
     assert_eq!(Log::dds_type_name(), "rcl_interfaces::msg::dds_::Log_");
+    assert_eq!(Setpoint::full_name(), "pendubot_msgs/msg/Setpoint");
+    assert_eq!(
+        Setpoint::dds_type_name(),
+        "pendubot_msgs::msg::dds_::Setpoint_"
+    );
     let all: BTreeSet<String> = all_definitions().iter().map(|d| d.full_name()).collect();
     assert_eq!(all.len(), all_definitions().len(), "no duplicates");
 }
@@ -151,6 +156,7 @@ fn own_texts_are_the_msg_files() {
         (TorqueCommand::DEF, "TorqueCommand"),
         (DisturbanceRequest::DEF, "DisturbanceRequest"),
         (DisturbanceAck::DEF, "DisturbanceAck"),
+        (Setpoint::DEF, "Setpoint"),
     ] {
         let path = format!("{}/msg/{file}.msg", env!("CARGO_MANIFEST_DIR"));
         assert_eq!(def.text, std::fs::read_to_string(&path).unwrap(), "{path}");
@@ -327,6 +333,7 @@ fn rust_fields_follow_msg_text() {
     fields_of(&DisturbanceRequest::default());
     fields_of(&DisturbanceAck::default());
     fields_of(&Log::default());
+    fields_of(&Setpoint::default());
 }
 
 #[test]

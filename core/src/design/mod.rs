@@ -10,6 +10,7 @@
 //! from what it stored, refusing a scenario the design was not made for.
 
 mod basin;
+pub use basin::estimate as estimate_basin;
 mod file;
 mod search;
 
@@ -300,6 +301,7 @@ fn closed_loop_check(
                 ..c.clone()
             },
             disturbances: vec![],
+            setpoints: vec![],
         };
         let mut throw_start = None;
         let mut done_at = None;

@@ -102,6 +102,10 @@ pub struct SupervisorStage {
     rest: RestEstimator,
     offsets: [f64; 2],
     started: bool,
+    /// The law of the upright catch (q = −3): κ_u or [`Law::Mpc`].
+    catch_law: Law,
+    /// Unified mode: the automaton does not run, [`Law::Mpc`] is always active.
+    unified: bool,
 }
 
 impl SupervisorStage {
@@ -113,7 +117,28 @@ impl SupervisorStage {
             rest: RestEstimator::default(),
             offsets: [0.0; 2],
             started: false,
+            catch_law: Law::KappaU,
+            unified: false,
         }
+    }
+
+    /// Unified mode (seed 004): no jumps, no calibration; the NMPC law at every sample.
+    pub fn set_unified(&mut self, on: bool) {
+        self.unified = on;
+    }
+
+    pub fn unified(&self) -> bool {
+        self.unified
+    }
+
+    /// The law applied in q = −3 instead of κ_u (`controller.catch_law`).
+    pub fn set_catch_law(&mut self, law: Law) {
+        self.catch_law = law;
+    }
+
+    /// The law applied in q = −3.
+    pub fn catch_law(&self) -> Law {
+        self.catch_law
     }
 
     /// Length of the end of the calibration over which the rest position is estimated [s]
@@ -125,6 +150,25 @@ impl SupervisorStage {
     /// Sample at time `t` with the observer's estimate.
     #[inline]
     pub fn step(&mut self, t: f64, x_hat: State) -> Decision {
+        if self.unified {
+            let law_entered = !self.started;
+            self.started = true;
+            let sup = &self.supervisor;
+            return Decision {
+                t,
+                x_hat,
+                energies: Energies::of(&self.params, &x_hat),
+                mode: sup.mode(),
+                path: sup.path(),
+                law: Law::Mpc,
+                law_entered,
+                steps_in_mode: sup.steps_in_mode(),
+                path_jump: None,
+                mode_jump: None,
+                offsets: self.offsets,
+                rezeroed: false,
+            };
+        }
         let mut x_hat = x_hat;
         let mut energies = Energies::of(&self.params, &x_hat);
         let outcome = self.supervisor.step(t, &energies);
@@ -158,7 +202,10 @@ impl SupervisorStage {
             energies,
             mode: sup.mode(),
             path: sup.path(),
-            law: sup.law(),
+            law: match sup.law() {
+                Law::KappaU => self.catch_law,
+                l => l,
+            },
             law_entered,
             steps_in_mode: sup.steps_in_mode(),
             path_jump: outcome.path_jump,
