@@ -12,17 +12,20 @@
 mod basin;
 mod file;
 mod search;
+mod trajopt;
 
 pub use file::{
     BasinEstimate, BasinLevel, CatchLaws, ClosedLoopCheck, Design, DesignError, DesignedThrows,
     Evidence, PlantFingerprint, ThrowEvidence, DESIGN_FORMAT,
 };
 pub use search::{ThrowCandidate, ThrowSearch};
+pub use trajopt::ThrowOpt;
 
 use crate::config::{ControllerConfig, Initial, PlantConfig, Scenario};
 use crate::laws::lqr::Lqr;
 use crate::laws::throw::ThrowKind;
 use crate::model::{Energies, Equilibrium, Params, State};
+use crate::mpc::QpSolverKind;
 use crate::rng::Rng;
 use crate::sim;
 use crate::supervisor::{Mode, Path, SupervisorConfig, Thresholds, Timers};
@@ -37,6 +40,26 @@ pub struct DesignOptions {
     /// Closed-loop trials per throw.
     pub closed_loop_trials: usize,
     pub seed: u64,
+    /// How the throws are made (the PFL search is the first guess of the optimization).
+    pub throws: ThrowMethod,
+    /// Optional bound on the nominal's torque rate |u̇| [N·m/s] (optimized throws).
+    pub throw_rate_limit: Option<f64>,
+    /// QP solver of the throw optimization's SQP.
+    pub qp_solver: QpSolverKind,
+    /// Bound on the joint speeds of an optimized nominal [rad/s]; lowered to 75 % of the
+    /// observer's velocity saturation where it has one.
+    pub throw_velocity_limit: f64,
+}
+
+/// How `design` makes the throws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ThrowMethod {
+    /// Minimum-time trajectory optimization from the PFL search's throw ([`ThrowOpt`]); the PFL
+    /// throw is kept where the optimization finds nothing faster that passes its checks.
+    Optimized,
+    /// The PFL gain search only ([`ThrowSearch`]).
+    #[default]
+    Pfl,
 }
 
 impl Default for DesignOptions {
@@ -46,6 +69,10 @@ impl Default for DesignOptions {
             basin_samples: 48,
             closed_loop_trials: 40,
             seed: 2,
+            throws: ThrowMethod::Pfl,
+            throw_rate_limit: None,
+            qp_solver: QpSolverKind::Riccati,
+            throw_velocity_limit: 30.0,
         }
     }
 }
@@ -128,6 +155,64 @@ pub fn design(
         name: ThrowKind::DownFromRu.name(),
         reason: format!("no PFL gains within {cap:.2} N·m"),
     })?;
+
+    let (up_best, down_from_ur, down_from_ru) = if opts.throws == ThrowMethod::Optimized {
+        progress("throws (minimum-time trajectory optimization)");
+        let velocity_limit = match c.observer.velocity_limit() {
+            Some(v) => opts.throw_velocity_limit.min(0.75 * v),
+            None => opts.throw_velocity_limit,
+        };
+        let opt = |k: ThrowKind,
+                   c_target: f64,
+                   avoid: Vec<(Equilibrium, f64)>,
+                   pfl: ThrowCandidate,
+                   catch: &Lqr| {
+            let o = ThrowOpt {
+                from: k.from(),
+                to: k.to(),
+                torque_cap: cap,
+                rate_limit: opts.throw_rate_limit,
+                velocity_limit,
+                interval_s: 0.01,
+                target_threshold: c_target,
+                terminal_fraction: 0.5,
+                avoid,
+                solver: opts.qp_solver,
+            };
+            match o.run(&params, ts, catch, &pfl) {
+                Some(t) if t.landing_time_s < pfl.landing_time_s => t,
+                _ => pfl,
+            }
+        };
+        (
+            opt(
+                ThrowKind::Up,
+                thresholds.c_u,
+                vec![
+                    (Equilibrium::UprightRest, thresholds.c_ur_to_r),
+                    (Equilibrium::RestUpright, thresholds.c_ru_to_r),
+                ],
+                up_best,
+                &up,
+            ),
+            opt(
+                ThrowKind::DownFromUr,
+                thresholds.c_r,
+                vec![(Equilibrium::RestUpright, thresholds.c_ru_to_r)],
+                down_from_ur,
+                &rest,
+            ),
+            opt(
+                ThrowKind::DownFromRu,
+                thresholds.c_r,
+                vec![(Equilibrium::UprightRest, thresholds.c_ur_to_r)],
+                down_from_ru,
+                &rest,
+            ),
+        )
+    } else {
+        (up_best, down_from_ur, down_from_ru)
+    };
 
     let seed_timers = Timers::default();
     let t_r_to_u = seed_timers.t_r_to_u.max(up_best.landing_time_s + 0.5);

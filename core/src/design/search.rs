@@ -34,7 +34,7 @@ pub struct ThrowCandidate {
 }
 
 /// Catch phase appended to the nominal after the landing [s].
-const CATCH_TAIL_S: f64 = 1.0;
+pub(crate) const CATCH_TAIL_S: f64 = 1.0;
 
 struct Score {
     min_w: f64,

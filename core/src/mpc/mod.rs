@@ -42,6 +42,7 @@ pub mod clarabel_qp;
 pub mod config;
 pub mod nmhe;
 pub mod nmpc;
+pub mod ocp;
 pub mod qp;
 pub mod riccati;
 pub mod timing;

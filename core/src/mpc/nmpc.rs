@@ -14,17 +14,14 @@
 //! full step, first input out. A failed QP keeps the shifted plan (its first input is sent)
 //! and is counted — never a panic, never a non-finite torque.
 
-use super::clarabel_qp::ClarabelQp;
-use super::config::{Link2Angle, NmpcConfig, QpSolverKind, WeightSet};
+use super::config::{Link2Angle, NmpcConfig, WeightSet};
+use super::ocp::{qp_solver, shoot};
 use super::qp::{QpError, QpSolution, QpSolver, StageQp};
-use super::riccati::{IpmSettings, RiccatiIpm};
 use crate::error::ConfigError;
-use crate::model::derivatives::rk4_step_sens;
 use crate::model::{wrap_pi, Params, State};
 use nalgebra::{SMatrix, SVector};
 
-/// Augmented state `[φ1, φ̇1, φ2, φ̇2, u]`.
-pub type AugState = [f64; 5];
+pub use super::ocp::AugState;
 
 /// An equilibrium to track: angles (SPEC convention) and the torque that holds it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -160,30 +157,6 @@ fn gauss_newton(
     (h, g)
 }
 
-/// Shooting map of one interval and its sensitivities ∂z⁺/∂z (5×5), ∂z⁺/∂w (5).
-fn shoot(
-    p: &Params,
-    z: &AugState,
-    w: f64,
-    ts: f64,
-) -> (AugState, SMatrix<f64, 5, 5>, SVector<f64, 5>) {
-    let u = z[4] + ts * w;
-    let x = [z[0], z[1], z[2], z[3]];
-    let s = rk4_step_sens(p, &x, u, ts);
-    let mut a = SMatrix::<f64, 5, 5>::zeros();
-    let mut b = SVector::<f64, 5>::zeros();
-    for i in 0..4 {
-        for c in 0..4 {
-            a[(i, c)] = s.a[i][c];
-        }
-        a[(i, 4)] = s.b[i];
-        b[i] = ts * s.b[i];
-    }
-    a[(4, 4)] = 1.0;
-    b[4] = ts;
-    ([s.x[0], s.x[1], s.x[2], s.x[3], u], a, b)
-}
-
 /// Estimates beyond this magnitude (rad, rad/s) are rejected like non-finite ones.
 const MAX_PLAUSIBLE: f64 = 1e4;
 /// An estimate this far from the predicted state re-seeds the plan [rad, rad/s].
@@ -199,10 +172,7 @@ impl Nmpc {
         cfg.validate("nmpc")?;
         params.check()?;
         let n = cfg.horizon;
-        let solver: Box<dyn QpSolver<5, 1>> = match cfg.qp_solver {
-            QpSolverKind::Riccati => Box::new(RiccatiIpm::<5, 1>::new(n, IpmSettings::default())),
-            QpSolverKind::Clarabel => Box::new(ClarabelQp::<5, 1>::new()),
-        };
+        let solver = qp_solver(cfg.qp_solver, n);
         Ok(Self {
             params,
             cfg,
@@ -349,7 +319,7 @@ impl Nmpc {
             } else {
                 self.w[k] = w;
             }
-            let (zn, _, _) = shoot(&self.params, &self.z[k], self.w[k], ts);
+            let (zn, _, _) = shoot(&self.params, &self.z[k], self.w[k], ts, 1);
             self.z[k + 1] = zn;
         }
         self.initialized = true;
@@ -360,7 +330,7 @@ impl Nmpc {
         self.z.rotate_left(1);
         self.w.rotate_left(1);
         self.w[n - 1] = 0.0;
-        let (zn, _, _) = shoot(&self.params, &self.z[n - 1], 0.0, self.cfg.ts);
+        let (zn, _, _) = shoot(&self.params, &self.z[n - 1], 0.0, self.cfg.ts, 1);
         self.z[n] = zn;
     }
 
@@ -419,7 +389,7 @@ impl Nmpc {
             st.x_lb = lb;
             st.x_ub = ub;
             if k < n {
-                let (zn, a, b) = shoot(&self.params, &zk, self.w[k], ts);
+                let (zn, a, b) = shoot(&self.params, &zk, self.w[k], ts, 1);
                 st.a = a;
                 st.b = SMatrix::<f64, 5, 1>::from_column_slice(b.as_slice());
                 for i in 0..5 {
@@ -568,7 +538,7 @@ impl Nmpc {
                     if let Some(r) = self.cfg.rate_limit {
                         self.w[k] = self.w[k].clamp(-r, r);
                     }
-                    let next = shoot(&self.params, &self.z[k], self.w[k], self.cfg.ts).0;
+                    let next = shoot(&self.params, &self.z[k], self.w[k], self.cfg.ts, 1).0;
                     self.z[k + 1] = next;
                 }
                 if !self.z.iter().flatten().all(|v| v.is_finite()) {

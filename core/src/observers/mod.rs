@@ -260,6 +260,14 @@ fn substeps_ok(n: u32) -> CheckResult {
 }
 
 impl ObserverConfig {
+    /// The saturation of the velocity estimate, if the observer has one [rad/s].
+    pub fn velocity_limit(&self) -> Option<f64> {
+        match self {
+            Self::HighGain { velocity_limit, .. } => *velocity_limit,
+            _ => None,
+        }
+    }
+
     /// The EKF preset used for the LQG catch (LQR on the Kalman estimate): the `ekf` defaults.
     pub fn lqg() -> Self {
         Self::Ekf {
