@@ -2,7 +2,7 @@
 
 use anyhow::{anyhow, Context, Result};
 use clap::Args;
-use pendubot_core::design::{design, Design, DesignOptions};
+use pendubot_core::design::{design, Design, DesignOptions, ThrowMethod};
 use pendubot_nodes::files::load_plant_file;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -20,12 +20,47 @@ pub struct DesignArgs {
     /// Closed-loop trials per throw in the evidence.
     #[arg(long, default_value_t = DesignOptions::default().closed_loop_trials)]
     pub trials: usize,
+    /// How the throws are made: `optimized` (minimum-time trajectory optimization from the PFL
+    /// search's throw, the default) or `pfl` (the PFL gain search only).
+    #[arg(long, value_enum, default_value_t = ThrowsArg::Optimized)]
+    pub throws: ThrowsArg,
+    /// Fraction of the torque limit the nominal throws may use.
+    #[arg(long, default_value_t = DesignOptions::default().throw_torque_fraction)]
+    pub torque_fraction: f64,
+    /// Optional bound on the optimized nominal's torque rate [N·m/s].
+    #[arg(long)]
+    pub rate_limit: Option<f64>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ThrowsArg {
+    Optimized,
+    Pfl,
 }
 
 pub fn run(a: DesignArgs) -> Result<bool> {
     let pf = load_plant_file(&a.config)?;
+    if !(a.torque_fraction > 0.0 && a.torque_fraction <= 1.0) {
+        return Err(anyhow!(
+            "--torque-fraction must be in (0, 1], got {}",
+            a.torque_fraction
+        ));
+    }
+    if let Some(r) = a.rate_limit {
+        if !(r > 0.0 && r.is_finite()) {
+            return Err(anyhow!(
+                "--rate-limit must be a positive rate [N·m/s], got {r}"
+            ));
+        }
+    }
     let opts = DesignOptions {
         closed_loop_trials: a.trials,
+        throws: match a.throws {
+            ThrowsArg::Optimized => ThrowMethod::Optimized,
+            ThrowsArg::Pfl => ThrowMethod::Pfl,
+        },
+        throw_torque_fraction: a.torque_fraction,
+        throw_rate_limit: a.rate_limit,
         ..DesignOptions::default()
     };
     let t0 = Instant::now();

@@ -56,9 +56,9 @@ pub struct DesignOptions {
 pub enum ThrowMethod {
     /// Minimum-time trajectory optimization from the PFL search's throw ([`ThrowOpt`]); the PFL
     /// throw is kept where the optimization finds nothing faster that passes its checks.
+    #[default]
     Optimized,
     /// The PFL gain search only ([`ThrowSearch`]).
-    #[default]
     Pfl,
 }
 
@@ -69,13 +69,18 @@ impl Default for DesignOptions {
             basin_samples: 48,
             closed_loop_trials: 40,
             seed: 2,
-            throws: ThrowMethod::Pfl,
+            throws: ThrowMethod::Optimized,
             throw_rate_limit: None,
             qp_solver: QpSolverKind::Riccati,
-            throw_velocity_limit: 30.0,
+            throw_velocity_limit: 36.0,
         }
     }
 }
+
+/// Speed bounds of the optimized candidates, as fractions of the throw velocity limit.
+const VELOCITY_SCALES: [f64; 3] = [1.0, 0.75, 0.55];
+/// Shooting interval of the throw optimization [s].
+const THROW_INTERVAL_S: f64 = 0.01;
 
 /// Designs everything for `plant` at sample time `ts` with the controller settings `c`.
 /// `progress` is told what stage runs (for the CLI's progress display).
@@ -156,70 +161,79 @@ pub fn design(
         reason: format!("no PFL gains within {cap:.2} N·m"),
     })?;
 
-    let (up_best, down_from_ur, down_from_ru) = if opts.throws == ThrowMethod::Optimized {
-        progress("throws (minimum-time trajectory optimization)");
-        let velocity_limit = match c.observer.velocity_limit() {
-            Some(v) => opts.throw_velocity_limit.min(0.75 * v),
-            None => opts.throw_velocity_limit,
-        };
-        let opt = |k: ThrowKind,
-                   c_target: f64,
-                   avoid: Vec<(Equilibrium, f64)>,
-                   pfl: ThrowCandidate,
-                   catch: &Lqr| {
-            let o = ThrowOpt {
-                from: k.from(),
-                to: k.to(),
-                torque_cap: cap,
-                rate_limit: opts.throw_rate_limit,
-                velocity_limit,
-                interval_s: 0.01,
-                target_threshold: c_target,
-                terminal_fraction: 0.5,
-                avoid,
-                solver: opts.qp_solver,
-            };
-            match o.run(&params, ts, catch, &pfl) {
-                Some(t) if t.landing_time_s < pfl.landing_time_s => t,
-                _ => pfl,
-            }
-        };
-        (
-            opt(
-                ThrowKind::Up,
-                thresholds.c_u,
-                vec![
-                    (Equilibrium::UprightRest, thresholds.c_ur_to_r),
-                    (Equilibrium::RestUpright, thresholds.c_ru_to_r),
-                ],
-                up_best,
-                &up,
-            ),
-            opt(
-                ThrowKind::DownFromUr,
-                thresholds.c_r,
-                vec![(Equilibrium::RestUpright, thresholds.c_ru_to_r)],
-                down_from_ur,
-                &rest,
-            ),
-            opt(
-                ThrowKind::DownFromRu,
-                thresholds.c_r,
-                vec![(Equilibrium::UprightRest, thresholds.c_ur_to_r)],
-                down_from_ru,
-                &rest,
-            ),
-        )
-    } else {
-        (up_best, down_from_ur, down_from_ru)
+    // Candidates per throw, fastest first, the PFL throw last: optimized throws under
+    // decreasing speed bounds (a slower nominal is easier to track with a lagging estimate).
+    let velocity_limit = match c.observer.velocity_limit() {
+        Some(v) => opts.throw_velocity_limit.min(0.9 * v),
+        None => opts.throw_velocity_limit,
     };
+    let candidates = |k: ThrowKind,
+                      c_target: f64,
+                      avoid: Vec<(Equilibrium, f64)>,
+                      pfl: ThrowCandidate,
+                      catch: &Lqr| {
+        let mut out: Vec<ThrowCandidate> = Vec::new();
+        if opts.throws == ThrowMethod::Optimized {
+            for scale in VELOCITY_SCALES {
+                let o = ThrowOpt {
+                    from: k.from(),
+                    to: k.to(),
+                    torque_cap: cap,
+                    rate_limit: opts.throw_rate_limit,
+                    velocity_limit: scale * velocity_limit,
+                    interval_s: THROW_INTERVAL_S,
+                    target_threshold: c_target,
+                    terminal_fraction: 0.5,
+                    avoid: avoid.clone(),
+                    solver: opts.qp_solver,
+                };
+                if let Some(t) = o.run(&params, ts, catch, &pfl) {
+                    let slower_than_last = out
+                        .last()
+                        .map_or(true, |l| t.landing_time_s > l.landing_time_s);
+                    if t.landing_time_s < pfl.landing_time_s && slower_than_last {
+                        out.push(t);
+                    }
+                }
+            }
+        }
+        out.push(pfl);
+        out
+    };
+    if opts.throws == ThrowMethod::Optimized {
+        progress("throws (minimum-time trajectory optimization)");
+    }
+    let up_c = candidates(
+        ThrowKind::Up,
+        thresholds.c_u,
+        vec![
+            (Equilibrium::UprightRest, thresholds.c_ur_to_r),
+            (Equilibrium::RestUpright, thresholds.c_ru_to_r),
+        ],
+        up_best,
+        &up,
+    );
+    let ur_c = candidates(
+        ThrowKind::DownFromUr,
+        thresholds.c_r,
+        vec![(Equilibrium::RestUpright, thresholds.c_ru_to_r)],
+        down_from_ur,
+        &rest,
+    );
+    let ru_c = candidates(
+        ThrowKind::DownFromRu,
+        thresholds.c_r,
+        vec![(Equilibrium::UprightRest, thresholds.c_ur_to_r)],
+        down_from_ru,
+        &rest,
+    );
 
     let seed_timers = Timers::default();
-    let t_r_to_u = seed_timers.t_r_to_u.max(up_best.landing_time_s + 0.5);
+    let up_timer = |cand: &ThrowCandidate| seed_timers.t_r_to_u.max(cand.landing_time_s + 0.5);
     let supervisor = SupervisorConfig {
         thresholds,
         timers: Timers {
-            t_r_to_u,
+            t_r_to_u: up_timer(&up_c[0]),
             ..seed_timers
         },
     };
@@ -233,26 +247,65 @@ pub fn design(
         },
         supervisor,
         throws: DesignedThrows {
-            up: up_best.schedule.clone(),
-            down_from_ur: down_from_ur.schedule.clone(),
-            down_from_ru: down_from_ru.schedule.clone(),
+            up: up_c[0].schedule.clone(),
+            down_from_ur: ur_c[0].schedule.clone(),
+            down_from_ru: ru_c[0].schedule.clone(),
         },
         evidence: None,
     };
 
     progress("closed-loop checks of the throws");
     // Trials run with doubled throw timers so slow-but-successful throws are seen; the proposed
-    // timers then cover the slowest verified throw with 0.3 s to spare.
-    let mut probe = design.clone();
-    probe.supervisor.timers.t_r_to_u *= 2.0;
-    probe.supervisor.timers.t_ur_to_r *= 2.0;
-    probe.supervisor.timers.t_ru_to_r *= 2.0;
+    // timers then cover the slowest verified throw with 0.3 s to spare. Each throw keeps the
+    // fastest candidate that lands in every trial.
     let mut rng = Rng::new(opts.seed ^ 0xC0FFEE);
     let trials = opts.closed_loop_trials;
-    let mut check = |which| closed_loop_check(&probe, plant, c, ts, trials, which, &mut rng);
-    let up_check = check(ThrowKind::Up)?;
-    let ur_check = check(ThrowKind::DownFromUr)?;
-    let ru_check = check(ThrowKind::DownFromRu)?;
+    let mut chosen: Vec<(ThrowCandidate, ClosedLoopCheck)> = Vec::new();
+    for (k, cands) in [
+        (ThrowKind::Up, &up_c),
+        (ThrowKind::DownFromUr, &ur_c),
+        (ThrowKind::DownFromRu, &ru_c),
+    ] {
+        let mut best: Option<(ThrowCandidate, ClosedLoopCheck)> = None;
+        for cand in cands {
+            let mut probe = design.clone();
+            match k {
+                ThrowKind::Up => {
+                    probe.throws.up = cand.schedule.clone();
+                    probe.supervisor.timers.t_r_to_u = up_timer(cand);
+                }
+                ThrowKind::DownFromUr => probe.throws.down_from_ur = cand.schedule.clone(),
+                ThrowKind::DownFromRu => probe.throws.down_from_ru = cand.schedule.clone(),
+            }
+            probe.supervisor.timers.t_r_to_u *= 2.0;
+            probe.supervisor.timers.t_ur_to_r *= 2.0;
+            probe.supervisor.timers.t_ru_to_r *= 2.0;
+            let chk = closed_loop_check(&probe, plant, c, ts, trials, k, &mut rng)?;
+            let all = chk.landed == trials;
+            if best.as_ref().map_or(true, |(_, b)| chk.landed > b.landed) {
+                best = Some((cand.clone(), chk));
+            }
+            if all {
+                break;
+            }
+        }
+        if let Some(b) = best {
+            chosen.push(b);
+        }
+    }
+    let [(up_best, up_check), (down_from_ur, ur_check), (down_from_ru, ru_check)]: [(
+        ThrowCandidate,
+        ClosedLoopCheck,
+    ); 3] = chosen.try_into().map_err(|_| DesignError::NoThrow {
+        name: ThrowKind::Up.name(),
+        reason: "no candidate".into(),
+    })?;
+    design.throws = DesignedThrows {
+        up: up_best.schedule.clone(),
+        down_from_ur: down_from_ur.schedule.clone(),
+        down_from_ru: down_from_ru.schedule.clone(),
+    };
+    design.supervisor.timers.t_r_to_u = up_timer(&up_best);
     let timers = &mut design.supervisor.timers;
     for (timer, chk) in [
         (&mut timers.t_r_to_u, &up_check),
@@ -290,6 +343,21 @@ pub fn design(
             ev(ThrowKind::DownFromRu, &down_from_ru, th.c_r, ru_check),
         ],
     });
+    // A throw that does not land every time is an error naming it, not a weaker design.
+    if let Some(ev) = &design.evidence {
+        for (k, t) in ThrowKind::ALL.iter().zip(&ev.throws) {
+            let cl = &t.closed_loop;
+            if t.margin <= 0.0 || cl.landed < cl.trials {
+                return Err(DesignError::NoThrow {
+                    name: k.name(),
+                    reason: format!(
+                        "the best throw found (landing {:.3} s, min W {:.5} against the threshold {:.3}, peak {:.2} N·m of the {:.2} N·m cap) lands in {}/{} closed-loop trials",
+                        t.landing_time_s, t.min_w_target, t.threshold, t.peak_torque, cap, cl.landed, cl.trials
+                    ),
+                });
+            }
+        }
+    }
     Ok(design)
 }
 
