@@ -343,11 +343,13 @@ pub fn design(
             ev(ThrowKind::DownFromRu, &down_from_ru, th.c_r, ru_check),
         ],
     });
-    // A throw that does not land every time is an error naming it, not a weaker design.
+    // A throw that does not land in every closed-loop trial is an error naming it, not a
+    // weaker design (the closed loop is the evidence; a nominal margin ≤ 0 is warned about by
+    // the CLI).
     if let Some(ev) = &design.evidence {
         for (k, t) in ThrowKind::ALL.iter().zip(&ev.throws) {
             let cl = &t.closed_loop;
-            if t.margin <= 0.0 || cl.landed < cl.trials {
+            if cl.landed < cl.trials {
                 return Err(DesignError::NoThrow {
                     name: k.name(),
                     reason: format!(

@@ -353,11 +353,19 @@ impl ThrowOpt {
         let mut lo = (n_pfl / 5).max(2);
         let mut hi = n_pfl;
         if best.is_none() {
-            // The PFL throw's duration did not pass the margin: allow a little longer.
-            let n = n_pfl + n_pfl / 4;
-            best = try_n(n, &best);
-            hi = n;
-            lo = n_pfl / 5;
+            // The PFL throw's duration did not pass the margin: allow a little longer, then
+            // a range of durations (the PFL nominal may not come near the target at all).
+            let n_try = [n_pfl + n_pfl / 4].into_iter().chain(
+                [0.8, 1.2, 1.6, 2.0, 2.5, 3.0].map(|t: f64| ((t / h).round() as usize).max(2)),
+            );
+            for n in n_try {
+                best = try_n(n, &best);
+                if best.is_some() {
+                    hi = n;
+                    lo = n / 5;
+                    break;
+                }
+            }
         }
         best.as_ref()?;
         while hi - lo > 1 {
