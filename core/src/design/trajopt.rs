@@ -25,6 +25,8 @@
 //! feasible solution found so far time-scaled likewise. If the optimization finds nothing that
 //! passes the checks, the caller keeps the PFL throw — the result is never worse than today's.
 
+#![allow(clippy::needless_range_loop, clippy::too_many_arguments)]
+
 use super::search::{ThrowCandidate, CATCH_TAIL_S};
 use crate::laws::lqr::Lqr;
 use crate::laws::throw::ThrowSchedule;
