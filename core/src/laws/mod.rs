@@ -63,17 +63,7 @@ mod tests {
 }
 
 impl Law {
-    /// The laws of seed 002's hybrid controller, which every controller graph must serve.
-    pub const ALL: [Law; 7] = [
-        Law::KappaU,
-        Law::KappaR,
-        Law::KappaE,
-        Law::Throw(ThrowKind::DownFromUr),
-        Law::Throw(ThrowKind::DownFromRu),
-        Law::Throw(ThrowKind::Up),
-        Law::Kappa0,
-    ];
-    /// Every law, the optional ones ([`Law::Mpc`]) included.
+    /// Every law, the optional ones ([`Law::Mpc`], last) included.
     pub const EVERY: [Law; 8] = [
         Law::KappaU,
         Law::KappaR,
@@ -84,6 +74,17 @@ impl Law {
         Law::Kappa0,
         Law::Mpc,
     ];
+    /// The laws of seed 002's hybrid controller, which every controller graph must serve: all
+    /// but the optional last one.
+    pub const ALL: [Law; 7] = {
+        let mut all = [Law::KappaU; 7];
+        let mut i = 0;
+        while i < 7 {
+            all[i] = Law::EVERY[i];
+            i += 1;
+        }
+        all
+    };
     /// The law named as by [`Law::name`].
     pub fn from_name(name: &str) -> Option<Law> {
         Law::EVERY.into_iter().find(|l| l.name() == name)
@@ -104,4 +105,14 @@ impl Law {
 #[inline]
 pub fn energy_removal(lambda: f64, x: &crate::model::State) -> f64 {
     -lambda * x[1]
+}
+
+/// The torque to apply: `u` clipped to ±`lim`; a non-finite value is no command (0).
+#[inline]
+pub fn finite_within(u: f64, lim: f64) -> f64 {
+    if u.is_finite() {
+        u.clamp(-lim, lim)
+    } else {
+        0.0
+    }
 }

@@ -181,11 +181,7 @@ impl MpcLaw {
                 plan = n.feedback(&xs);
             }
         }
-        self.u_plan = if plan.u.is_finite() {
-            plan.u.clamp(-self.limit, self.limit)
-        } else {
-            0.0
-        };
+        self.u_plan = super::finite_within(plan.u, self.limit);
         self.gain = n.feedback_gain();
         n.prepare();
     }

@@ -516,11 +516,7 @@ impl Nmpc {
                 self.stats.qp_iterations_total += st.iterations as u64;
                 self.stats.qp_iterations_max = self.stats.qp_iterations_max.max(st.iterations);
                 let u = self.z[0][4] + self.cfg.ts * self.w[0];
-                let u = if u.is_finite() {
-                    u.clamp(-lim, lim)
-                } else {
-                    0.0
-                };
+                let u = crate::laws::finite_within(u, lim);
                 self.u_applied = u;
                 Plan {
                     u,
@@ -546,11 +542,7 @@ impl Nmpc {
                     self.initialized = false;
                 }
                 let u = self.z[1][4];
-                let u = if u.is_finite() {
-                    u.clamp(-lim, lim)
-                } else {
-                    0.0
-                };
+                let u = crate::laws::finite_within(u, lim);
                 self.u_applied = u;
                 Plan {
                     u,

@@ -185,81 +185,40 @@ pub enum ObserverConfig {
     },
 }
 
-fn default_mhe_horizon() -> usize {
-    NmheConfig::default().horizon
-}
-fn default_mhe_ts() -> f64 {
-    NmheConfig::default().ts
-}
-fn default_mhe_q_meas() -> [f64; 2] {
-    NmheConfig::default().q_meas
-}
-fn default_mhe_r_input() -> f64 {
-    NmheConfig::default().r_input
-}
-fn default_mhe_torque_bound() -> f64 {
-    NmheConfig::default().torque_bound
-}
-fn default_mhe_velocity_bound() -> f64 {
-    NmheConfig::default().velocity_bound
+/// `name: Type = value;` → `fn name() -> Type { value }` (serde's `default = "name"`).
+macro_rules! serde_defaults {
+    ($($name:ident: $ty:ty = $value:expr;)*) => {
+        $(fn $name() -> $ty { $value })*
+    };
 }
 
-fn default_fd_pole() -> f64 {
-    100.0
-}
-fn default_true() -> bool {
-    true
-}
-fn default_one() -> u32 {
-    1
-}
-fn default_hgo_epsilon() -> f64 {
-    0.01
-}
-fn default_hgo_hp() -> [f64; 2] {
-    [2.0, 2.0]
-}
-fn default_hgo_hv() -> [f64; 2] {
-    [1.0, 1.0]
-}
-fn default_hgo_vlim() -> Option<f64> {
-    Some(40.0)
-}
-fn default_smo_gamma1() -> [f64; 2] {
-    [20.0, 20.0]
-}
-fn default_smo_gamma2() -> [f64; 2] {
-    [100.0, 100.0]
-}
-fn default_smo_lambda1() -> [f64; 2] {
-    [10.0, 10.0]
-}
-fn default_smo_lambda2() -> [f64; 2] {
-    [500.0, 500.0]
-}
-fn default_smo_layer() -> f64 {
-    0.02
-}
-fn default_smo_substeps() -> u32 {
-    4
-}
-fn default_equilibrium() -> Equilibrium {
-    Equilibrium::Upright
-}
-fn default_luenberger_omega() -> [f64; 2] {
-    [100.0, 100.0]
-}
-fn default_luenberger_zeta() -> [f64; 2] {
-    [1.0, 1.0]
-}
-fn default_ekf_q() -> [f64; 2] {
-    [0.01, 0.01]
-}
-fn default_ekf_counts() -> u32 {
-    5000
-}
-fn default_ekf_v0() -> f64 {
-    5.0
+// serde defaults of the observer keys (documented on each field above).
+serde_defaults! {
+    default_mhe_horizon: usize = NmheConfig::default().horizon;
+    default_mhe_ts: f64 = NmheConfig::default().ts;
+    default_mhe_q_meas: [f64; 2] = NmheConfig::default().q_meas;
+    default_mhe_r_input: f64 = NmheConfig::default().r_input;
+    default_mhe_torque_bound: f64 = NmheConfig::default().torque_bound;
+    default_mhe_velocity_bound: f64 = NmheConfig::default().velocity_bound;
+    default_fd_pole: f64 = 100.0;
+    default_true: bool = true;
+    default_one: u32 = 1;
+    default_hgo_epsilon: f64 = 0.01;
+    default_hgo_hp: [f64; 2] = [2.0, 2.0];
+    default_hgo_hv: [f64; 2] = [1.0, 1.0];
+    default_hgo_vlim: Option<f64> = Some(40.0);
+    default_smo_gamma1: [f64; 2] = [20.0, 20.0];
+    default_smo_gamma2: [f64; 2] = [100.0, 100.0];
+    default_smo_lambda1: [f64; 2] = [10.0, 10.0];
+    default_smo_lambda2: [f64; 2] = [500.0, 500.0];
+    default_smo_layer: f64 = 0.02;
+    default_smo_substeps: u32 = 4;
+    default_equilibrium: Equilibrium = Equilibrium::Upright;
+    default_luenberger_omega: [f64; 2] = [100.0, 100.0];
+    default_luenberger_zeta: [f64; 2] = [1.0, 1.0];
+    default_ekf_q: [f64; 2] = [0.01, 0.01];
+    default_ekf_counts: u32 = 5000;
+    default_ekf_v0: f64 = 5.0;
 }
 
 /// The default is the model-based high-gain observer: on a recorded swing-up

@@ -233,10 +233,6 @@ impl ControllerStage {
             self.laws.enter(d.law, &d.x_hat, self.torque_limit);
         }
         let raw = self.laws.torque(d.law, d.steps_in_mode as usize, &d.x_hat);
-        if raw.is_finite() {
-            raw.clamp(-self.torque_limit, self.torque_limit)
-        } else {
-            0.0
-        }
+        crate::laws::finite_within(raw, self.torque_limit)
     }
 }
