@@ -20,9 +20,10 @@ pub struct DesignArgs {
     /// Closed-loop trials per throw in the evidence.
     #[arg(long, default_value_t = DesignOptions::default().closed_loop_trials)]
     pub trials: usize,
-    /// How the throws are made: `optimized` (minimum-time trajectory optimization from the PFL
-    /// search's throw, the default) or `pfl` (the PFL gain search only).
-    #[arg(long, value_enum, default_value_t = ThrowsArg::Optimized)]
+    /// How the throws are made: `pfl` (the PFL gain search, the default for now) or `optimized`
+    /// (minimum-time trajectory optimization from the PFL search's throw: ~2.5x faster, but its
+    /// 7 N·m throws do not yet survive the real-time graph's missed deadlines reliably).
+    #[arg(long, value_enum, default_value_t = ThrowsArg::Pfl)]
     pub throws: ThrowsArg,
     /// Fraction of the torque limit the nominal throws may use.
     #[arg(long, default_value_t = DesignOptions::default().throw_torque_fraction)]

@@ -57,9 +57,10 @@ pub struct DesignOptions {
 pub enum ThrowMethod {
     /// Minimum-time trajectory optimization from the PFL search's throw ([`ThrowOpt`]); the PFL
     /// throw is kept where the optimization finds nothing faster that passes its checks.
-    #[default]
     Optimized,
-    /// The PFL gain search only ([`ThrowSearch`]).
+    /// The PFL gain search only ([`ThrowSearch`]) — the default until the optimized throws hold
+    /// up in the real-time graph.
+    #[default]
     Pfl,
 }
 
@@ -70,7 +71,9 @@ impl Default for DesignOptions {
             basin_samples: 48,
             closed_loop_trials: 40,
             seed: 2,
-            throws: ThrowMethod::Optimized,
+            // The optimized throws are ~2.5x faster but, at 7 N·m, not yet robust to the real-time
+            // graph's missed deadlines (a 1 kHz real-time run's throws expired three times).
+            throws: ThrowMethod::Pfl,
             throw_rate_limit: None,
             qp_solver: QpSolverKind::Riccati,
             throw_velocity_limit: 36.0,
