@@ -83,3 +83,11 @@ pub fn offline_jumps(v: &serde_json::Value) -> Vec<(String, i64, i64, i64)> {
         .map(|(f, t, r, time)| (format!("{time:.4}"), f, t, r))
         .collect()
 }
+
+/// An empty scratch directory `pendubot-<tag>-<pid>` in the temp dir (left over contents removed).
+pub fn scratch_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pendubot-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}

@@ -79,9 +79,7 @@ fn rosout_records(bag: &std::path::Path) -> Vec<Rec> {
 
 #[test]
 fn lockstep_graph_logs_every_node_on_rosout_with_levels_and_names() {
-    let dir = std::env::temp_dir().join(format!("pendubot-logging-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("logging");
     let root = repo_root().canonicalize().unwrap();
     let cfg = dir.join("launch.yaml");
     // The report cannot be written (no such directory): the plant logs an ERROR at the end.

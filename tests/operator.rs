@@ -13,9 +13,7 @@ fn experiment_3_live_with_inject_record_watch_and_plot() {
         .arg("-V")
         .output()
         .is_ok_and(|o| o.status.success());
-    let dir = std::env::temp_dir().join(format!("pendubot-operator-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("operator");
     let root = repo_root().canonicalize().unwrap();
     let cfg = dir.join("launch.yaml");
     std::fs::write(
