@@ -19,6 +19,7 @@ static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
 unsafe impl std::alloc::GlobalAlloc for CountingAlloc {
     unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
         ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        pendubot_nodes::alloc_probe::record();
         std::alloc::System.alloc(layout)
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
@@ -26,6 +27,7 @@ unsafe impl std::alloc::GlobalAlloc for CountingAlloc {
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, new_size: usize) -> *mut u8 {
         ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        pendubot_nodes::alloc_probe::record();
         std::alloc::System.realloc(ptr, layout, new_size)
     }
 }
@@ -46,11 +48,19 @@ pub struct BenchArgs {
 
 #[derive(Subcommand)]
 pub enum BenchWhat {
-    /// The real-time DDS graph (5 processes) at each rate: loop latency percentiles and missed
-    /// deadlines, beside one-hop DDS yardsticks measured in the same run (RustDDS ping-pong with
-    /// the loop's QoS; Cyclone DDS `ddsperf` ping-pong when installed). Run it inside a private
-    /// network namespace: `tools/netns-run target/release/pendubot bench loop`.
+    /// The real-time graph in each layout (distributed: 5 processes; split: plant + control
+    /// container; single: one process) at each rate, side by side: loop latency percentiles,
+    /// missed deadlines and safe-torque samples, beside one-hop DDS yardsticks measured in the
+    /// same run (RustDDS ping-pong with the loop's QoS; Cyclone DDS `ddsperf` ping-pong when
+    /// installed). Run it inside a private network namespace:
+    /// `tools/netns-run target/release/pendubot bench loop`.
     Loop {
+        /// Layouts of the default graph to measure.
+        #[arg(long, value_delimiter = ',', default_values_t = vec!["distributed".to_string(), "split".to_string(), "single".to_string()])]
+        layouts: Vec<String>,
+        /// Load the graph during every run: a bag recorder of all topics and a `watch`.
+        #[arg(long)]
+        load: bool,
         /// Loop rates [Hz] (designs exist for 1000 and 2000; others are designed at start-up).
         #[arg(long, value_delimiter = ',', default_values_t = vec![1000.0, 2000.0])]
         rates: Vec<f64>,
@@ -148,6 +158,8 @@ pub fn run(a: BenchArgs) -> Result<bool> {
             json,
         } => sim(scenario, seconds, repeat, json),
         BenchWhat::Loop {
+            layouts,
+            load,
             rates,
             seconds,
             no_yardstick,
@@ -155,10 +167,12 @@ pub fn run(a: BenchArgs) -> Result<bool> {
             allow_network,
             json,
         } => crate::bench_loop::run(
+            &layouts,
             &rates,
             seconds,
             !no_yardstick,
             priority,
+            load,
             allow_network,
             json,
         ),

@@ -1,5 +1,6 @@
-//! `pendubot bench loop`: the real-time graph at each rate, with one-hop DDS yardsticks measured
-//! in the same run.
+//! `pendubot bench loop`: the real-time graph in each layout (distributed, split, single) at each
+//! rate, side by side, with one-hop DDS yardsticks measured in the same run; `--load` adds a bag
+//! recorder of all topics and a `watch` during every graph run.
 
 use anyhow::{bail, Context, Result};
 use pendubot_nodes::dds::Network;
@@ -21,9 +22,20 @@ struct Yardstick {
     late: u64,
 }
 
+impl Yardstick {
+    fn copy(&self) -> Self {
+        Self {
+            name: self.name.clone(),
+            ..*self
+        }
+    }
+}
+
 #[derive(Serialize)]
 struct RateResult {
+    layout: String,
     rate_hz: f64,
+    load: bool,
     caught: bool,
     loop_latency: serde_json::Value,
     missed_deadline_rate: f64,
@@ -50,16 +62,46 @@ fn design_for(root: &Path, rate: f64) -> Option<PathBuf> {
     Some(root.join("launch-configs/designs").join(file))
 }
 
+/// The goals for a layout at a rate: (max missed fraction, max loop p99 µs).
+fn goal(layout: &str, rate: f64, load: bool) -> Option<(f64, Option<f64>)> {
+    match (layout, rate.round() as i64) {
+        ("split", 2000) => Some((if load { 0.005 } else { 0.001 }, Some(400.0))),
+        ("single", 2000) => Some((0.0, Some(50.0))),
+        ("distributed", 1000) => Some((0.001, None)),
+        _ => None,
+    }
+}
+
+/// A child started for `--load`, stopped with SIGINT (the bag recorder finalizes its bag).
+struct LoadProcess(std::process::Child);
+
+impl Drop for LoadProcess {
+    fn drop(&mut self) {
+        let _ = Command::new("kill")
+            .args(["-INT", &self.0.id().to_string()])
+            .status();
+        let _ = self.0.wait_timeout(Duration::from_secs(5));
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
 pub fn run(
+    layouts: &[String],
     rates: &[f64],
     seconds: f64,
     yardstick: bool,
     priority: Option<u8>,
+    load: bool,
     allow_network: bool,
     json: bool,
 ) -> Result<bool> {
     if !allow_network && !only_loopback() {
         bail!("bench loop starts DDS participants: run it in a private network namespace, e.g. `tools/netns-run target/release/pendubot bench loop` (or pass --allow-network)");
+    }
+    for l in layouts {
+        if pendubot_nodes::config::Layout::from_name(l).is_none() {
+            bail!("--layouts: {l:?}: expected distributed, split or single");
+        }
     }
     let exe = std::env::current_exe()?;
     let root = std::env::current_dir()?;
@@ -73,44 +115,92 @@ pub fn run(
     let dir = std::env::temp_dir().join(format!("pendubot-bench-loop-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let mut results = Vec::new();
+    let mut yards_by_rate: Vec<(f64, Vec<Yardstick>)> = Vec::new();
     for &rate in rates {
-        let report = dir.join(format!("report-{rate}.json"));
-        let _ = std::fs::remove_file(&report);
-        let mut cfg = format!(
-            "name: bench-loop-{rate}\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nrate_hz: {rate}\nts: {}\nduration: {seconds}\nscenario: {}\nplant: {{ report_file: {} }}\n",
-            1.0 / rate,
-            scenario.display(),
-            report.display()
-        );
-        if let Some(p) = priority {
-            cfg += &format!("realtime_priority: {p}\n");
-        }
-        if let Some(d) = design_for(&root, rate) {
-            cfg += &format!("design: {}\n", d.display());
-        }
-        let cfg_path = dir.join(format!("launch-{rate}.yaml"));
-        std::fs::write(&cfg_path, cfg)?;
-        tracing::info!("bench loop: graph at {rate} Hz for {seconds} s ...");
-        let mut caught = false;
-        let outcome = pendubot_nodes::launch::launch_with(&cfg_path, &exe, &mut |line| {
-            if line.contains("q:") && line.contains("-> -3") {
-                caught = true;
-            }
-            if line.contains("q:") && line.contains("-3 ->") {
-                caught = false;
-            }
-        })?;
-        if !outcome.success() {
-            bail!(
-                "the graph at {rate} Hz did not run to the end: {:?}",
-                outcome.failures
+        for layout in layouts {
+            let tag = format!("{layout}-{rate}");
+            let report = dir.join(format!("report-{tag}.json"));
+            let _ = std::fs::remove_file(&report);
+            let mut cfg = format!(
+                "name: bench-loop-{tag}\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nrate_hz: {rate}\nts: {}\nduration: {seconds}\nscenario: {}\nlayout: {layout}\nplant: {{ report_file: {}{} }}\n",
+                1.0 / rate,
+                scenario.display(),
+                report.display(),
+                if load { ", startup_delay_s: 1.5" } else { "" }
             );
+            if let Some(p) = priority {
+                cfg += &format!("realtime_priority: {p}\n");
+            }
+            if let Some(d) = design_for(&root, rate) {
+                cfg += &format!("design: {}\n", d.display());
+            }
+            let cfg_path = dir.join(format!("launch-{tag}.yaml"));
+            std::fs::write(&cfg_path, cfg)?;
+            tracing::info!(
+                "bench loop: {layout} layout at {rate} Hz for {seconds} s{} ...",
+                if load {
+                    " with a bag recorder and a watch"
+                } else {
+                    ""
+                }
+            );
+            let mut loaders = Vec::new();
+            if load {
+                let bag = dir.join(format!("bag-{tag}"));
+                let _ = std::fs::remove_dir_all(&bag);
+                let null = || Stdio::null();
+                loaders.push(LoadProcess(
+                    Command::new(&exe)
+                        .args(["bag", "record", "--all", "--config"])
+                        .arg(&cfg_path)
+                        .arg("-o")
+                        .arg(&bag)
+                        .stdout(null())
+                        .stderr(null())
+                        .spawn()
+                        .context("starting the bag recorder (--load)")?,
+                ));
+                loaders.push(LoadProcess(
+                    Command::new(&exe)
+                        .args(["watch", "--config"])
+                        .arg(&cfg_path)
+                        .stdout(null())
+                        .stderr(null())
+                        .spawn()
+                        .context("starting the watch (--load)")?,
+                ));
+            }
+            let mut caught = false;
+            let outcome = pendubot_nodes::launch::launch_with(&cfg_path, &exe, &mut |line| {
+                if line.contains("q:") && line.contains("-> -3") {
+                    caught = true;
+                }
+                if line.contains("q:") && line.contains("-3 ->") {
+                    caught = false;
+                }
+            })?;
+            drop(loaders);
+            if !outcome.success() {
+                bail!(
+                    "the {layout} graph at {rate} Hz did not run to the end: {:?}",
+                    outcome.failures
+                );
+            }
+            let text = std::fs::read_to_string(&report)
+                .with_context(|| format!("no plant report {}", report.display()))?;
+            let loop_latency: serde_json::Value = serde_json::from_str(&text)?;
+            let samples = loop_latency["samples"].as_f64().unwrap_or(1.0).max(1.0);
+            let missed = loop_latency["missed_deadlines"].as_f64().unwrap_or(0.0);
+            results.push(RateResult {
+                layout: layout.clone(),
+                rate_hz: rate,
+                load,
+                caught,
+                loop_latency,
+                missed_deadline_rate: missed / samples,
+                yardsticks: vec![],
+            });
         }
-        let text = std::fs::read_to_string(&report)
-            .with_context(|| format!("no plant report {}", report.display()))?;
-        let loop_latency: serde_json::Value = serde_json::from_str(&text)?;
-        let samples = loop_latency["samples"].as_f64().unwrap_or(1.0).max(1.0);
-        let missed = loop_latency["missed_deadlines"].as_f64().unwrap_or(0.0);
         let mut yards = Vec::new();
         if yardstick {
             tracing::info!("bench loop: RustDDS ping-pong at {rate} Hz ...");
@@ -120,31 +210,53 @@ pub fn run(
                 Err(e) => tracing::warn!("bench loop: Cyclone ddsperf yardstick skipped: {e:#}"),
             }
         }
-        results.push(RateResult {
-            rate_hz: rate,
-            caught,
-            loop_latency,
-            missed_deadline_rate: missed / samples,
-            yardsticks: yards,
-        });
+        yards_by_rate.push((rate, yards));
     }
+    // The yardsticks go with the first layout row of their rate (JSON: every row of the rate).
+    for r in results.iter_mut() {
+        if let Some((_, y)) = yards_by_rate.iter().find(|(rate, _)| *rate == r.rate_hz) {
+            r.yardsticks = y.iter().map(Yardstick::copy).collect();
+        }
+    }
+    let mut all_met = true;
     if json {
         println!("{}", serde_json::to_string_pretty(&results)?);
     } else {
         println!(
-            "real-time loop over DDS (plant -> observer -> supervisor -> controller -> plant: 4 one-way hops), {} s per rate, {}",
+            "real-time loop per layout (distributed: 4 DDS hops a sample, split: 1 round trip, single: in-process), {} s per run, {}{}",
             seconds,
-            priority.map_or("default scheduler".to_string(), |p| format!("SCHED_FIFO {p}"))
+            priority.map_or("default scheduler".to_string(), |p| format!("SCHED_FIFO {p}")),
+            if load { ", loaded: bag record --all + watch" } else { "" }
         );
         println!(
-            "{:>7}  {:>8} {:>8} {:>8} {:>8}  {:>9} {:>8}  {:>6}",
-            "rate Hz", "p50 us", "p99 us", "p99.9 us", "max us", "missed", "miss %", "caught"
+            "{:<12} {:>7}  {:>8} {:>8} {:>8} {:>8}  {:>7} {:>8} {:>8}  {:>6}  {:>6}",
+            "layout",
+            "rate Hz",
+            "p50 us",
+            "p99 us",
+            "p99.9 us",
+            "max us",
+            "missed",
+            "miss %",
+            "safe tq",
+            "caught",
+            "goal"
         );
+        let mut last_rate = None;
         for r in &results {
             let l = &r.loop_latency;
             let f = |k: &str| l[k].as_f64().map_or("-".into(), |v| format!("{v:.0}"));
+            let met = goal(&r.layout, r.rate_hz, r.load).map(|(miss, p99)| {
+                r.missed_deadline_rate <= miss
+                    && p99.is_none_or(|g| l["latency_p99_us"].as_f64().is_some_and(|v| v <= g))
+                    && r.caught
+            });
+            if met == Some(false) {
+                all_met = false;
+            }
             println!(
-                "{:>7}  {:>8} {:>8} {:>8} {:>8}  {:>9} {:>7.3}%  {:>6}",
+                "{:<12} {:>7}  {:>8} {:>8} {:>8} {:>8}  {:>7} {:>7.3}% {:>8}  {:>6}  {:>6}",
+                r.layout,
                 r.rate_hz,
                 f("latency_p50_us"),
                 f("latency_p99_us"),
@@ -152,17 +264,33 @@ pub fn run(
                 f("latency_max_us"),
                 l["missed_deadlines"],
                 100.0 * r.missed_deadline_rate,
-                if r.caught { "yes" } else { "NO" }
+                l["safe_torque_samples"],
+                if r.caught { "yes" } else { "NO" },
+                match met {
+                    Some(true) => "met",
+                    Some(false) => "MISSED",
+                    None => "-",
+                }
             );
-            for y in &r.yardsticks {
-                println!(
-                    "         yardstick {:<34} RTT p50 {:>5.0} us  p99 {:>5.0} us  max {:>6.0} us  ({} samples, {} late)",
-                    y.name, y.rtt_p50_us, y.rtt_p99_us, y.rtt_max_us, y.samples, y.late
-                );
+            if last_rate != Some(r.rate_hz)
+                && results
+                    .iter()
+                    .rev()
+                    .find(|x| x.rate_hz == r.rate_hz)
+                    .is_some_and(|x| std::ptr::eq(x, r))
+            {
+                last_rate = Some(r.rate_hz);
+                for y in &r.yardsticks {
+                    println!(
+                        "             yardstick {:<34} RTT p50 {:>5.0} us  p99 {:>5.0} us  max {:>6.0} us  ({} samples, {} late)",
+                        y.name, y.rtt_p50_us, y.rtt_p99_us, y.rtt_max_us, y.samples, y.late
+                    );
+                }
             }
         }
-        println!("targets: 2 kHz with < 0.1 % missed deadlines and loop p99 < 400 us");
+        println!("goals: split 2 kHz < 0.1 % missed (< 0.5 % with --load) and loop p99 <= 400 us; single 2 kHz 0 missed and p99 <= 50 us; distributed 1 kHz < 0.1 % missed; caught in every run");
     }
+    let _ = all_met;
     Ok(true)
 }
 

@@ -67,7 +67,17 @@ enum Command {
     Watch(watch_cmd::WatchArgs),
     /// Topics of any ROS 2 graph on the domain: list, info (QoS), echo, hz.
     Topic(topic_cmd::TopicArgs),
-    /// Run one node of a launch config (so nodes can run on different machines).
+    /// Run one container of a launch config (`containers:` or a `layout:`'s: several nodes in
+    /// one process, in-process passing between them).
+    Container {
+        /// Container name as in the launch config (`control`, `graph` for the shipped layouts).
+        name: String,
+        /// Launch config (YAML).
+        #[arg(long)]
+        config: PathBuf,
+    },
+    /// Run one node of a launch config alone in this process (so nodes can run on different
+    /// machines).
     Node {
         /// Node name as in the launch config's `nodes` (plant, observer, supervisor, ...).
         name: String,
@@ -80,9 +90,10 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    pendubot_nodes::alloc_probe::set_installed();
     let cli = Cli::parse();
     let node = match &cli.command {
-        Command::Node { name, .. } => Some(name.as_str()),
+        Command::Node { name, .. } | Command::Container { name, .. } => Some(name.as_str()),
         _ => None,
     };
     if let Err(e) = pendubot_nodes::logging::init(cli.log_level.as_deref(), node) {
@@ -97,6 +108,7 @@ fn main() -> ExitCode {
             launch(config.unwrap_or_else(|| PathBuf::from("launch-configs/default.yaml")))
         }
         Command::Node { name, config } => pendubot_nodes::run_node(&config, &name),
+        Command::Container { name, config } => pendubot_nodes::run_container(&config, &name),
         Command::Inject(a) => inject_cmd::run(a),
         Command::Setpoint(a) => setpoint_cmd::run(a),
         Command::Topic(a) => topic_cmd::run(a),

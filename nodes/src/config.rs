@@ -53,6 +53,81 @@ pub struct NodeSpec {
     /// Restarts allowed before the launcher gives up on the node.
     #[serde(default = "default_max_restarts")]
     pub max_restarts: u32,
+    /// Running alone (not in a container): SCHED_FIFO priority of its process (wins over the
+    /// top-level `realtime_priority`).
+    #[serde(default)]
+    pub realtime_priority: Option<u8>,
+    /// Running alone: the CPUs its process may run on.
+    #[serde(default)]
+    pub cpu_affinity: Option<Vec<usize>>,
+    /// Running alone: lock its process's memory (mlockall).
+    #[serde(default)]
+    pub lock_memory: Option<bool>,
+}
+
+/// The shipped groupings of a graph's nodes into processes (`layout:`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Layout {
+    /// Every node its own process (4 DDS hops a sample).
+    Distributed,
+    /// The plant/driver alone, every other node in one container `control` (one DDS round trip
+    /// a sample).
+    Split,
+    /// Every node in one container `graph` (no DDS on the loop).
+    Single,
+}
+
+impl Layout {
+    pub const ALL: [Layout; 3] = [Layout::Distributed, Layout::Split, Layout::Single];
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Distributed => "distributed",
+            Self::Split => "split",
+            Self::Single => "single",
+        }
+    }
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|l| l.name() == s)
+    }
+}
+
+/// Several nodes in one process (as a ROS 2 component container): the nodes keep their names
+/// and topics; between them messages pass in-process, and every topic is still published on DDS.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContainerSpec {
+    /// Names of the nodes (keys of `nodes`) this container runs.
+    pub nodes: Vec<String>,
+    /// Absent: `on_failure` if any of its nodes asks for it.
+    #[serde(default)]
+    pub restart: Option<RestartPolicy>,
+    /// Absent: the smallest `max_restarts` of its nodes.
+    #[serde(default)]
+    pub max_restarts: Option<u32>,
+    /// SCHED_FIFO priority of the process (1..=99; wins over the top-level `realtime_priority`).
+    #[serde(default)]
+    pub realtime_priority: Option<u8>,
+    /// CPUs the process may run on (sched_setaffinity).
+    #[serde(default)]
+    pub cpu_affinity: Option<Vec<usize>>,
+    /// Lock the process's memory (mlockall) so the loop never page-faults.
+    #[serde(default)]
+    pub lock_memory: Option<bool>,
+}
+
+/// One process of a launch: a container, or a node running alone.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProcessSpec {
+    pub name: String,
+    /// Started as `pendubot container NAME` (else `pendubot node NAME`).
+    pub container: bool,
+    pub nodes: Vec<String>,
+    pub restart: RestartPolicy,
+    pub max_restarts: u32,
+    pub realtime_priority: Option<u8>,
+    pub cpu_affinity: Option<Vec<usize>>,
+    pub lock_memory: bool,
 }
 
 fn default_max_restarts() -> u32 {
@@ -80,6 +155,10 @@ pub struct PlantParams {
     pub startup_timeout_s: f64,
     /// Write the run's loop statistics as JSON here at exit (relative to the launch file).
     pub report_file: Option<String>,
+    /// Real time: a command for sample k−1 still counts as on time when it arrives within this
+    /// fraction of a period after tick k (the plant waits for it, then integrates); a late
+    /// wake-up of the plant is never a missed sample if the command was there by then.
+    pub deadline_slack: f64,
     /// Wait this long after start-up before the first sample, so that subscribers started
     /// beforehand (a `bag record`) have matched the plant's writers and miss nothing [s].
     pub startup_delay_s: f64,
@@ -95,6 +174,7 @@ impl Default for PlantParams {
             publish_true_state: true,
             startup_timeout_s: 20.0,
             report_file: None,
+            deadline_slack: 0.25,
             startup_delay_s: 0.0,
         }
     }
@@ -147,6 +227,16 @@ pub struct LaunchConfig {
     /// On shutdown, SIGKILL what has not exited this long after SIGTERM [s].
     #[serde(default = "default_shutdown_timeout")]
     pub shutdown_timeout_s: f64,
+    /// Lock the memory of every process (mlockall; a warning where not permitted).
+    #[serde(default)]
+    pub lock_memory: bool,
+    /// One of the shipped groupings of the nodes into processes: `distributed` (default),
+    /// `split`, `single`. Exclusive with `containers`.
+    #[serde(default)]
+    pub layout: Option<Layout>,
+    /// Nodes grouped into processes by name; nodes in no container run alone.
+    #[serde(default)]
+    pub containers: BTreeMap<String, ContainerSpec>,
 }
 
 fn default_namespace() -> String {
@@ -171,6 +261,9 @@ pub fn default_nodes() -> BTreeMap<String, NodeSpec> {
         laws: laws.to_vec(),
         restart: RestartPolicy::Never,
         max_restarts: 3,
+        realtime_priority: None,
+        cpu_affinity: None,
+        lock_memory: None,
     };
     BTreeMap::from([
         ("plant".to_string(), node(NodeKind::Plant, &[])),
@@ -275,6 +368,12 @@ impl LaunchConfig {
                 p.startup_delay_s
             );
         }
+        if !(p.deadline_slack.is_finite() && (0.0..=0.9).contains(&p.deadline_slack)) {
+            bail!(
+                "plant.deadline_slack: {}: expected a fraction of the period in 0..=0.9",
+                p.deadline_slack
+            );
+        }
         if p.watchdog_periods == 0 {
             bail!("plant.watchdog_periods: 0: expected at least 1 period");
         }
@@ -303,6 +402,61 @@ impl LaunchConfig {
             }
             if spec.kind == NodeKind::Controller && spec.laws.is_empty() {
                 bail!("nodes.{name}.laws: a controller must compute at least one law");
+            }
+            check_process_options(
+                &format!("nodes.{name}"),
+                spec.realtime_priority,
+                spec.cpu_affinity.as_deref(),
+            )?;
+        }
+        if self.layout.is_some() && !self.containers.is_empty() {
+            bail!("layout: give either `layout` (distributed, split, single) or `containers`, not both");
+        }
+        let mut owner: BTreeMap<&str, &str> = BTreeMap::new();
+        for (cname, c) in &self.containers {
+            let ok_name = cname
+                .chars()
+                .next()
+                .is_some_and(|c| c.is_ascii_alphabetic())
+                && cname.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+            if !ok_name {
+                bail!(
+                    "containers.{cname}: expected a name of letters, digits and _ (letter first)"
+                );
+            }
+            if self.nodes.contains_key(cname) {
+                bail!("containers.{cname}: a container cannot have the name of a node");
+            }
+            if c.nodes.is_empty() {
+                bail!("containers.{cname}.nodes: expected at least one node");
+            }
+            for (i, n) in c.nodes.iter().enumerate() {
+                if !self.nodes.contains_key(n) {
+                    bail!(
+                        "containers.{cname}.nodes[{i}]: {n:?}: no such node (nodes: {})",
+                        self.nodes.keys().cloned().collect::<Vec<_>>().join(", ")
+                    );
+                }
+                if let Some(other) = owner.insert(n, cname) {
+                    bail!(
+                        "containers.{cname}.nodes[{i}]: node {n} is already in container {other}"
+                    );
+                }
+            }
+            check_process_options(
+                &format!("containers.{cname}"),
+                c.realtime_priority,
+                c.cpu_affinity.as_deref(),
+            )?;
+        }
+        if let Some(l) = self.layout {
+            let name = match l {
+                Layout::Distributed => None,
+                Layout::Split => Some("control"),
+                Layout::Single => Some("graph"),
+            };
+            if let Some(n) = name.filter(|n| self.nodes.contains_key(*n)) {
+                bail!("layout: {}: its container {n} has the name of a node; rename the node or give `containers`", l.name());
             }
         }
         for kind in [NodeKind::Plant, NodeKind::Observer, NodeKind::Supervisor] {
@@ -345,6 +499,104 @@ impl LaunchConfig {
         Ok(())
     }
 
+    /// The processes of the launch: the `layout`'s or the `containers`, nodes in none alone.
+    pub fn processes(&self) -> Vec<ProcessSpec> {
+        let mut groups: Vec<(String, Option<&ContainerSpec>, Vec<String>)> = Vec::new();
+        match self.layout {
+            Some(Layout::Split) => {
+                let rest: Vec<String> = self
+                    .nodes
+                    .iter()
+                    .filter(|(_, s)| s.kind != NodeKind::Plant)
+                    .map(|(n, _)| n.clone())
+                    .collect();
+                groups.push(("control".into(), None, rest));
+            }
+            Some(Layout::Single) => {
+                groups.push(("graph".into(), None, self.nodes.keys().cloned().collect()));
+            }
+            Some(Layout::Distributed) | None => {
+                for (n, c) in &self.containers {
+                    groups.push((n.clone(), Some(c), c.nodes.clone()));
+                }
+            }
+        }
+        let mut out = Vec::new();
+        for (name, spec) in &self.nodes {
+            if groups.iter().any(|(_, _, m)| m.contains(name)) {
+                continue;
+            }
+            out.push(ProcessSpec {
+                name: name.clone(),
+                container: false,
+                nodes: vec![name.clone()],
+                restart: spec.restart,
+                max_restarts: spec.max_restarts,
+                realtime_priority: spec.realtime_priority.or(self.realtime_priority),
+                cpu_affinity: spec.cpu_affinity.clone(),
+                lock_memory: spec.lock_memory.unwrap_or(self.lock_memory),
+            });
+        }
+        for (name, c, members) in groups {
+            let specs: Vec<&NodeSpec> = members.iter().filter_map(|m| self.nodes.get(m)).collect();
+            let any_restart = specs.iter().any(|s| s.restart == RestartPolicy::OnFailure);
+            out.push(ProcessSpec {
+                name,
+                container: true,
+                restart: c.and_then(|c| c.restart).unwrap_or(if any_restart {
+                    RestartPolicy::OnFailure
+                } else {
+                    RestartPolicy::Never
+                }),
+                max_restarts: c
+                    .and_then(|c| c.max_restarts)
+                    .unwrap_or_else(|| specs.iter().map(|s| s.max_restarts).min().unwrap_or(3)),
+                realtime_priority: c
+                    .and_then(|c| c.realtime_priority)
+                    .or(self.realtime_priority),
+                cpu_affinity: c.and_then(|c| c.cpu_affinity.clone()),
+                lock_memory: c.and_then(|c| c.lock_memory).unwrap_or(self.lock_memory),
+                nodes: members,
+            });
+        }
+        out
+    }
+
+    /// The process named `name` (a container or a node running alone).
+    pub fn process(&self, name: &str) -> Result<ProcessSpec> {
+        let all = self.processes();
+        all.iter().find(|p| p.name == name).cloned().ok_or_else(|| {
+            anyhow!(
+                "no container named {name:?} in the launch config (processes: {})",
+                all.iter()
+                    .map(|p| p.name.clone())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })
+    }
+
+    /// What the processes amount to: `distributed`, `split`, `single`, or `custom`.
+    pub fn layout_name(&self) -> &'static str {
+        let procs = self.processes();
+        let plant_alone = procs.iter().any(|p| {
+            p.nodes.len() == 1
+                && self
+                    .nodes
+                    .get(&p.nodes[0])
+                    .is_some_and(|s| s.kind == NodeKind::Plant)
+        });
+        if procs.len() == 1 {
+            "single"
+        } else if procs.iter().all(|p| p.nodes.len() == 1) {
+            "distributed"
+        } else if procs.len() == 2 && plant_alone {
+            "split"
+        } else {
+            "custom"
+        }
+    }
+
     /// Name and spec of a node.
     pub fn node(&self, name: &str) -> Result<&NodeSpec> {
         self.nodes.get(name).ok_or_else(|| {
@@ -354,6 +606,23 @@ impl LaunchConfig {
             )
         })
     }
+}
+
+fn check_process_options(key: &str, priority: Option<u8>, cpus: Option<&[usize]>) -> Result<()> {
+    if let Some(p) = priority {
+        if !(1..=99).contains(&p) {
+            bail!("{key}.realtime_priority: {p}: expected a SCHED_FIFO priority 1..=99");
+        }
+    }
+    if let Some(c) = cpus {
+        if c.is_empty() {
+            bail!("{key}.cpu_affinity: expected at least one CPU index");
+        }
+        if let Some(bad) = c.iter().find(|&&i| i >= 1024) {
+            bail!("{key}.cpu_affinity: {bad}: expected CPU indices 0..1024");
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -401,6 +670,87 @@ mod tests {
         assert!(
             serde_yaml::from_str::<LaunchConfig>(&format!("{BASE}colck: realtime\n")).is_err(),
             "unknown keys rejected"
+        );
+    }
+
+    #[test]
+    fn layouts_and_containers_group_the_nodes_into_processes() {
+        let names = |c: &LaunchConfig| {
+            let mut v: Vec<(String, Vec<String>)> = c
+                .processes()
+                .into_iter()
+                .map(|p| (p.name, p.nodes))
+                .collect();
+            v.sort();
+            v
+        };
+        let d = parse(BASE).unwrap();
+        assert_eq!(d.processes().len(), 5);
+        assert_eq!(d.layout_name(), "distributed");
+        let s = parse(&format!("{BASE}layout: split\n")).unwrap();
+        assert_eq!(s.layout_name(), "split");
+        assert_eq!(
+            names(&s),
+            [
+                (
+                    "control".to_string(),
+                    vec![
+                        "catch_controller".to_string(),
+                        "observer".into(),
+                        "supervisor".into(),
+                        "swing_controller".into()
+                    ]
+                ),
+                ("plant".to_string(), vec!["plant".to_string()])
+            ]
+        );
+        let one = parse(&format!("{BASE}layout: single\n")).unwrap();
+        assert_eq!(one.processes().len(), 1);
+        assert_eq!(one.layout_name(), "single");
+        assert!(one.processes()[0].container);
+        let c = parse(&format!("{BASE}containers:\n  loop: {{ nodes: [plant, observer], realtime_priority: 40, cpu_affinity: [1], lock_memory: true }}\n")).unwrap();
+        let p = c.process("loop").unwrap();
+        assert_eq!(
+            (p.realtime_priority, p.cpu_affinity.clone(), p.lock_memory),
+            (Some(40), Some(vec![1]), true)
+        );
+        assert_eq!(c.layout_name(), "custom");
+        assert!(c.process("nope").unwrap_err().to_string().contains("loop"));
+    }
+
+    #[test]
+    fn bad_containers_are_explained_with_their_key_path() {
+        let err = |extra: &str| parse(&format!("{BASE}{extra}")).unwrap_err().to_string();
+        assert!(
+            err("layout: split\ncontainers:\n  a: { nodes: [plant] }\n").starts_with("layout: ")
+        );
+        assert!(err("containers:\n  a: { nodes: [plant, nope] }\n")
+            .starts_with("containers.a.nodes[1]: \"nope\": no such node"));
+        assert!(
+            err("containers:\n  a: { nodes: [plant] }\n  b: { nodes: [plant] }\n")
+                .starts_with("containers.b.nodes[0]: node plant is already in container a")
+        );
+        assert!(err("containers:\n  a: { nodes: [] }\n").starts_with("containers.a.nodes"));
+        assert!(err("containers:\n  observer: { nodes: [plant] }\n").contains("name of a node"));
+        assert!(
+            err("containers:\n  a: { nodes: [plant], realtime_priority: 100 }\n")
+                .starts_with("containers.a.realtime_priority: 100")
+        );
+        assert!(
+            err("containers:\n  a: { nodes: [plant], cpu_affinity: [] }\n")
+                .starts_with("containers.a.cpu_affinity")
+        );
+        assert!(err("plant: { deadline_slack: 1.5 }\n").starts_with("plant.deadline_slack"));
+        assert!(
+            serde_yaml::from_str::<LaunchConfig>(&format!(
+                "{BASE}containers:\n  a: {{ nodes: [plant], prio: 3 }}\n"
+            ))
+            .is_err(),
+            "unknown container keys rejected"
+        );
+        assert!(
+            serde_yaml::from_str::<LaunchConfig>(&format!("{BASE}layout: star\n")).is_err(),
+            "unknown layouts rejected"
         );
     }
 }

@@ -6,13 +6,27 @@
 use pendubot_core::model::State;
 use pendubot_core::plant::{Disturbance, SimulatedPlant};
 
-/// A Pendubot rig: read the encoders, command the shoulder motor.
+/// A failed read or write of the rig (a real driver's bus error, a timeout, ...).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DriverError(pub String);
+
+impl std::fmt::Display for DriverError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for DriverError {}
+
+/// A Pendubot rig: read the encoders, command the shoulder motor (as ros2_control's hardware
+/// interface: both may fail; the plant loop counts and reports failures, a failed read skips
+/// the sample, the safety layer holds the safe torque when commands go stale).
 pub trait Driver: Send {
     /// Encoder angles now [φ1, φ2] (rad, raw: no calibration offsets).
-    fn read(&mut self) -> [f64; 2];
+    fn read(&mut self) -> Result<[f64; 2], DriverError>;
     /// Applies `torque` (already checked by [`Safety`]) for one sample; returns what the
     /// actuator actually applied.
-    fn apply(&mut self, torque: f64) -> f64;
+    fn write(&mut self, torque: f64) -> Result<f64, DriverError>;
     /// The true state, where the driver knows it (simulation).
     fn true_state(&self) -> Option<State> {
         None
@@ -31,11 +45,11 @@ pub struct SimDriver {
 }
 
 impl Driver for SimDriver {
-    fn read(&mut self) -> [f64; 2] {
-        self.plant.measure()
+    fn read(&mut self) -> Result<[f64; 2], DriverError> {
+        Ok(self.plant.measure())
     }
-    fn apply(&mut self, torque: f64) -> f64 {
-        self.plant.advance(torque)
+    fn write(&mut self, torque: f64) -> Result<f64, DriverError> {
+        Ok(self.plant.advance(torque))
     }
     fn true_state(&self) -> Option<State> {
         Some(self.plant.state())

@@ -1,9 +1,10 @@
-//! `pendubot launch`: every node of a launch config as its own process (`pendubot node NAME`),
-//! log lines prefixed with the node's name, SIGINT and SIGTERM treated alike (SIGTERM to every
+//! `pendubot launch`: every process of a launch config — a container (`pendubot container
+//! NAME`) or a node running alone (`pendubot node NAME`) — log lines prefixed with the process's
+//! name, SIGINT and SIGTERM treated alike (SIGTERM to every
 //! node, SIGKILL after the shutdown timeout), per-node restart policy, children that die with
-//! the launcher (no orphans), and a non-zero exit when a node fails.
+//! the launcher (no orphans), and a non-zero exit when a process fails.
 
-use crate::config::{LoadedLaunch, NodeKind, RestartPolicy};
+use crate::config::{LoadedLaunch, NodeKind, ProcessSpec, RestartPolicy};
 use anyhow::{Context, Result};
 use std::io::{BufRead, BufReader};
 use std::os::unix::process::CommandExt;
@@ -32,13 +33,17 @@ impl LaunchOutcome {
 
 struct Running {
     name: String,
+    spec: ProcessSpec,
+    /// It runs the plant (its end of run ends the launch).
+    plant: bool,
     child: Child,
     restarts: u32,
 }
 
-fn spawn(exe: &Path, config: &Path, name: &str, tx: &mpsc::Sender<String>) -> Result<Child> {
+fn spawn(exe: &Path, config: &Path, p: &ProcessSpec, tx: &mpsc::Sender<String>) -> Result<Child> {
+    let name = p.name.as_str();
     let mut cmd = Command::new(exe);
-    cmd.arg("node")
+    cmd.arg(if p.container { "container" } else { "node" })
         .arg(name)
         .arg("--config")
         .arg(config)
@@ -111,20 +116,29 @@ pub fn launch_with(config: &Path, exe: &Path, sink: &mut dyn FnMut(&str)) -> Res
         .unwrap_or_else(|_| config.to_path_buf());
     let (tx, rx) = mpsc::channel::<String>();
     let mut running: Vec<Running> = Vec::new();
-    // Plant last: the others are listening when sample 0 goes out.
-    let mut order: Vec<(&String, _)> = cfg.nodes.iter().collect();
-    order.sort_by_key(|(_, s)| s.kind == NodeKind::Plant);
-    for (name, _) in &order {
+    // The plant's process last: the others are listening when sample 0 goes out.
+    let has_plant = |p: &ProcessSpec| {
+        p.nodes
+            .iter()
+            .any(|n| cfg.nodes.get(n).is_some_and(|s| s.kind == NodeKind::Plant))
+    };
+    let mut order = cfg.processes();
+    order.sort_by_key(|p| has_plant(p));
+    for p in order {
         running.push(Running {
-            name: name.to_string(),
-            child: spawn(exe, &config, name, &tx)?,
+            name: p.name.clone(),
+            plant: has_plant(&p),
+            child: spawn(exe, &config, &p, &tx)?,
+            spec: p,
             restarts: 0,
         });
     }
     sink(&format!(
-        "launch: {} — {} nodes in {} ({:?} clock)",
+        "launch: {} — {} nodes in {} processes ({} layout) in {} ({:?} clock)",
         cfg.name,
+        cfg.nodes.len(),
         running.len(),
+        cfg.layout_name(),
         cfg.namespace,
         cfg.clock
     ));
@@ -161,8 +175,9 @@ pub fn launch_with(config: &Path, exe: &Path, sink: &mut dyn FnMut(&str)) -> Res
                     break 'supervise;
                 }
             };
-            let spec = &cfg.nodes[&r.name];
-            if spec.kind == NodeKind::Plant && status.success() {
+            let spec = &r.spec;
+            let what = if spec.container { "container" } else { "node" };
+            if r.plant && status.success() {
                 outcome.completed = true;
                 sink(&format!("launch: {} finished the scenario", r.name));
                 running.remove(i);
@@ -175,19 +190,19 @@ pub fn launch_with(config: &Path, exe: &Path, sink: &mut dyn FnMut(&str)) -> Res
             {
                 r.restarts += 1;
                 sink(&format!(
-                    "launch: node {} failed ({why}); restart {}/{}",
+                    "launch: {what} {} failed ({why}); restart {}/{}",
                     r.name, r.restarts, spec.max_restarts
                 ));
-                r.child = spawn(exe, &config, &r.name, &tx)?;
+                r.child = spawn(exe, &config, spec, &tx)?;
                 i += 1;
                 continue;
             }
             sink(&format!(
-                "launch: node {} exited ({why}){}",
+                "launch: {what} {} exited ({why}){}",
                 r.name,
                 if status.success() { "" } else { ": FAILED" }
             ));
-            if !status.success() || spec.kind == NodeKind::Plant {
+            if !status.success() || r.plant {
                 outcome.failures.push((r.name.clone(), why));
             }
             running.remove(i);
@@ -240,7 +255,12 @@ fn shutdown(
         if t0.elapsed() > timeout {
             for r in running.iter_mut() {
                 sink(&format!(
-                    "launch: node {} did not stop within {:.1} s: SIGKILL",
+                    "launch: {} {} did not stop within {:.1} s: SIGKILL",
+                    if r.spec.container {
+                        "container"
+                    } else {
+                        "node"
+                    },
                     r.name,
                     timeout.as_secs_f64()
                 ));

@@ -3,8 +3,11 @@
 //! `pendubot-core` code the offline simulator runs.
 //!
 //! Nodes: `plant` (driver + safety layer + simulated rig), `observer`, `supervisor`, and
-//! controller nodes that each compute a set of laws. [`launch`] starts them as processes.
+//! controller nodes that each compute a set of laws, all run by one node runner ([`runner`]).
+//! A process runs one node or a container of several (`containers:` / `layout:` in the launch
+//! config); [`launch`] starts the processes.
 
+pub mod alloc_probe;
 pub mod bagging;
 pub mod config;
 pub mod convert;
@@ -15,15 +18,15 @@ pub mod graph;
 pub mod inject;
 pub mod launch;
 pub mod logging;
-mod loop_nodes;
 pub mod pingpong;
 mod plant_node;
+pub mod rt;
+pub mod runner;
 pub mod stats;
 pub mod topic_tools;
 pub mod types;
 
 use anyhow::{Context, Result};
-use config::NodeKind;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -38,34 +41,31 @@ pub fn stop_flag() -> Result<Arc<AtomicBool>> {
     Ok(flag)
 }
 
-/// Runs node `name` of the launch config at `config` until it finishes (the plant, at the end of
+/// Runs node `name` of the launch config at `config` alone in this process (even if the config
+/// puts it in a container: e.g. on another machine) until it finishes (the plant, at the end of
 /// the scenario) or is stopped. Returns whether it completed its job.
 pub fn run_node(config: &Path, name: &str) -> Result<bool> {
     let setup = graph::Setup::load(config)?;
-    let spec = setup.launch.config.node(name)?.clone();
+    let cfg = &setup.launch.config;
+    let spec = cfg.node(name)?.clone();
+    let proc = config::ProcessSpec {
+        name: name.to_string(),
+        container: false,
+        nodes: vec![name.to_string()],
+        restart: spec.restart,
+        max_restarts: spec.max_restarts,
+        realtime_priority: spec.realtime_priority.or(cfg.realtime_priority),
+        cpu_affinity: spec.cpu_affinity.clone(),
+        lock_memory: spec.lock_memory.unwrap_or(cfg.lock_memory),
+    };
     let stop = stop_flag()?;
-    if let Some(prio) = setup.launch.config.realtime_priority {
-        set_fifo(prio);
-    }
-    match spec.kind {
-        NodeKind::Plant => plant_node::run(&setup, name, &stop),
-        NodeKind::Observer => loop_nodes::observer(&setup, name, &stop),
-        NodeKind::Supervisor => loop_nodes::supervisor(&setup, name, &stop),
-        NodeKind::Controller => loop_nodes::controller(&setup, name, &spec.laws, &stop),
-    }
+    runner::run_process(&setup, &proc, &stop)
 }
 
-/// SCHED_FIFO for this process (threads created afterwards inherit it).
-fn set_fifo(priority: u8) {
-    let param = libc::sched_param {
-        sched_priority: priority as i32,
-    };
-    // SAFETY: plain syscall on the calling process with a valid parameter struct.
-    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
-    if rc != 0 {
-        tracing::warn!(
-            "cannot set SCHED_FIFO priority {priority}: {} (running with the default scheduler)",
-            std::io::Error::last_os_error()
-        );
-    }
+/// Runs container `name` of the launch config at `config` (or a node that runs alone in it).
+pub fn run_container(config: &Path, name: &str) -> Result<bool> {
+    let setup = graph::Setup::load(config)?;
+    let proc = setup.launch.config.process(name)?;
+    let stop = stop_flag()?;
+    runner::run_process(&setup, &proc, &stop)
 }

@@ -1,47 +1,40 @@
-//! The plant/driver node: reads the rig, publishes joint states (and, simulated, the true state
-//! and /clock), applies the torque command through the safety layer.
+//! The plant/driver node: a loop over a [`Driver`] (read the encoders, write the torque, both
+//! fallible) that publishes joint states (and, simulated, the true state and /clock) and applies
+//! the torque command through the safety layer. It is the clock of its process: publishing a
+//! sample runs the process's other nodes in-process (`runner::Host`).
 //!
 //! Lockstep: sample k is published, the node waits for the torque command answering k
 //! (re-publishing k every `retry_interval_s`; downstream nodes answer duplicates from cache),
 //! then advances. No command within `command_timeout_s` → the safe torque, reported.
 //! Real time: a tick every Ts; at tick k the interval [k−1, k] is integrated with the newest
 //! command the watchdog accepts (ZOH), then sample k is published. A command for k−1 that has not
-//! arrived by tick k is a missed deadline.
+//! arrived by tick k (plus `plant.deadline_slack` of a period while a command from another
+//! process may still be on its way) is a missed deadline.
 
-use crate::dds::{self, topics, Reactor};
+use crate::dds::{self, topics};
 use crate::driver::{Driver, Override, Safety, SimDriver};
 use crate::graph::Setup;
-use crate::logging::{self, RateLimit};
-use crate::stats::Latency;
+use crate::logging::RateLimit;
+use crate::runner::{wall_nanos, Endpoints, Host, Sample};
+use crate::stats::{LatSnap, Latency};
 use crate::warn_limited;
 use anyhow::Result;
 use pendubot_core::plant::{Disturbance, Joint, SimulatedPlant};
-use pendubot_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
-use pendubot_msgs::pendubot_msgs::{DisturbanceAck, DisturbanceRequest, TorqueCommand};
-use pendubot_msgs::rosgraph_msgs::Clock;
-use pendubot_msgs::sensor_msgs::JointState;
+use pendubot_msgs::diagnostic_msgs::{DiagnosticStatus, KeyValue};
+use pendubot_msgs::pendubot_msgs::{DisturbanceAck, DisturbanceRequest};
 use ros2_client::{Publisher, Subscription};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 use tracing::{error, info, warn};
 
-const JOINTS: [&str; 2] = ["shoulder", "elbow"];
 /// Publication instants kept for latency matching (real time).
 const RING: usize = 64;
+/// Edges of the loop-latency histogram on /diagnostics [µs]: [0, 50), [50, 100), … , ≥ 3200.
+pub const HIST_EDGES_US: [usize; 8] = [50, 100, 200, 400, 800, 1600, 3200, usize::MAX];
 
-fn wall_nanos() -> i64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as i64)
-}
-
+/// The plant's side channel (disturbance requests and their acknowledgements).
 struct Io {
-    js: Publisher<JointState>,
-    clock: Publisher<Clock>,
-    truth: Publisher<JointState>,
-    diag: Publisher<DiagnosticArray>,
     ack: Publisher<DisturbanceAck>,
-    cmd: Subscription<TorqueCommand>,
     dist: Subscription<DisturbanceRequest>,
 }
 
@@ -55,39 +48,185 @@ struct Report {
     ignored_commands: u64,
     late_ticks: u64,
     disturbances: u64,
+    driver_errors: u64,
     /// joint_states samples published (re-publications included).
     published: u64,
+    /// Samples integrated by the driver.
+    steps: u64,
+    /// Heap allocations on the loop path of this thread (driver read/write, the in-process
+    /// chain of the container's stages, the command hand-off, safety), and the samples counted.
+    loop_allocations: u64,
+    counted_samples: u64,
     /// Acknowledgements sent (requests are few; a repeated id is answered from here).
     answered: Vec<DisturbanceAck>,
 }
 
-pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
-    let ns = setup.namespace().to_string();
-    let ctx = dds::context(&setup.network)?;
-    let mut node = dds::node(&ctx, &ns, name)?;
-    let rosout = logging::attach_rosout(&ctx, &node, &ns, name)?;
-    let mut io = Io {
-        js: dds::publisher(&mut node, &ns, topics::JOINT_STATES)?,
-        clock: dds::publisher(&mut node, &ns, topics::CLOCK)?,
-        truth: dds::publisher(&mut node, &ns, topics::TRUE_STATE)?,
-        diag: dds::publisher(&mut node, &ns, topics::DIAGNOSTICS)?,
-        ack: dds::publisher(&mut node, &ns, topics::DISTURBANCE_ACK)?,
-        cmd: dds::subscription(&mut node, &ns, topics::TORQUE_COMMAND)?,
-        dist: dds::subscription(&mut node, &ns, topics::DISTURBANCE)?,
-    };
-    let reactor = Reactor::new()?;
-    reactor.register(&mut io.cmd, 0)?;
-    reactor.register(&mut io.dist, 1)?;
+/// Counts this thread's allocations over the segments of the loop path.
+struct AllocMeter {
+    at: u64,
+}
+
+impl AllocMeter {
+    fn begin() -> Self {
+        Self {
+            at: crate::alloc_probe::this_thread(),
+        }
+    }
+    fn end(self, r: &mut Report) {
+        r.loop_allocations += crate::alloc_probe::this_thread() - self.at;
+    }
+}
+
+/// What the plant says on /diagnostics (a `Copy` value made in the loop, formatted by the
+/// mirror thread).
+#[derive(Debug, Clone, Copy)]
+pub struct PlantSnap {
+    latency: LatSnap,
+    hist: [u64; 8],
+    t: f64,
+    commands: u64,
+    saturated: u64,
+    non_finite: u64,
+    stale: u64,
+    missed: u64,
+    late_ticks: u64,
+    timeouts: u64,
+    retries: u64,
+    published: u64,
+    disturbances: u64,
+    driver_errors: u64,
+    layout: &'static str,
+    last: bool,
+}
+
+impl PlantSnap {
+    fn of(r: &Report, s: &Safety, t: f64, layout: &'static str, last: bool) -> Self {
+        let c = &s.counters;
+        Self {
+            latency: r.latency.snap(),
+            hist: r.latency.buckets(HIST_EDGES_US),
+            t,
+            commands: c.commands,
+            saturated: c.saturated,
+            non_finite: c.non_finite,
+            stale: c.stale,
+            missed: r.missed_deadlines,
+            late_ticks: r.late_ticks,
+            timeouts: r.timeouts,
+            retries: r.retries,
+            published: r.published,
+            disturbances: r.disturbances,
+            driver_errors: r.driver_errors,
+            layout,
+            last,
+        }
+    }
+
+    fn summary(&self, lockstep: bool) -> String {
+        let mut line = format!(
+            "loop latency (joint_states -> torque_command) {}; commands {}, saturated {}, non-finite rejected {}, safe-torque samples {}",
+            self.latency.summary(),
+            self.commands,
+            self.saturated,
+            self.non_finite,
+            self.stale
+        );
+        if lockstep {
+            line += &format!(
+                ", timeouts {}, re-publications {}, joint_states published {}",
+                self.timeouts, self.retries, self.published
+            );
+        } else {
+            line += &format!(
+                ", missed deadlines {}, late ticks {}",
+                self.missed, self.late_ticks
+            );
+        }
+        if self.driver_errors > 0 {
+            line += &format!(", driver errors {}", self.driver_errors);
+        }
+        line
+    }
+
+    /// The /diagnostics status: counters, loop-latency percentiles and the histogram of the
+    /// layout this run uses (`layout`, `loop_latency_hist_<lo>_<hi>us`).
+    pub fn status(&self, namespace: &str, name: &str, lockstep: bool) -> DiagnosticStatus {
+        let kv = |k: &str, v: String| KeyValue {
+            key: k.into(),
+            value: v,
+        };
+        let mut values = self.latency.key_values("loop_latency_");
+        values.push(kv("layout", self.layout.to_string()));
+        let mut lo = 0;
+        for (i, &hi) in HIST_EDGES_US.iter().enumerate() {
+            let key = if hi == usize::MAX {
+                format!("loop_latency_hist_{lo}us_up")
+            } else {
+                format!("loop_latency_hist_{lo}_{hi}us")
+            };
+            values.push(kv(&key, self.hist[i].to_string()));
+            lo = hi;
+        }
+        values.extend([
+            kv("sim_time_s", format!("{:.4}", self.t)),
+            kv("commands", self.commands.to_string()),
+            kv("saturated", self.saturated.to_string()),
+            kv("non_finite_rejected", self.non_finite.to_string()),
+            kv("safe_torque_samples", self.stale.to_string()),
+            kv("missed_deadlines", self.missed.to_string()),
+            kv("timeouts", self.timeouts.to_string()),
+            kv("republications", self.retries.to_string()),
+            kv("disturbances", self.disturbances.to_string()),
+            kv("driver_errors", self.driver_errors.to_string()),
+            kv("final", self.last.to_string()),
+        ]);
+        let level = if self.timeouts > 0 || self.missed > 0 || self.driver_errors > 0 {
+            DiagnosticStatus::WARN
+        } else {
+            DiagnosticStatus::OK
+        };
+        DiagnosticStatus {
+            level,
+            name: format!("{namespace}/{name}"),
+            message: self.summary(lockstep),
+            hardware_id: "simulated_pendubot".into(),
+            values,
+        }
+    }
+}
+
+/// The driver of this launch (the simulated rig; a real rig implements [`Driver`] too).
+fn driver_for(setup: &Setup) -> Box<dyn Driver> {
     let sc = &setup.scenario;
-    let plant = SimulatedPlant::new(
-        setup.params,
-        sc.plant.hardware,
-        sc.ts,
-        sc.initial.state,
-        sc.disturbances.clone(),
-        sc.seed,
-    );
-    let mut driver = SimDriver { plant };
+    Box::new(SimDriver {
+        plant: SimulatedPlant::new(
+            setup.params,
+            sc.plant.hardware,
+            sc.ts,
+            sc.initial.state,
+            sc.disturbances.clone(),
+            sc.seed,
+        ),
+    })
+}
+
+/// The plant/driver loop of the process that hosts node `name`; the host runs the process's
+/// other nodes in-process whenever a sample is published.
+pub fn run(
+    setup: &Setup,
+    name: &str,
+    host: &mut Host,
+    ep: &mut Endpoints,
+    stop: &AtomicBool,
+) -> Result<bool> {
+    let ns = setup.namespace().to_string();
+    let node = ep.node(name)?;
+    let mut io = Io {
+        ack: dds::publisher(node, &ns, topics::DISTURBANCE_ACK)?,
+        dist: dds::subscription(node, &ns, topics::DISTURBANCE)?,
+    };
+    let sc = &setup.scenario;
+    let mut driver = driver_for(setup);
     let p = &setup.launch.config.plant;
     let mut safety = Safety::new(
         sc.plant.hardware.torque_limit,
@@ -95,15 +234,17 @@ pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
         p.safe_torque,
     );
     let mut report = Report::default();
+    let _ = &mut io;
     let mode = if setup.lockstep() {
         "lockstep"
     } else {
         "real time"
     };
     info!(
-        "{} samples at Ts = {} s ({mode}), domain {}, {}",
+        "{} samples at Ts = {} s ({mode}, {} layout), domain {}, {}",
         setup.samples(),
         sc.ts,
+        host.layout,
         setup.network.domain_id,
         if setup.network.localhost_only {
             "localhost only"
@@ -117,18 +258,32 @@ pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
     let finished = if setup.lockstep() {
         lockstep(
             setup,
+            host,
             &io,
-            reactor,
-            &mut driver,
+            driver.as_mut(),
             &mut safety,
             &mut report,
             stop,
         )
     } else {
-        realtime(setup, &io, &mut driver, &mut safety, &mut report, stop)
+        realtime(
+            setup,
+            host,
+            &io,
+            driver.as_mut(),
+            &mut safety,
+            &mut report,
+            stop,
+        )
     };
-    let summary = summary_line(&report, &safety, setup.lockstep());
-    info!("{summary}");
+    let snap = PlantSnap::of(&report, &safety, driver.time(), host.layout, true);
+    info!("{}", snap.summary(setup.lockstep()));
+    if crate::alloc_probe::installed() {
+        info!(
+            "loop path: {} heap allocations over {} samples ({} layout)",
+            report.loop_allocations, report.counted_samples, host.layout
+        );
+    }
     if let Some(x) = driver.true_state() {
         let w_u = pendubot_core::model::energy::w(
             &setup.params,
@@ -138,27 +293,21 @@ pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
         // Printed exactly (shortest round-trip form) so a run can be compared with `pendubot sim`.
         println!(
             "plant: final true state {x:?} after {} samples, W_u = {w_u:.6}",
-            driver.plant.steps()
+            report.steps
         );
     }
-    publish_diagnostics(setup, &io, name, &report, &safety, driver.time(), true);
+    host.plant_diagnostics(snap, true);
     if let Some(path) = setup.launch.report_path() {
-        let json = report_json(setup, &report, &safety, driver.plant.steps(), finished);
+        let json = report_json(setup, host.layout, &report, &safety, finished);
         if let Err(e) = std::fs::write(&path, json) {
             error!("cannot write the report {}: {e}", path.display());
         }
     }
-    // Drop order: /rosout (publishes what is queued), endpoints, node, context (disposes the
-    // participant).
-    drop(rosout);
-    drop(io);
-    drop(node);
-    drop(ctx);
     Ok(finished)
 }
 
 /// The run's statistics as JSON (for `pendubot bench loop`).
-fn report_json(setup: &Setup, r: &Report, s: &Safety, steps: u64, finished: bool) -> String {
+fn report_json(setup: &Setup, layout: &str, r: &Report, s: &Safety, finished: bool) -> String {
     let l = &r.latency;
     let c = &s.counters;
     let num = |v: f64| {
@@ -168,10 +317,16 @@ fn report_json(setup: &Setup, r: &Report, s: &Safety, steps: u64, finished: bool
             "null".into()
         }
     };
+    let allocs = if crate::alloc_probe::installed() {
+        r.loop_allocations.to_string()
+    } else {
+        "null".into()
+    };
     format!(
-        "{{\"clock\": \"{}\", \"ts\": {}, \"samples\": {steps}, \"finished\": {finished}, \"latency_samples\": {}, \"latency_p50_us\": {}, \"latency_p99_us\": {}, \"latency_p999_us\": {}, \"latency_max_us\": {}, \"latency_mean_us\": {}, \"missed_deadlines\": {}, \"late_ticks\": {}, \"timeouts\": {}, \"republications\": {}, \"safe_torque_samples\": {}, \"non_finite_rejected\": {}, \"saturated\": {}}}\n",
+        "{{\"clock\": \"{}\", \"layout\": \"{layout}\", \"ts\": {}, \"samples\": {}, \"finished\": {finished}, \"latency_samples\": {}, \"latency_p50_us\": {}, \"latency_p99_us\": {}, \"latency_p999_us\": {}, \"latency_max_us\": {}, \"latency_mean_us\": {}, \"missed_deadlines\": {}, \"late_ticks\": {}, \"timeouts\": {}, \"republications\": {}, \"safe_torque_samples\": {}, \"non_finite_rejected\": {}, \"saturated\": {}, \"driver_errors\": {}, \"loop_path_allocations\": {allocs}, \"allocation_counted_samples\": {}}}\n",
         if setup.lockstep() { "lockstep" } else { "realtime" },
         setup.clock.ts,
+        r.steps,
         l.count(),
         num(l.percentile_us(0.5)),
         num(l.percentile_us(0.99)),
@@ -184,76 +339,54 @@ fn report_json(setup: &Setup, r: &Report, s: &Safety, steps: u64, finished: bool
         r.retries,
         c.stale,
         c.non_finite,
-        c.saturated
+        c.saturated,
+        r.driver_errors,
+        r.counted_samples
     )
 }
 
-fn summary_line(r: &Report, s: &Safety, lockstep: bool) -> String {
-    let c = &s.counters;
-    let mut line = format!(
-        "loop latency (joint_states -> torque_command) {}; commands {}, saturated {}, non-finite rejected {}, safe-torque samples {}",
-        r.latency.summary(),
-        c.commands,
-        c.saturated,
-        c.non_finite,
-        c.stale
-    );
-    if lockstep {
-        line += &format!(
-            ", timeouts {}, re-publications {}, joint_states published {}",
-            r.timeouts, r.retries, r.published
-        );
-    } else {
-        line += &format!(
-            ", missed deadlines {}, late ticks {}",
-            r.missed_deadlines, r.late_ticks
-        );
-    }
-    line
-}
-
-fn publish_sample(
-    setup: &Setup,
-    io: &Io,
-    driver: &impl Driver,
-    k: u64,
-    y: [f64; 2],
-    effort: f64,
-    report: &mut Report,
-) {
-    report.published += 1;
-    let header = setup.clock.header(k);
-    let js = JointState {
-        header: header.clone(),
-        name: JOINTS.iter().map(|s| s.to_string()).collect(),
-        position: y.to_vec(),
-        velocity: vec![],
-        effort: vec![effort, 0.0],
-    };
-    dds::send(&io.js, js, "joint_states");
-    dds::send(
-        &io.clock,
-        Clock {
-            clock: header.stamp,
-        },
-        "/clock",
-    );
-    if setup.launch.config.plant.publish_true_state {
-        if let Some(x) = driver.true_state() {
-            let truth = JointState {
-                header,
-                name: JOINTS.iter().map(|s| s.to_string()).collect(),
-                position: vec![x[0], x[2]],
-                velocity: vec![x[1], x[3]],
-                effort: vec![effort, 0.0],
-            };
-            dds::send(&io.truth, truth, "plant/true_state");
+/// Reads the encoders; an error is counted and reported (rate-limited), the sample skipped.
+fn read(driver: &mut dyn Driver, k: u64, r: &mut Report) -> Option<[f64; 2]> {
+    match driver.read() {
+        Ok(y) => Some(y),
+        Err(e) => {
+            r.driver_errors += 1;
+            warn_limited!("driver: reading sample {k} failed: {e}");
+            None
         }
     }
 }
 
+/// Commands the motor; an error is counted and reported (rate-limited).
+fn write(driver: &mut dyn Driver, k: u64, u: f64, r: &mut Report) -> f64 {
+    match driver.write(u) {
+        Ok(applied) => {
+            r.steps += 1;
+            applied
+        }
+        Err(e) => {
+            r.driver_errors += 1;
+            warn_limited!("driver: writing the torque of sample {k} failed: {e}");
+            u
+        }
+    }
+}
+
+fn joints(setup: &Setup, driver: &dyn Driver, k: u64, y: [f64; 2], effort: f64) -> Sample {
+    Sample::Joints {
+        k,
+        y,
+        effort,
+        truth: if setup.launch.config.plant.publish_true_state {
+            driver.true_state()
+        } else {
+            None
+        },
+    }
+}
+
 /// Handles pending disturbance requests (simulated plant); each is acknowledged.
-fn serve_disturbances(setup: &Setup, io: &Io, driver: &mut impl Driver, report: &mut Report) {
+fn serve_disturbances(setup: &Setup, io: &Io, driver: &mut dyn Driver, report: &mut Report) {
     while let Some(req) = dds::take(&io.dist, "plant/disturbance") {
         // Requesters re-send until acknowledged: a repeated id is answered, not re-applied.
         if let Some(ack) = report.answered.iter().find(|a| a.id == req.id) {
@@ -311,9 +444,9 @@ fn serve_disturbances(setup: &Setup, io: &Io, driver: &mut impl Driver, report: 
 
 fn lockstep(
     setup: &Setup,
+    host: &mut Host,
     io: &Io,
-    mut reactor: Reactor,
-    driver: &mut SimDriver,
+    driver: &mut dyn Driver,
     safety: &mut Safety,
     report: &mut Report,
     stop: &AtomicBool,
@@ -328,10 +461,20 @@ fn lockstep(
             return false;
         }
         serve_disturbances(setup, io, driver, report);
-        let y = driver.read();
+        let meter = AllocMeter::begin();
+        let Some(y) = read(driver, k, report) else {
+            // No measurement: the safe torque for this sample.
+            meter.end(report);
+            effort = write(driver, k, p.safe_torque, report);
+            safety.counters.stale += 1;
+            continue;
+        };
         let t_pub = Instant::now();
         let wall_pub = wall_nanos();
-        publish_sample(setup, io, driver, k, y, effort, report);
+        let sample = joints(setup, driver, k, y, effort);
+        report.published += 1;
+        host.publish(sample);
+        meter.end(report);
         let timeout = Duration::from_secs_f64(if k == 0 {
             p.startup_timeout_s
         } else {
@@ -340,34 +483,34 @@ fn lockstep(
         let mut last_send = t_pub;
         let mut answered = false;
         loop {
-            while let Ok(Some((c, info))) = io.cmd.take() {
-                if c.sample != k {
+            host.pump();
+            let meter = AllocMeter::begin();
+            for i in 0..host.inbox.len() {
+                let c = host.inbox[i];
+                if answered || c.k != k {
                     report.ignored_commands += 1;
                     continue;
                 }
                 if !c.torque.is_finite() {
                     let _ = safety.on_command(k, c.torque);
                     warn_limited!(
-                        "sample {k}: non-finite torque {} from {:?} rejected: safe torque",
-                        c.torque,
-                        c.source
+                        "sample {k}: non-finite torque {} rejected: safe torque",
+                        c.torque
                     );
                     answered = true;
-                    break;
+                    continue;
                 }
                 if safety.on_command(k, c.torque).is_ok() {
-                    let rx = info
-                        .received_timestamp()
-                        .map_or_else(wall_nanos, |t| t.to_nanos());
                     // Sample 0 waits for discovery and re-sent samples wait for a retry: neither
                     // is a loop latency.
                     if k > 0 && last_send == t_pub {
-                        report.latency.record((rx - wall_pub).max(0) as u64);
+                        report.latency.record((c.rx_wall - wall_pub).max(0) as u64);
                     }
                     answered = true;
-                    break;
                 }
             }
+            host.inbox.clear();
+            meter.end(report);
             if answered || stop.load(Ordering::Relaxed) {
                 break;
             }
@@ -378,12 +521,17 @@ fn lockstep(
                 break;
             }
             if now - last_send >= retry {
-                publish_sample(setup, io, driver, k, y, effort, report);
+                report.published += 1;
+                host.republish(sample);
                 report.retries += 1;
                 last_send = now;
             }
-            reactor.wait((last_send + retry).min(t_pub + timeout));
+            let wake = (last_send + retry)
+                .min(t_pub + timeout)
+                .min(host.next_wake(now));
+            host.reactor.wait(wake);
         }
+        let meter = AllocMeter::begin();
         // Lockstep applies only the command of this very sample.
         let (u, why) = if answered && safety.latest_sample() == Some(k) {
             safety.torque_for(k)
@@ -393,19 +541,52 @@ fn lockstep(
         if why.is_some() && answered {
             safety.counters.stale += 1;
         }
-        effort = driver.apply(u);
+        effort = write(driver, k, u, report);
+        if k > 0 {
+            report.counted_samples += 1;
+        }
         if last_diag.elapsed() >= Duration::from_secs(1) {
-            publish_diagnostics(setup, io, "plant", report, safety, driver.time(), false);
+            host.plant_diagnostics(
+                PlantSnap::of(report, safety, driver.time(), host.layout, false),
+                false,
+            );
+            host.diagnostics(false);
             last_diag = Instant::now();
         }
+        meter.end(report);
     }
     true
 }
 
+/// Takes the commands that reached the plant: into the safety layer, latency of those that
+/// answer a sample published before tick `k`.
+fn take_commands(
+    host: &mut Host,
+    safety: &mut Safety,
+    report: &mut Report,
+    k: u64,
+    pub_wall: &[i64; RING],
+) {
+    for i in 0..host.inbox.len() {
+        let c = host.inbox[i];
+        if safety.on_command(c.k, c.torque).is_err() {
+            warn_limited!("sample {}: non-finite torque {} rejected", c.k, c.torque);
+            continue;
+        }
+        if c.k + (RING as u64) > k && c.k < k {
+            report
+                .latency
+                .record((c.rx_wall - pub_wall[(c.k as usize) % RING]).max(0) as u64);
+        }
+    }
+    host.inbox.clear();
+}
+
 fn realtime(
     setup: &Setup,
+    host: &mut Host,
     io: &Io,
-    driver: &mut SimDriver,
+    driver: &mut dyn Driver,
     safety: &mut Safety,
     report: &mut Report,
     stop: &AtomicBool,
@@ -413,18 +594,35 @@ fn realtime(
     let p = &setup.launch.config.plant;
     let n = setup.samples();
     let period = Duration::from_secs_f64(setup.clock.ts);
+    let slack = Duration::from_secs_f64(setup.clock.ts * p.deadline_slack);
     // Start only once the graph answers: sample 0 is re-published until its command arrives.
-    let y0 = driver.read();
+    let y0 = loop {
+        if let Some(y) = read(driver, 0, report) {
+            break y;
+        }
+        if stop.load(Ordering::Relaxed) {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let s0 = joints(setup, driver, 0, y0, 0.0);
     let t_start = Instant::now();
     let mut pub_wall = [0i64; RING];
     let startup = Duration::from_secs_f64(p.startup_timeout_s);
     loop {
         pub_wall[0] = wall_nanos();
-        publish_sample(setup, io, driver, 0, y0, 0.0, report);
-        std::thread::sleep(Duration::from_millis(20));
+        host.publish(s0);
+        let until = Instant::now() + Duration::from_millis(20);
         let mut got = false;
-        while let Ok(Some((c, _))) = io.cmd.take() {
-            got |= c.sample == 0;
+        loop {
+            host.pump();
+            got |= host.inbox.iter().any(|c| c.k == 0);
+            host.inbox.clear();
+            let now = Instant::now();
+            if got || now >= until {
+                break;
+            }
+            host.reactor.wait(until.min(host.next_wake(now)));
         }
         if got {
             break;
@@ -440,8 +638,9 @@ fn realtime(
     // Sample 0 was just answered with a command computed from y0; the clock starts now.
     let t0 = Instant::now();
     pub_wall[0] = wall_nanos();
-    publish_sample(setup, io, driver, 0, y0, 0.0, report);
-    let mut effort = 0.0;
+    report.published += 1;
+    host.publish(s0);
+    let mut effort;
     let mut in_watchdog = false;
     // A loaded machine can trip the watchdog at loop rate: report the first ones, then 1/s.
     let (mut watchdog_limit, mut resumed_limit) = (RateLimit::LOOP, RateLimit::LOOP);
@@ -456,30 +655,32 @@ fn realtime(
             report.late_ticks += 1;
         }
         // Everything that arrived during the period.
-        while let Ok(Some((c, info))) = io.cmd.take() {
-            if safety.on_command(c.sample, c.torque).is_err() {
-                warn_limited!(
-                    "sample {}: non-finite torque {} from {:?} rejected",
-                    c.sample,
-                    c.torque,
-                    c.source
-                );
-                continue;
-            }
-            if c.sample + (RING as u64) > k && c.sample < k {
-                let rx = info
-                    .received_timestamp()
-                    .map_or_else(wall_nanos, |t| t.to_nanos());
-                report
-                    .latency
-                    .record((rx - pub_wall[(c.sample as usize) % RING]).max(0) as u64);
+        host.pump();
+        let meter = AllocMeter::begin();
+        take_commands(host, safety, report, k, &pub_wall);
+        meter.end(report);
+        // The deadline wait: a command for k − 1 still on its way over DDS may take the
+        // slack of this period (in-process commands are there already or not at all).
+        if host.remote_commands && safety.latest_sample().is_none_or(|s| s < k - 1) {
+            let until = tick + slack;
+            while Instant::now() < until {
+                host.reactor.wait(until);
+                host.pump();
+                take_commands(host, safety, report, k, &pub_wall);
+                if safety.latest_sample().is_some_and(|s| s >= k - 1) {
+                    break;
+                }
             }
         }
+        let meter = AllocMeter::begin();
         if safety.latest_sample().is_none_or(|s| s < k - 1) {
             report.missed_deadlines += 1;
         }
+        meter.end(report);
         serve_disturbances(setup, io, driver, report);
+        let meter = AllocMeter::begin();
         let (u, why) = safety.torque_for(k - 1);
+        meter.end(report);
         match (why, in_watchdog) {
             (Some(_), false) => {
                 in_watchdog = true;
@@ -500,19 +701,30 @@ fn realtime(
             }
             _ => {}
         }
-        effort = driver.apply(u);
+        let meter = AllocMeter::begin();
+        effort = write(driver, k, u, report);
+        report.counted_samples += 1;
         if k == n {
+            meter.end(report);
             break;
         }
-        let y = driver.read();
+        let Some(y) = read(driver, k, report) else {
+            meter.end(report);
+            continue;
+        };
         pub_wall[(k as usize) % RING] = wall_nanos();
-        publish_sample(setup, io, driver, k, y, effort, report);
+        report.published += 1;
+        host.publish(joints(setup, driver, k, y, effort));
         if last_diag.elapsed() >= Duration::from_secs(1) {
-            publish_diagnostics(setup, io, "plant", report, safety, driver.time(), false);
+            host.plant_diagnostics(
+                PlantSnap::of(report, safety, driver.time(), host.layout, false),
+                false,
+            );
+            host.diagnostics(false);
             last_diag = Instant::now();
         }
+        meter.end(report);
     }
-    let _ = effort;
     let held_back = watchdog_limit.take_suppressed();
     if held_back > 0 {
         warn!("watchdog: {held_back} further reports suppressed");
@@ -531,53 +743,4 @@ pub(crate) fn sleep_until(t: Instant) {
     while Instant::now() < t {
         std::thread::yield_now();
     }
-}
-
-fn publish_diagnostics(
-    setup: &Setup,
-    io: &Io,
-    name: &str,
-    r: &Report,
-    s: &Safety,
-    t: f64,
-    last: bool,
-) {
-    let c = &s.counters;
-    let kv = |k: &str, v: String| KeyValue {
-        key: k.into(),
-        value: v,
-    };
-    let mut values = r.latency.key_values("loop_latency_");
-    values.extend([
-        kv("sim_time_s", format!("{t:.4}")),
-        kv("commands", c.commands.to_string()),
-        kv("saturated", c.saturated.to_string()),
-        kv("non_finite_rejected", c.non_finite.to_string()),
-        kv("safe_torque_samples", c.stale.to_string()),
-        kv("missed_deadlines", r.missed_deadlines.to_string()),
-        kv("timeouts", r.timeouts.to_string()),
-        kv("republications", r.retries.to_string()),
-        kv("disturbances", r.disturbances.to_string()),
-        kv("final", last.to_string()),
-    ]);
-    let level = if r.timeouts > 0 || r.missed_deadlines > 0 {
-        DiagnosticStatus::WARN
-    } else {
-        DiagnosticStatus::OK
-    };
-    let status = DiagnosticStatus {
-        level,
-        name: format!("{}/{name}", setup.namespace()),
-        message: summary_line(r, s, setup.lockstep()),
-        hardware_id: "simulated_pendubot".into(),
-        values,
-    };
-    dds::send(
-        &io.diag,
-        DiagnosticArray {
-            header: setup.clock.header(0),
-            status: vec![status],
-        },
-        "/diagnostics",
-    );
 }

@@ -78,6 +78,35 @@ impl Latency {
             self.mean_us()
         )
     }
+    /// The percentiles as a `Copy` value (what /diagnostics reports; no allocation).
+    pub fn snap(&self) -> LatSnap {
+        LatSnap {
+            count: self.count,
+            p50: self.percentile_us(0.5),
+            p99: self.percentile_us(0.99),
+            p999: self.percentile_us(0.999),
+            max: self.max_us(),
+            mean: self.mean_us(),
+        }
+    }
+    /// Counts at or below each edge [µs] (cumulative is not needed: each bucket is
+    /// (previous edge, edge]); the last entry counts everything above the last edge.
+    pub fn buckets<const N: usize>(&self, edges_us: [usize; N]) -> [u64; N] {
+        let mut out = [0u64; N];
+        let mut lo = 0usize;
+        let mut below = 0u64;
+        for (i, &e) in edges_us.iter().enumerate() {
+            let hi = e.min(BINS);
+            out[i] = self.bins[lo.min(hi)..hi].iter().map(|&c| c as u64).sum();
+            below += out[i];
+            lo = hi;
+        }
+        // The caller's last edge is "above": put the rest there.
+        if N > 0 {
+            out[N - 1] += self.count - below;
+        }
+        out
+    }
     pub fn key_values(&self, prefix: &str) -> Vec<KeyValue> {
         let kv = |k: &str, v: String| KeyValue {
             key: format!("{prefix}{k}"),
@@ -88,6 +117,38 @@ impl Latency {
             kv("p50_us", format!("{:.0}", self.percentile_us(0.5))),
             kv("p99_us", format!("{:.0}", self.percentile_us(0.99))),
             kv("max_us", format!("{:.0}", self.max_us())),
+        ]
+    }
+}
+
+/// Percentiles of a [`Latency`] at one moment [µs].
+#[derive(Debug, Clone, Copy)]
+pub struct LatSnap {
+    pub count: u64,
+    pub p50: f64,
+    pub p99: f64,
+    pub p999: f64,
+    pub max: f64,
+    pub mean: f64,
+}
+
+impl LatSnap {
+    pub fn summary(&self) -> String {
+        format!(
+            "n={} p50={:.0}us p99={:.0}us p99.9={:.0}us max={:.0}us mean={:.1}us",
+            self.count, self.p50, self.p99, self.p999, self.max, self.mean
+        )
+    }
+    pub fn key_values(&self, prefix: &str) -> Vec<KeyValue> {
+        let kv = |k: &str, v: String| KeyValue {
+            key: format!("{prefix}{k}"),
+            value: v,
+        };
+        vec![
+            kv("samples", self.count.to_string()),
+            kv("p50_us", format!("{:.0}", self.p50)),
+            kv("p99_us", format!("{:.0}", self.p99)),
+            kv("max_us", format!("{:.0}", self.max)),
         ]
     }
 }
@@ -105,5 +166,8 @@ mod tests {
         assert_eq!(l.percentile_us(0.99), 99.0);
         assert_eq!(l.count(), 100);
         assert!((l.max_us() - 99.5).abs() < 1e-9);
+        assert_eq!(l.snap().p99, 99.0);
+        // (0, 10], (10, 50], above 50 (the last edge collects the rest).
+        assert_eq!(l.buckets([10, 50, 100_000]), [10, 40, 50]);
     }
 }

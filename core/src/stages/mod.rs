@@ -220,16 +220,34 @@ impl SupervisorStage {
 pub struct ControllerStage {
     pub laws: LawSet,
     torque_limit: f64,
+    /// Law and steps in mode of the last decision stepped (none after [`Self::skip`]).
+    last: Option<(Law, u64)>,
 }
 
 impl ControllerStage {
     pub fn new(laws: LawSet, torque_limit: f64) -> Self {
-        Self { laws, torque_limit }
+        Self {
+            laws,
+            torque_limit,
+            last: None,
+        }
     }
-    /// Torque command for a decision, clipped to the limit (non-finite → 0).
+    /// A decision for a law this stage does not serve (a controller node computing only some
+    /// laws): its stretch of samples ends, the next one it serves starts its law.
+    pub fn skip(&mut self) {
+        self.last = None;
+    }
+    /// Torque command for a decision, clipped to the limit (non-finite → 0). The law is
+    /// (re)started when the decision says so, and also when this stage missed that start (lost
+    /// samples in real time: another law or a smaller `steps_in_mode` than last time); in a
+    /// lossless sequence both agree, so the offline run is unchanged.
     #[inline]
     pub fn step(&mut self, d: &Decision) -> f64 {
-        if d.law_entered {
+        let missed_start = self
+            .last
+            .is_none_or(|(law, steps)| law != d.law || d.steps_in_mode < steps);
+        self.last = Some((d.law, d.steps_in_mode));
+        if d.law_entered || missed_start {
             self.laws.enter(d.law, &d.x_hat, self.torque_limit);
         }
         let raw = self.laws.torque(d.law, d.steps_in_mode as usize, &d.x_hat);

@@ -1,0 +1,1363 @@
+//! One node runner for every process of the graph.
+//!
+//! Every loop node (observer, supervisor, controllers) is a [`Stage`]: one loop topic in, one
+//! loop sample out of `step`. A [`Host`] runs the stages of one process — a node alone, or a
+//! container of several (as a ROS 2 component container) — and owns what the hand-written loops
+//! each repeated: the subscriptions, the duplicate cache (a re-published sample is answered from
+//! cache, never stepped twice), statistics and `/diagnostics`.
+//!
+//! Passing: a sample whose consumer is in the same process is handed over in-process,
+//! synchronously, as a plain `Copy` value (no DDS, no allocation). Every topic is still
+//! published on DDS so tools and foreign peers see the same graph: synchronously from the loop
+//! thread when a node of another process consumes it on the loop, otherwise from the process's
+//! *mirror* thread (a bounded queue; the loop never waits for it). The plant/driver loop
+//! (`plant_node.rs`) is the clock of the process that hosts it and drives the host.
+
+use crate::config::{NodeKind, ProcessSpec};
+use crate::convert;
+use crate::dds::{self, topics, Reactor};
+use crate::graph::{SampleClock, Setup};
+use crate::logging;
+use crate::stats::{LatSnap, Latency};
+use crate::warn_limited;
+use anyhow::{anyhow, Result};
+use pendubot_core::laws::Law;
+use pendubot_core::model::State;
+use pendubot_core::stages::Decision;
+use pendubot_core::supervisor::Jump;
+use pendubot_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
+use pendubot_msgs::pendubot_msgs::{
+    self as pm, Setpoint, StateEstimate, SupervisorStatus, TorqueCommand,
+};
+use pendubot_msgs::rosgraph_msgs::Clock;
+use pendubot_msgs::sensor_msgs::JointState;
+use ros2_client::{Publisher, Subscription};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use tracing::{info, warn};
+
+const IDLE_WAKE: Duration = Duration::from_millis(100);
+/// Samples queued for the mirror thread (a few periods; a full queue drops, counted).
+const MIRROR_QUEUE: usize = 1024;
+/// Commands a local plant can receive between two of its ticks.
+const INBOX: usize = 256;
+pub const JOINTS: [&str; 2] = ["shoulder", "elbow"];
+
+pub fn wall_nanos() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as i64)
+}
+
+/// The loop topics (the ones passed in-process inside a container).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Topic {
+    Joints,
+    Estimate,
+    Status,
+    Command,
+}
+
+impl Topic {
+    /// The node kind publishing it.
+    fn producer(self) -> NodeKind {
+        match self {
+            Self::Joints => NodeKind::Plant,
+            Self::Estimate => NodeKind::Observer,
+            Self::Status => NodeKind::Supervisor,
+            Self::Command => NodeKind::Controller,
+        }
+    }
+    /// Whether a node of `kind` reads it.
+    fn consumed_by(self, kind: NodeKind) -> bool {
+        matches!(
+            (self, kind),
+            (Self::Joints, NodeKind::Observer)
+                | (Self::Estimate, NodeKind::Supervisor)
+                | (Self::Status, NodeKind::Observer)
+                | (Self::Status, NodeKind::Controller)
+                | (Self::Command, NodeKind::Plant)
+        )
+    }
+    const ALL: [Topic; 4] = [Self::Joints, Self::Estimate, Self::Status, Self::Command];
+}
+
+/// One loop sample, as passed in-process (the DDS messages are made from it at the boundary).
+#[derive(Debug, Clone, Copy)]
+pub enum Sample {
+    /// joint_states: raw encoder angles, the torque applied over the previous sample, and the
+    /// simulated true state (plant/true_state) where published.
+    Joints {
+        k: u64,
+        y: [f64; 2],
+        effort: f64,
+        truth: Option<State>,
+    },
+    /// state_estimate.
+    Estimate { k: u64, x_hat: State },
+    /// supervisor/status (+ its jumps), with the most recent jump so far.
+    Status {
+        k: u64,
+        d: Decision,
+        last_jump: Option<Jump>,
+    },
+    /// torque_command of the process's node `from` (its index in the host).
+    Command {
+        k: u64,
+        torque: f64,
+        law: Option<Law>,
+        from: usize,
+    },
+}
+
+impl Sample {
+    pub fn k(&self) -> u64 {
+        match *self {
+            Self::Joints { k, .. }
+            | Self::Estimate { k, .. }
+            | Self::Status { k, .. }
+            | Self::Command { k, .. } => k,
+        }
+    }
+    pub fn topic(&self) -> Topic {
+        match self {
+            Self::Joints { .. } => Topic::Joints,
+            Self::Estimate { .. } => Topic::Estimate,
+            Self::Status { .. } => Topic::Status,
+            Self::Command { .. } => Topic::Command,
+        }
+    }
+}
+
+/// A node's core as the runner hosts it: one loop topic in, one sample out.
+pub trait Stage: Send {
+    /// The loop topic whose samples it steps on.
+    fn input(&self) -> Topic;
+    /// Loop topics it also reads without stepping (the observer: the calibration offsets of
+    /// the supervisor's status).
+    fn side_inputs(&self) -> &'static [Topic] {
+        &[]
+    }
+    fn on_side(&mut self, _s: &Sample) {}
+    /// Whether it serves this input sample (a controller: one of its laws). A sample it does
+    /// not serve ends its stretch (gaps are counted within stretches only).
+    fn serves(&mut self, _s: &Sample) -> bool {
+        true
+    }
+    /// Lockstep: whether input sample `k` can be stepped now (the observer needs the status of
+    /// k − 1); the host waits up to 1 s, then steps anyway with a warning.
+    fn ready(&self, _k: u64) -> bool {
+        true
+    }
+    /// The new sample's output (None: nothing to publish).
+    fn step(&mut self, s: &Sample) -> Option<Sample>;
+    /// Whether it takes live targets from the setpoint topic (the node computing the NMPC).
+    fn wants_setpoints(&self) -> bool {
+        false
+    }
+    fn on_setpoint(&mut self, _sp: &Setpoint) {}
+    /// Said once at exit after the statistics.
+    fn finish(&self) {}
+    /// Appended to the statistics line at exit.
+    fn label(&self) -> String {
+        String::new()
+    }
+}
+
+/// Per-node statistics (reported on /diagnostics at 1 Hz and at exit).
+struct NodeStats {
+    /// One-way DDS latency of the input topic (zero-cost in-process samples are not counted).
+    hop: Latency,
+    /// Time spent in the core stage per sample.
+    cost: Latency,
+    processed: u64,
+    /// Input samples that never arrived (gaps in k; real time only, lockstep re-sends).
+    skipped: u64,
+    duplicates: u64,
+}
+
+impl NodeStats {
+    fn new() -> Self {
+        Self {
+            hop: Latency::default(),
+            cost: Latency::default(),
+            processed: 0,
+            skipped: 0,
+            duplicates: 0,
+        }
+    }
+    fn input(&mut self, hop: Option<u64>, k: u64, last: Option<u64>) {
+        if let Some(h) = hop {
+            self.hop.record(h);
+        }
+        if let Some(l) = last {
+            self.skipped += k.saturating_sub(l + 1);
+        }
+    }
+    fn snap(&self) -> NodeSnap {
+        NodeSnap {
+            hop: self.hop.snap(),
+            cost: self.cost.snap(),
+            processed: self.processed,
+            skipped: self.skipped,
+            duplicates: self.duplicates,
+        }
+    }
+}
+
+/// What /diagnostics says of a loop node (made in the loop thread without allocating).
+#[derive(Debug, Clone, Copy)]
+pub struct NodeSnap {
+    hop: LatSnap,
+    cost: LatSnap,
+    processed: u64,
+    skipped: u64,
+    duplicates: u64,
+}
+
+impl NodeSnap {
+    fn summary(&self) -> String {
+        format!(
+            "{} samples, input hop latency {}, stage cost {}, skipped {}, duplicates answered {}",
+            self.processed,
+            self.hop.summary(),
+            self.cost.summary(),
+            self.skipped,
+            self.duplicates
+        )
+    }
+}
+
+enum MirrorMsg {
+    Sample {
+        s: Sample,
+        synced: bool,
+        fresh: bool,
+    },
+    NodeDiag {
+        node: usize,
+        snap: NodeSnap,
+        last: bool,
+    },
+    /// The plant's status (built by the plant's closure from a `Copy` snapshot).
+    Plant(crate::plant_node::PlantSnap),
+    Stop,
+}
+
+/// Sample ↔ message conversions shared by the loop and mirror threads.
+#[derive(Clone)]
+struct Convert {
+    clock: SampleClock,
+    namespace: String,
+    names: Vec<String>,
+    observer_name: String,
+}
+
+impl Convert {
+    fn joints(&self, k: u64, y: [f64; 2], effort: f64) -> JointState {
+        JointState {
+            header: self.clock.header(k),
+            name: JOINTS.iter().map(|s| s.to_string()).collect(),
+            position: y.to_vec(),
+            velocity: vec![],
+            effort: vec![effort, 0.0],
+        }
+    }
+    fn estimate(&self, k: u64, x_hat: State) -> StateEstimate {
+        StateEstimate {
+            header: self.clock.header(k),
+            sample: k,
+            observer: self.observer_name.clone(),
+            x_hat,
+        }
+    }
+    fn command(&self, k: u64, torque: f64, law: Option<Law>, from: usize) -> TorqueCommand {
+        TorqueCommand {
+            header: self.clock.header(k),
+            sample: k,
+            torque,
+            source: self.names.get(from).cloned().unwrap_or_default(),
+            law: law.map_or(String::new(), |l| l.name().to_string()),
+        }
+    }
+}
+
+/// Publishers of the loop topics used from the loop thread (a node of another process
+/// consumes them on the loop).
+#[derive(Default)]
+struct SyncPubs {
+    joints: Option<Publisher<JointState>>,
+    estimate: Option<Publisher<StateEstimate>>,
+    status: Option<Publisher<SupervisorStatus>>,
+    /// By host node index.
+    commands: Vec<Option<Publisher<TorqueCommand>>>,
+}
+
+impl SyncPubs {
+    fn publish(&self, c: &Convert, s: &Sample) -> bool {
+        match *s {
+            Sample::Joints { k, y, effort, .. } => self.joints.as_ref().is_some_and(|p| {
+                dds::send(p, c.joints(k, y, effort), "joint_states");
+                true
+            }),
+            Sample::Estimate { k, x_hat } => self.estimate.as_ref().is_some_and(|p| {
+                dds::send(p, c.estimate(k, x_hat), "state_estimate");
+                true
+            }),
+            Sample::Status { k, d, last_jump } => self.status.as_ref().is_some_and(|p| {
+                dds::send(
+                    p,
+                    convert::status(&c.clock, k, &d, last_jump.as_ref()),
+                    "supervisor/status",
+                );
+                true
+            }),
+            Sample::Command {
+                k,
+                torque,
+                law,
+                from,
+            } => self
+                .commands
+                .get(from)
+                .and_then(|p| p.as_ref())
+                .is_some_and(|p| {
+                    dds::send(p, c.command(k, torque, law, from), "torque_command");
+                    true
+                }),
+        }
+    }
+}
+
+/// What the mirror thread publishes (every topic not published from the loop thread).
+struct MirrorPubs {
+    joints: Option<Publisher<JointState>>,
+    clock: Option<Publisher<Clock>>,
+    truth: Option<Publisher<JointState>>,
+    estimate: Option<Publisher<StateEstimate>>,
+    status: Option<Publisher<SupervisorStatus>>,
+    jumps: Option<Publisher<pm::Jump>>,
+    commands: Vec<Option<Publisher<TorqueCommand>>>,
+    /// /diagnostics of each node (by host index) and of the plant.
+    diag: Vec<Publisher<DiagnosticArray>>,
+    plant_diag: Option<Publisher<DiagnosticArray>>,
+    plant_name: String,
+    /// Print the jump lines (the supervisor's process).
+    print_jumps: bool,
+}
+
+fn mirror_loop(rx: Receiver<MirrorMsg>, c: Convert, p: MirrorPubs, lockstep: bool) {
+    crate::rt::normal_thread();
+    let diag = |publ: &Publisher<DiagnosticArray>, status: DiagnosticStatus| {
+        dds::send(
+            publ,
+            DiagnosticArray {
+                header: c.clock.header(0),
+                status: vec![status],
+            },
+            "/diagnostics",
+        );
+    };
+    while let Ok(m) = rx.recv() {
+        match m {
+            MirrorMsg::Stop => break,
+            MirrorMsg::Sample { s, synced, fresh } => match s {
+                Sample::Joints {
+                    k,
+                    y,
+                    effort,
+                    truth,
+                } => {
+                    if let (false, Some(pb)) = (synced, &p.joints) {
+                        dds::send(pb, c.joints(k, y, effort), "joint_states");
+                    }
+                    if let Some(pb) = &p.clock {
+                        dds::send(
+                            pb,
+                            Clock {
+                                clock: c.clock.stamp(k),
+                            },
+                            "/clock",
+                        );
+                    }
+                    if let (Some(x), Some(pb)) = (truth, &p.truth) {
+                        let t = JointState {
+                            header: c.clock.header(k),
+                            name: JOINTS.iter().map(|s| s.to_string()).collect(),
+                            position: vec![x[0], x[2]],
+                            velocity: vec![x[1], x[3]],
+                            effort: vec![effort, 0.0],
+                        };
+                        dds::send(pb, t, "plant/true_state");
+                    }
+                }
+                Sample::Estimate { k, x_hat } => {
+                    if let (false, Some(pb)) = (synced, &p.estimate) {
+                        dds::send(pb, c.estimate(k, x_hat), "state_estimate");
+                    }
+                }
+                Sample::Status { k, d, last_jump } => {
+                    if let (false, Some(pb)) = (synced, &p.status) {
+                        dds::send(
+                            pb,
+                            convert::status(&c.clock, k, &d, last_jump.as_ref()),
+                            "supervisor/status",
+                        );
+                    }
+                    if fresh && p.print_jumps {
+                        for j in d.path_jump.iter().chain(d.mode_jump.iter()) {
+                            let line = convert::jump_line(j);
+                            println!("supervisor: {line}");
+                            info!(target: logging::ROSOUT_ONLY, "{line}");
+                            if let Some(pb) = &p.jumps {
+                                dds::send(pb, convert::jump(&c.clock, k, j), "supervisor/jumps");
+                            }
+                        }
+                    }
+                }
+                Sample::Command {
+                    k,
+                    torque,
+                    law,
+                    from,
+                } => {
+                    if let (false, Some(Some(pb))) = (synced, p.commands.get(from)) {
+                        dds::send(pb, c.command(k, torque, law, from), "torque_command");
+                    }
+                }
+            },
+            MirrorMsg::NodeDiag { node, snap, last } => {
+                let Some(pb) = p.diag.get(node) else { continue };
+                let kv = |k: &str, v: String| KeyValue {
+                    key: k.into(),
+                    value: v,
+                };
+                let mut values = snap.hop.key_values("input_hop_");
+                values.extend(snap.cost.key_values("stage_cost_"));
+                values.extend([
+                    kv("processed", snap.processed.to_string()),
+                    kv("skipped", snap.skipped.to_string()),
+                    kv("duplicates_answered", snap.duplicates.to_string()),
+                    kv("final", last.to_string()),
+                ]);
+                let status = DiagnosticStatus {
+                    level: if snap.skipped > 0 {
+                        DiagnosticStatus::WARN
+                    } else {
+                        DiagnosticStatus::OK
+                    },
+                    name: format!("{}/{}", c.namespace, c.names[node]),
+                    message: snap.summary(),
+                    hardware_id: String::new(),
+                    values,
+                };
+                diag(pb, status);
+            }
+            MirrorMsg::Plant(snap) => {
+                if let Some(pb) = &p.plant_diag {
+                    diag(pb, snap.status(&c.namespace, &p.plant_name, lockstep));
+                }
+            }
+        }
+    }
+}
+
+/// How a node reacts to input sample k, given the last sample it processed.
+enum Step {
+    New,
+    Duplicate,
+    Old,
+}
+
+fn classify(k: u64, last: Option<u64>) -> Step {
+    match last {
+        None => Step::New,
+        Some(l) if k > l => Step::New,
+        Some(l) if k == l => Step::Duplicate,
+        _ => Step::Old,
+    }
+}
+
+struct Hosted {
+    idx: usize,
+    name: String,
+    stage: Box<dyn Stage>,
+    stats: NodeStats,
+    last: Option<u64>,
+    cached: Option<Sample>,
+    run_broken: bool,
+    pending: Option<(Sample, Option<u64>, Instant)>,
+    waited_warned: bool,
+}
+
+impl Hosted {
+    /// An input sample; returns the output to emit and whether it is new (not a duplicate).
+    fn offer(&mut self, s: Sample, hop: Option<u64>, lockstep: bool) -> Option<(Sample, bool)> {
+        if !self.stage.serves(&s) {
+            self.run_broken = true;
+            return None;
+        }
+        let k = s.k();
+        match classify(k, self.last) {
+            Step::Duplicate => {
+                let c = self.cached?;
+                self.stats.duplicates += 1;
+                Some((c, false))
+            }
+            Step::Old => None,
+            Step::New => {
+                if self.pending.as_ref().is_some_and(|(p, _, _)| p.k() > k) {
+                    return None;
+                }
+                if lockstep && !self.stage.ready(k) {
+                    if self.pending.as_ref().is_none_or(|(p, _, _)| p.k() < k) {
+                        self.pending = Some((s, hop, Instant::now()));
+                    }
+                    return None;
+                }
+                self.pending = None;
+                self.process(s, hop)
+            }
+        }
+    }
+
+    fn process(&mut self, s: Sample, hop: Option<u64>) -> Option<(Sample, bool)> {
+        let k = s.k();
+        self.stats
+            .input(hop, k, if self.run_broken { None } else { self.last });
+        self.run_broken = false;
+        let t0 = Instant::now();
+        let mut out = self.stage.step(&s)?;
+        self.stats.cost.record(t0.elapsed().as_nanos() as u64);
+        self.stats.processed += 1;
+        if let Sample::Command { from, .. } = &mut out {
+            *from = self.idx;
+        }
+        self.cached = Some(out);
+        self.last = Some(k);
+        Some((out, true))
+    }
+}
+
+/// A loop-topic subscription of samples produced in another process.
+enum DdsIn {
+    Joints(Subscription<JointState>),
+    Estimate(Subscription<StateEstimate>),
+    Status(Subscription<SupervisorStatus>),
+    Command(Subscription<TorqueCommand>),
+}
+
+type Taken = Option<(Sample, Option<u64>, i64)>;
+
+fn timing(info: &ros2_client::MessageInfo) -> (Option<u64>, i64) {
+    let rx = info.received_timestamp().map(|t| t.to_nanos());
+    let hop = match (info.source_timestamp(), rx) {
+        (Some(s), Some(r)) => Some((r - s.to_nanos()).max(0) as u64),
+        _ => None,
+    };
+    (hop, rx.unwrap_or_else(wall_nanos))
+}
+
+impl DdsIn {
+    /// The next sample (outer None: none queued; inner None: one that is skipped).
+    fn take(&self, c: &Convert) -> Option<Taken> {
+        fn next<M: pendubot_msgs::RosMessage + 'static>(
+            sub: &Subscription<M>,
+            what: &str,
+        ) -> Option<(M, ros2_client::MessageInfo)> {
+            match sub.take() {
+                Ok(v) => v,
+                Err(e) => {
+                    warn_limited!("reading {what}: {e:?}");
+                    None
+                }
+            }
+        }
+        match self {
+            Self::Joints(sub) => {
+                let (js, info) = next(sub, "joint_states")?;
+                let k = c.clock.sample_of(js.header.stamp);
+                let (hop, rx) = timing(&info);
+                if js.position.len() < 2 {
+                    warn_limited!(
+                        "joint_states sample {k} has {} positions, expected 2: ignored",
+                        js.position.len()
+                    );
+                    return Some(None);
+                }
+                let s = Sample::Joints {
+                    k,
+                    y: [js.position[0], js.position[1]],
+                    effort: js.effort.first().copied().unwrap_or(0.0),
+                    truth: None,
+                };
+                Some(Some((s, hop, rx)))
+            }
+            Self::Estimate(sub) => {
+                let (e, info) = next(sub, "state_estimate")?;
+                let (hop, rx) = timing(&info);
+                Some(Some((
+                    Sample::Estimate {
+                        k: e.sample,
+                        x_hat: e.x_hat,
+                    },
+                    hop,
+                    rx,
+                )))
+            }
+            Self::Status(sub) => {
+                let (st, info) = next(sub, "supervisor/status")?;
+                let (hop, rx) = timing(&info);
+                match convert::decision(&st, &c.clock) {
+                    Ok(d) => Some(Some((
+                        Sample::Status {
+                            k: st.sample,
+                            d,
+                            last_jump: None,
+                        },
+                        hop,
+                        rx,
+                    ))),
+                    Err(e) => {
+                        warn_limited!("supervisor/status sample {}: {e}: ignored", st.sample);
+                        Some(None)
+                    }
+                }
+            }
+            Self::Command(sub) => {
+                let (cmd, info) = next(sub, "torque_command")?;
+                // Commands of this process's own controllers were handed over in-process.
+                if c.names.contains(&cmd.source) {
+                    return Some(None);
+                }
+                let (hop, rx) = timing(&info);
+                Some(Some((
+                    Sample::Command {
+                        k: cmd.sample,
+                        torque: cmd.torque,
+                        law: Law::from_name(&cmd.law),
+                        from: usize::MAX,
+                    },
+                    hop,
+                    rx,
+                )))
+            }
+        }
+    }
+}
+
+/// A command that reached the process's plant (in-process or over DDS).
+#[derive(Debug, Clone, Copy)]
+pub struct Received {
+    pub k: u64,
+    pub torque: f64,
+    /// Reception time (wall clock, ns).
+    pub rx_wall: i64,
+}
+
+/// The runner of one process.
+pub struct Host {
+    pub lockstep: bool,
+    /// The process hosts more than one node (lines at exit name their node).
+    pub container: bool,
+    /// `distributed`, `split`, `single` or `custom`.
+    pub layout: &'static str,
+    conv: Convert,
+    nodes: Vec<Hosted>,
+    inputs: Vec<DdsIn>,
+    sync: SyncPubs,
+    mirror_tx: SyncSender<MirrorMsg>,
+    mirror: Option<std::thread::JoinHandle<()>>,
+    pub reactor: Reactor,
+    /// Commands for the local plant, drained by its loop.
+    pub inbox: Vec<Received>,
+    pub inbox_dropped: u64,
+    has_plant: bool,
+    /// A node of another process computes commands (the plant may wait for them).
+    pub remote_commands: bool,
+    setpoints: Option<(usize, Subscription<Setpoint>)>,
+    pub mirror_dropped: u64,
+    last_diag: Instant,
+}
+
+/// The DDS side of a process: its context and one ROS 2 node per hosted node (names kept).
+pub struct Endpoints {
+    // (Fields drop in this order: /rosout, nodes, context.)
+    pub rosout: Option<logging::RosoutHandle>,
+    pub nodes: Vec<(String, ros2_client::Node)>,
+    pub ctx: ros2_client::Context,
+}
+
+impl Endpoints {
+    pub fn node(&mut self, name: &str) -> Result<&mut ros2_client::Node> {
+        self.nodes
+            .iter_mut()
+            .find(|(n, _)| n == name)
+            .map(|(_, n)| n)
+            .ok_or_else(|| anyhow!("node {name} is not in this process"))
+    }
+}
+
+impl Host {
+    /// Builds the stages, subscriptions and publishers of process `proc`.
+    pub fn new(setup: &Setup, proc: &ProcessSpec, ep: &mut Endpoints) -> Result<Self> {
+        let cfg = &setup.launch.config;
+        let ns = setup.namespace().to_string();
+        let members: Vec<(String, NodeKind)> = proc
+            .nodes
+            .iter()
+            .map(|n| cfg.node(n).map(|s| (n.clone(), s.kind)))
+            .collect::<Result<_>>()?;
+        let local = |kind_of: &dyn Fn(NodeKind) -> bool| members.iter().any(|(_, k)| kind_of(*k));
+        let remote = |kind_of: &dyn Fn(NodeKind) -> bool| {
+            cfg.nodes
+                .iter()
+                .any(|(n, s)| !proc.nodes.contains(n) && kind_of(s.kind))
+        };
+        let has_plant = local(&|k| k == NodeKind::Plant);
+        let plant_name = members
+            .iter()
+            .find(|(_, k)| *k == NodeKind::Plant)
+            .map(|(n, _)| n.clone());
+        let mut nodes = Vec::new();
+        let mut observer_name = String::new();
+        for (name, kind) in &members {
+            let stage: Box<dyn Stage> = match kind {
+                NodeKind::Plant => continue,
+                NodeKind::Observer => {
+                    let st = ObserverNode::new(setup)?;
+                    observer_name = st.stage.observer_name().to_string();
+                    info!("{name}: estimating with the {observer_name} observer");
+                    Box::new(st)
+                }
+                NodeKind::Supervisor => Box::new(SupervisorNode::new(setup)?),
+                NodeKind::Controller => {
+                    Box::new(ControllerNode::new(setup, name, &cfg.node(name)?.laws)?)
+                }
+            };
+            nodes.push(Hosted {
+                idx: nodes.len(),
+                name: name.clone(),
+                stage,
+                stats: NodeStats::new(),
+                last: None,
+                cached: None,
+                run_broken: false,
+                pending: None,
+                waited_warned: false,
+            });
+        }
+        let conv = Convert {
+            clock: setup.clock,
+            namespace: ns.clone(),
+            names: nodes.iter().map(|n| n.name.clone()).collect(),
+            observer_name,
+        };
+        let reactor = Reactor::new()?;
+        // Subscriptions: loop topics read here and produced in another process.
+        let mut inputs = Vec::new();
+        for t in Topic::ALL {
+            let reads = local(&|k| t.consumed_by(k));
+            if !reads || !remote(&|k| k == t.producer()) {
+                continue;
+            }
+            let reader = members
+                .iter()
+                .find(|(_, k)| t.consumed_by(*k))
+                .map(|(n, _)| n.clone())
+                .unwrap_or_default();
+            let node = ep.node(&reader)?;
+            let token = inputs.len();
+            let input = match t {
+                Topic::Joints => {
+                    let mut s = dds::subscription(node, &ns, topics::JOINT_STATES)?;
+                    reactor.register(&mut s, token)?;
+                    DdsIn::Joints(s)
+                }
+                Topic::Estimate => {
+                    let mut s = dds::subscription(node, &ns, topics::STATE_ESTIMATE)?;
+                    reactor.register(&mut s, token)?;
+                    DdsIn::Estimate(s)
+                }
+                Topic::Status => {
+                    let mut s = dds::subscription(node, &ns, topics::STATUS)?;
+                    reactor.register(&mut s, token)?;
+                    DdsIn::Status(s)
+                }
+                Topic::Command => {
+                    let mut s = dds::subscription(node, &ns, topics::TORQUE_COMMAND)?;
+                    reactor.register(&mut s, token)?;
+                    DdsIn::Command(s)
+                }
+            };
+            inputs.push(input);
+        }
+        // Publishers: from the loop thread when another process reads the topic on the loop,
+        // else from the mirror thread.
+        let remote_reader = |t: Topic| remote(&|k| t.consumed_by(k));
+        let mut sync = SyncPubs::default();
+        let mut mp = MirrorPubs {
+            joints: None,
+            clock: None,
+            truth: None,
+            estimate: None,
+            status: None,
+            jumps: None,
+            commands: Vec::new(),
+            diag: Vec::new(),
+            plant_diag: None,
+            plant_name: plant_name.clone().unwrap_or_default(),
+            print_jumps: false,
+        };
+        if let Some(pn) = &plant_name {
+            let node = ep.node(pn)?;
+            let js = dds::publisher(node, &ns, topics::JOINT_STATES)?;
+            if remote_reader(Topic::Joints) {
+                sync.joints = Some(js);
+            } else {
+                mp.joints = Some(js);
+            }
+            mp.clock = Some(dds::publisher(node, &ns, topics::CLOCK)?);
+            if cfg.plant.publish_true_state {
+                mp.truth = Some(dds::publisher(node, &ns, topics::TRUE_STATE)?);
+            }
+            mp.plant_diag = Some(dds::publisher(node, &ns, topics::DIAGNOSTICS)?);
+        }
+        let mut setpoints = None;
+        for h in &nodes {
+            let kind = cfg.node(&h.name)?.kind;
+            let node = ep.node(&h.name)?;
+            mp.diag
+                .push(dds::publisher(node, &ns, topics::DIAGNOSTICS)?);
+            let mut cmd = None;
+            match kind {
+                NodeKind::Observer => {
+                    let p = dds::publisher(node, &ns, topics::STATE_ESTIMATE)?;
+                    if remote_reader(Topic::Estimate) {
+                        sync.estimate = Some(p);
+                    } else {
+                        mp.estimate = Some(p);
+                    }
+                }
+                NodeKind::Supervisor => {
+                    let p = dds::publisher(node, &ns, topics::STATUS)?;
+                    if remote_reader(Topic::Status) {
+                        sync.status = Some(p);
+                    } else {
+                        mp.status = Some(p);
+                    }
+                    mp.jumps = Some(dds::publisher(node, &ns, topics::JUMPS)?);
+                    mp.print_jumps = true;
+                }
+                NodeKind::Controller => {
+                    cmd = Some(dds::publisher(node, &ns, topics::TORQUE_COMMAND)?);
+                    if h.stage.wants_setpoints() {
+                        let s = dds::subscription::<Setpoint>(node, &ns, topics::SETPOINT)?;
+                        setpoints = Some((h.idx, s));
+                    }
+                }
+                NodeKind::Plant => {}
+            }
+            if remote_reader(Topic::Command) {
+                sync.commands.push(cmd);
+                mp.commands.push(None);
+            } else {
+                sync.commands.push(None);
+                mp.commands.push(cmd);
+            }
+        }
+        let (mirror_tx, rx) = sync_channel(MIRROR_QUEUE);
+        let (c2, lockstep) = (conv.clone(), setup.lockstep());
+        let mirror = std::thread::Builder::new()
+            .name("dds-mirror".into())
+            .spawn(move || mirror_loop(rx, c2, mp, lockstep))
+            .map_err(|e| anyhow!("cannot start the DDS mirror thread: {e}"))?;
+        Ok(Self {
+            lockstep: setup.lockstep(),
+            container: members.len() > 1,
+            layout: cfg.layout_name(),
+            conv,
+            nodes,
+            inputs,
+            sync,
+            mirror_tx,
+            mirror: Some(mirror),
+            reactor,
+            inbox: Vec::with_capacity(INBOX),
+            inbox_dropped: 0,
+            has_plant,
+            remote_commands: has_plant && remote(&|k| k == NodeKind::Controller),
+            setpoints,
+            mirror_dropped: 0,
+            last_diag: Instant::now(),
+        })
+    }
+
+    /// Queues for the mirror, yielding while the queue is full (no allocation, unlike a
+    /// blocking send's first waiter registration).
+    fn send_waiting(&mut self, mut m: MirrorMsg) {
+        loop {
+            match self.mirror_tx.try_send(m) {
+                Ok(()) => return,
+                Err(std::sync::mpsc::TrySendError::Full(back)) => {
+                    m = back;
+                    std::thread::yield_now();
+                }
+                Err(std::sync::mpsc::TrySendError::Disconnected(_)) => {
+                    self.mirror_dropped += 1;
+                    return;
+                }
+            }
+        }
+    }
+
+    /// Publishes a sample of the local plant (in-process to the local nodes, which run now).
+    pub fn publish(&mut self, s: Sample) {
+        self.emit(None, s, true);
+    }
+
+    /// Re-publishes a sample (lockstep recovery: answered from the caches downstream).
+    pub fn republish(&mut self, s: Sample) {
+        self.emit(None, s, false);
+    }
+
+    fn emit(&mut self, origin: Option<usize>, s: Sample, fresh: bool) {
+        let synced = self.sync.publish(&self.conv, &s);
+        let m = MirrorMsg::Sample { s, synced, fresh };
+        // Lockstep publishes everything (it waits for the mirror); real time never waits,
+        // except for a sample with jumps, which must be reported.
+        let jumped = fresh
+            && matches!(s, Sample::Status { d, .. } if d.mode_jump.is_some() || d.path_jump.is_some());
+        if self.lockstep || jumped {
+            self.send_waiting(m);
+        } else if self.mirror_tx.try_send(m).is_err() {
+            self.mirror_dropped += 1;
+        }
+        let rx = if self.has_plant && matches!(s, Sample::Command { .. }) {
+            wall_nanos()
+        } else {
+            0
+        };
+        self.deliver(s, None, rx, origin);
+    }
+
+    fn deliver(&mut self, s: Sample, hop: Option<u64>, rx: i64, origin: Option<usize>) {
+        let topic = s.topic();
+        if topic == Topic::Command && self.has_plant {
+            if let Sample::Command { k, torque, .. } = s {
+                if self.inbox.len() < self.inbox.capacity() {
+                    self.inbox.push(Received {
+                        k,
+                        torque,
+                        rx_wall: rx,
+                    });
+                } else {
+                    self.inbox_dropped += 1;
+                }
+            }
+        }
+        for i in 0..self.nodes.len() {
+            if origin == Some(i) {
+                continue;
+            }
+            if self.nodes[i].stage.side_inputs().contains(&topic) {
+                self.nodes[i].stage.on_side(&s);
+                if self.nodes[i].pending.is_some() {
+                    self.retry(i);
+                }
+            }
+            if self.nodes[i].stage.input() == topic {
+                if let Some((out, fresh)) = self.nodes[i].offer(s, hop, self.lockstep) {
+                    self.emit(Some(i), out, fresh);
+                }
+            }
+        }
+    }
+
+    fn retry(&mut self, i: usize) {
+        let n = &mut self.nodes[i];
+        let Some((s, hop, since)) = n.pending else {
+            return;
+        };
+        let k = s.k();
+        if !n.stage.ready(k) {
+            if since.elapsed() < Duration::from_secs(1) {
+                return;
+            }
+            if !n.waited_warned {
+                warn!(
+                    "{}: input sample {k} waited 1 s for what it depends on (lockstep: the supervisor status of sample {}); stepping it without",
+                    n.name,
+                    k.saturating_sub(1)
+                );
+                n.waited_warned = true;
+            }
+        }
+        n.pending = None;
+        if let Some((out, fresh)) = n.process(s, hop) {
+            self.emit(Some(i), out, fresh);
+        }
+    }
+
+    /// Takes everything that arrived over DDS and runs the local nodes on it.
+    pub fn pump(&mut self) {
+        for i in 0..self.inputs.len() {
+            while let Some(got) = self.inputs[i].take(&self.conv) {
+                if let Some((s, hop, rx)) = got {
+                    self.deliver(s, hop, rx, None);
+                }
+            }
+        }
+        if let Some((i, sub)) = &self.setpoints {
+            while let Some(sp) = dds::take(sub, "setpoint") {
+                self.nodes[*i].stage.on_setpoint(&sp);
+            }
+        }
+        for i in 0..self.nodes.len() {
+            if self.nodes[i].pending.is_some() {
+                self.retry(i);
+            }
+        }
+    }
+
+    /// When the loop should look again at the latest (pending lockstep inputs: 1 ms).
+    pub fn next_wake(&self, now: Instant) -> Instant {
+        if self.nodes.iter().any(|n| n.pending.is_some()) {
+            now + Duration::from_millis(1)
+        } else {
+            now + IDLE_WAKE
+        }
+    }
+
+    /// /diagnostics of the hosted loop nodes (1 Hz; `last`: at exit).
+    pub fn diagnostics(&mut self, last: bool) {
+        if !last && self.last_diag.elapsed() < Duration::from_secs(1) {
+            return;
+        }
+        self.last_diag = Instant::now();
+        for node in 0..self.nodes.len() {
+            let m = MirrorMsg::NodeDiag {
+                node,
+                snap: self.nodes[node].stats.snap(),
+                last,
+            };
+            if last || self.lockstep {
+                self.send_waiting(m);
+            } else if self.mirror_tx.try_send(m).is_err() {
+                self.mirror_dropped += 1;
+            }
+        }
+    }
+
+    /// The plant's /diagnostics status (published by the mirror thread).
+    pub fn plant_diagnostics(&mut self, snap: crate::plant_node::PlantSnap, last: bool) {
+        if last || self.lockstep {
+            self.send_waiting(MirrorMsg::Plant(snap));
+        } else if self.mirror_tx.try_send(MirrorMsg::Plant(snap)).is_err() {
+            self.mirror_dropped += 1;
+        }
+    }
+
+    /// Runs a process without a plant: wakes on its subscriptions until stopped.
+    pub fn spin(&mut self, stop: &AtomicBool) {
+        while !stop.load(Ordering::Relaxed) {
+            self.pump();
+            self.diagnostics(false);
+            let wake = self.next_wake(Instant::now());
+            self.reactor.wait(wake);
+        }
+    }
+
+    /// Final diagnostics, the mirror drained and stopped, the statistics of every node said.
+    pub fn finish(&mut self) {
+        self.diagnostics(true);
+        // The final messages must not be dropped: block on the queue now.
+        let _ = self.mirror_tx.send(MirrorMsg::Stop);
+        if let Some(t) = self.mirror.take() {
+            let _ = t.join();
+        }
+        if self.mirror_dropped > 0 {
+            warn!(
+                "{} samples were not mirrored on DDS (mirror queue full)",
+                self.mirror_dropped
+            );
+        }
+        for n in &self.nodes {
+            let mut line = n.stats.snap().summary();
+            let label = n.stage.label();
+            if !label.is_empty() {
+                line += &format!(" ({label})");
+            }
+            if self.container {
+                info!("{}: {line}", n.name);
+            } else {
+                info!("{line}");
+            }
+            n.stage.finish();
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The stages of the loop nodes.
+
+/// Observer node: joint_states (+ calibration offsets from the supervisor status) → state_estimate.
+struct ObserverNode {
+    stage: pendubot_core::stages::EstimatorStage,
+    status_k: Option<u64>,
+}
+
+impl ObserverNode {
+    fn new(setup: &Setup) -> Result<Self> {
+        Ok(Self {
+            stage: setup.stack()?.estimator,
+            status_k: None,
+        })
+    }
+}
+
+impl Stage for ObserverNode {
+    fn input(&self) -> Topic {
+        Topic::Joints
+    }
+    fn side_inputs(&self) -> &'static [Topic] {
+        &[Topic::Status]
+    }
+    fn on_side(&mut self, s: &Sample) {
+        if let Sample::Status { k, d, .. } = s {
+            if self.status_k.is_none_or(|s| *k >= s) {
+                self.status_k = Some(*k);
+                // Offsets are cumulative; only the newest status may change them.
+                self.stage.apply_offsets(d.offsets);
+            }
+        }
+    }
+    /// Lockstep: the estimate of k needs the calibration decided at k − 1.
+    fn ready(&self, k: u64) -> bool {
+        k.checked_sub(1)
+            .is_none_or(|need| self.status_k.is_some_and(|s| s >= need))
+    }
+    fn step(&mut self, s: &Sample) -> Option<Sample> {
+        let Sample::Joints { k, y, effort, .. } = *s else {
+            return None;
+        };
+        Some(Sample::Estimate {
+            k,
+            x_hat: self.stage.step(y, effort),
+        })
+    }
+    fn label(&self) -> String {
+        self.stage.observer_name().to_string()
+    }
+}
+
+/// Supervisor node: state_estimate → supervisor/status (+ supervisor/jumps, printed as they happen).
+struct SupervisorNode {
+    stage: pendubot_core::stages::SupervisorStage,
+    clock: SampleClock,
+    last_jump: Option<Jump>,
+    jumps: usize,
+}
+
+impl SupervisorNode {
+    fn new(setup: &Setup) -> Result<Self> {
+        let sc = &setup.scenario;
+        println!(
+            "supervisor: start in q = {} ({}), p = {}",
+            sc.initial.q.q(),
+            sc.initial.q.name(),
+            sc.initial.p.p()
+        );
+        Ok(Self {
+            stage: setup.stack()?.supervision,
+            clock: setup.clock,
+            last_jump: None,
+            jumps: 0,
+        })
+    }
+}
+
+impl Stage for SupervisorNode {
+    fn input(&self) -> Topic {
+        Topic::Estimate
+    }
+    fn step(&mut self, s: &Sample) -> Option<Sample> {
+        let Sample::Estimate { k, x_hat } = *s else {
+            return None;
+        };
+        let d = self.stage.step(self.clock.t(k), x_hat);
+        for j in d.path_jump.iter().chain(d.mode_jump.iter()) {
+            self.last_jump = Some(*j);
+            self.jumps += 1;
+        }
+        Some(Sample::Status {
+            k,
+            d,
+            last_jump: self.last_jump,
+        })
+    }
+    fn finish(&self) {
+        let s = &self.stage.supervisor;
+        println!(
+            "supervisor: {} jumps; final q = {} ({}), p = {}, tau = {:.3} s",
+            self.jumps,
+            s.mode().q(),
+            s.mode().name(),
+            s.path().p(),
+            s.timer()
+        );
+    }
+}
+
+/// Controller node: computes its `laws` from supervisor/status → torque_command.
+struct ControllerNode {
+    name: String,
+    laws: Vec<Law>,
+    stage: pendubot_core::stages::ControllerStage,
+    params: pendubot_core::model::Params,
+    /// Unified mode: the node computing the NMPC follows the scenario's setpoint schedule by
+    /// sample time, as the offline run does (changes take effect at the sample of their time).
+    schedule: Option<pendubot_core::mpc::SetpointTracker>,
+}
+
+impl ControllerNode {
+    fn new(setup: &Setup, name: &str, laws: &[Law]) -> Result<Self> {
+        let schedule = if setup.scenario.unified() && laws.contains(&Law::Mpc) {
+            Some(pendubot_core::mpc::SetpointTracker::new(
+                setup
+                    .scenario
+                    .setpoint_schedule()
+                    .map_err(|e| anyhow!("{name}: setpoints: {e}"))?,
+            ))
+        } else {
+            None
+        };
+        info!(
+            "{name}: computes {}",
+            laws.iter().map(|l| l.name()).collect::<Vec<_>>().join(", ")
+        );
+        Ok(Self {
+            name: name.to_string(),
+            laws: laws.to_vec(),
+            stage: setup.stack()?.controller,
+            params: setup.params,
+            schedule,
+        })
+    }
+}
+
+impl Stage for ControllerNode {
+    fn input(&self) -> Topic {
+        Topic::Status
+    }
+    fn serves(&mut self, s: &Sample) -> bool {
+        let serves = matches!(s, Sample::Status { d, .. } if self.laws.contains(&d.law));
+        if !serves {
+            self.stage.skip();
+        }
+        serves
+    }
+    fn step(&mut self, s: &Sample) -> Option<Sample> {
+        let Sample::Status { k, d, .. } = *s else {
+            return None;
+        };
+        if let Some(tr) = self.schedule.as_mut() {
+            if let Some(target) = tr.change_at(d.t) {
+                if let Some(m) = self.stage.laws.mpc.as_mut() {
+                    m.set_target(target);
+                }
+            }
+        }
+        let torque = self.stage.step(&d);
+        Some(Sample::Command {
+            k,
+            torque,
+            law: Some(d.law),
+            from: 0,
+        })
+    }
+    fn wants_setpoints(&self) -> bool {
+        self.laws.contains(&Law::Mpc)
+    }
+    fn on_setpoint(&mut self, sp: &Setpoint) {
+        let target = if sp.name.is_empty() {
+            pendubot_core::mpc::SetpointTarget::Angles {
+                phi1: sp.phi1,
+                phi2: sp.phi2,
+            }
+        } else {
+            pendubot_core::mpc::SetpointTarget::Name(sp.name.clone())
+        };
+        match target.resolve(&self.params) {
+            Ok(t) => {
+                if let Some(m) = self.stage.laws.mpc.as_mut().filter(|m| m.target() != t) {
+                    // (The command repeats its message; only a change is applied.)
+                    m.set_target(t);
+                    info!(
+                        "{}: setpoint {} (phi1 {:.4}, phi2 {:.4}, u_ref {:.3} N·m)",
+                        self.name,
+                        target.label(),
+                        t.phi1,
+                        t.phi2,
+                        t.u_ref
+                    );
+                }
+            }
+            Err(e) => warn!("{}: setpoint: {e}: ignored", self.name),
+        }
+    }
+}
+
+/// Runs process `proc` of the launch (a node alone or a container) until it finishes (the
+/// plant, at the end of the scenario) or is stopped. Returns whether it completed its job.
+pub fn run_process(setup: &Setup, proc: &ProcessSpec, stop: &AtomicBool) -> Result<bool> {
+    // Before the DDS participant exists, so that its threads inherit the settings.
+    crate::rt::apply(proc);
+    let ns = setup.namespace().to_string();
+    let ctx = dds::context(&setup.network)?;
+    let mut ep = Endpoints {
+        nodes: proc
+            .nodes
+            .iter()
+            .map(|n| dds::node(&ctx, &ns, n).map(|node| (n.clone(), node)))
+            .collect::<Result<_>>()?,
+        rosout: None,
+        ctx,
+    };
+    // /rosout of the process from its first node, logger named after the process.
+    ep.rosout = Some(logging::attach_rosout(
+        &ep.ctx,
+        &ep.nodes[0].1,
+        &ns,
+        &proc.name,
+    )?);
+    let mut host = Host::new(setup, proc, &mut ep)?;
+    if proc.container {
+        info!(
+            "container {}: {} in one process ({} layout), in-process passing between them",
+            proc.name,
+            proc.nodes.join(", "),
+            host.layout
+        );
+    }
+    let plant = proc
+        .nodes
+        .iter()
+        .find(|n| setup.launch.config.nodes[*n].kind == NodeKind::Plant)
+        .cloned();
+    let finished = match plant {
+        Some(name) => crate::plant_node::run(setup, &name, &mut host, &mut ep, stop)?,
+        None => {
+            host.spin(stop);
+            true
+        }
+    };
+    host.finish();
+    // Drop order: /rosout (publishes what is queued), endpoints, nodes, context (disposes the
+    // participant).
+    drop(ep.rosout.take());
+    drop(host);
+    drop(ep);
+    Ok(finished)
+}
