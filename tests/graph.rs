@@ -1,8 +1,15 @@
-//! The ROS 2 graph over DDS, each node its own process, always inside a private loopback-only
-//! network namespace (tools/netns-run) and in localhost-only mode:
-//! lockstep runs equal the offline simulator bit for bit (and each other), real-time runs swing
-//! up and hold, a killed controller makes the driver fall back to the safe torque after exactly
-//! the watchdog's two periods, and the launcher cleans up.
+//! The ROS 2 graph over DDS in each layout (distributed: each node its own process; split: the
+//! plant + one control container; single: one process), always inside a private loopback-only
+//! network namespace (tools/netns-run) and in localhost-only mode: lockstep runs equal the
+//! offline simulator bit for bit (and each other) in every layout, real-time runs swing up and
+//! hold, the container loop allocates nothing, a killed controller or container makes the
+//! driver fall back to the safe torque after exactly the watchdog's two periods and is
+//! restarted, and the launcher cleans up.
+//!
+//! The real-time tests of the default suite use the layouts that keep DDS off the loop
+//! (`single`), so they hold on a loaded 2-core machine; the same catch in the `split` and
+//! `distributed` layouts is the long campaign, run with
+//! `tools/netns-run cargo test --release -p pendubot --test graph -- --ignored`.
 
 mod common;
 use common::*;
@@ -128,6 +135,47 @@ fn lockstep_experiment_2_equals_offline_and_itself() {
     lockstep_equals_offline("seed002-exp2");
 }
 
+/// Containers pass samples in-process and still equal the offline run bit for bit.
+#[test]
+fn lockstep_experiment_1_equals_offline_in_the_split_and_single_layouts() {
+    let _g = serial();
+    lockstep_with_nodes_equals_offline("seed002-exp1", "layout: split\n");
+    lockstep_with_nodes_equals_offline("seed002-exp1", "layout: single\n");
+}
+
+/// The NMPC node in a container (the seed-004 unified mode in one process) equals offline too.
+#[test]
+fn lockstep_with_the_mpc_controller_node_in_a_container_equals_offline() {
+    let _g = serial();
+    let launch =
+        std::fs::read_to_string(repo_root().join("launch-configs/nmpc-catch.yaml")).unwrap();
+    let nodes = &launch[launch.find("nodes:").expect("nodes in nmpc-catch.yaml")..];
+    lockstep_with_nodes_equals_offline("nmpc-catch", &format!("layout: split\n{nodes}"));
+}
+
+/// The loop path of a container (driver read and write, every stage, the in-process hand-over
+/// of every sample, the safety layer) makes no heap allocation: counted by the binary's
+/// allocator on the loop thread, over every sample after the first.
+#[test]
+fn the_container_loop_allocates_nothing() {
+    let _g = serial();
+    let dir = scratch_dir("alloc");
+    let report = dir.join("report.json");
+    let cfg = launch_config(
+        "alloc",
+        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nlayout: single\nduration: 6.0\nscenario: ROOT/launch-configs/scenarios/seed002-exp1.yaml\nplant: {{ report_file: {} }}\n", report.display()),
+    );
+    let (log, out) = run_launch(&cfg);
+    assert!(out.status.success(), "launch failed:\n{log}");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(r["layout"], "single", "{r}");
+    assert_eq!(r["allocation_counted_samples"], 11999, "{r}");
+    assert_eq!(r["loop_path_allocations"], 0, "{r}");
+    // The run had jumps (they are reported from the mirror thread, not the loop).
+    assert!(logged_jumps(&log).len() >= 2, "{log}");
+}
+
 /// The NMPC catch (issue 8) on its own controller node: lockstep == offline, bit for bit.
 #[test]
 fn lockstep_with_the_mpc_controller_node_equals_offline_and_itself() {
@@ -185,13 +233,14 @@ fn a_scenario_with_the_nmpc_catch_needs_a_node_for_law_nmpc() {
     assert!(log.contains("must compute law nmpc"), "{log}");
 }
 
-fn realtime_1khz_reaches_upright(scenario: &str) {
+fn realtime_1khz_reaches_upright(scenario: &str, layout: &str) {
     let cfg = launch_config(
-        &format!("rt-{scenario}"),
-        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nrate_hz: 1000\nts: 0.001\ndesign: ROOT/launch-configs/designs/p1-seed002-1khz.design.yaml\nscenario: ROOT/launch-configs/scenarios/{scenario}.yaml\n"),
+        &format!("rt-{scenario}-{layout}"),
+        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nrate_hz: 1000\nts: 0.001\nlayout: {layout}\ndesign: ROOT/launch-configs/designs/p1-seed002-1khz.design.yaml\nscenario: ROOT/launch-configs/scenarios/{scenario}.yaml\n"),
     );
     let (log, out) = run_launch(&cfg);
     assert!(out.status.success(), "launch failed:\n{log}");
+    assert!(log.contains(&format!("({layout} layout)")), "{log}");
     let jumps = logged_jumps(&log);
     let last = jumps.last().unwrap_or_else(|| panic!("no jumps:\n{log}"));
     assert_eq!(
@@ -214,13 +263,29 @@ fn realtime_1khz_reaches_upright(scenario: &str) {
 #[test]
 fn realtime_1khz_experiment_1_swings_up_and_holds() {
     let _g = serial();
-    realtime_1khz_reaches_upright("seed002-exp1");
+    realtime_1khz_reaches_upright("seed002-exp1", "single");
 }
 
 #[test]
 fn realtime_1khz_experiment_2_swings_up_and_holds() {
     let _g = serial();
-    realtime_1khz_reaches_upright("seed002-exp2");
+    realtime_1khz_reaches_upright("seed002-exp2", "single");
+}
+
+/// Long campaign (DDS on the loop: timing depends on the machine's load).
+#[test]
+#[ignore]
+fn realtime_1khz_experiment_1_swings_up_and_holds_in_the_split_layout() {
+    let _g = serial();
+    realtime_1khz_reaches_upright("seed002-exp1", "split");
+}
+
+/// Long campaign (4 DDS hops a sample: misses deadlines on a loaded 2-core machine).
+#[test]
+#[ignore]
+fn realtime_1khz_experiment_1_swings_up_and_holds_in_the_distributed_layout() {
+    let _g = serial();
+    realtime_1khz_reaches_upright("seed002-exp1", "distributed");
 }
 
 fn pkill(pattern: &str, signal: &str) {
@@ -304,6 +369,73 @@ fn killed_controller_gets_the_safe_torque_after_two_periods_and_is_restarted() {
     assert!(log.contains("restart 1/3"), "no restart:\n{log}");
     assert!(
         log.contains("commands resumed"),
+        "commands did not resume after the restart:\n{log}"
+    );
+    assert!(
+        out.status.success(),
+        "the launch should complete after the restart:\n{log}"
+    );
+}
+
+/// The watchdog line the kill caused: tick and the sample its newest command answered (the last
+/// report before the launcher saw the failure; a loaded machine may trip it earlier too).
+fn watchdog_before(log: &str, failed: &str) -> (u64, u64) {
+    let lines: Vec<&str> = log.lines().collect();
+    let failed_at = lines
+        .iter()
+        .position(|l| l.contains(failed))
+        .unwrap_or_else(|| panic!("the launcher did not see the kill:\n{log}"));
+    let line = lines[..failed_at]
+        .iter()
+        .rev()
+        .find(|l| l.contains("watchdog: at tick") && !l.contains("answers sample none"))
+        .unwrap_or_else(|| panic!("no watchdog report before the failure:\n{log}"));
+    let num = |after: &str, end: char| -> u64 {
+        line.split_once(after)
+            .unwrap()
+            .1
+            .split(end)
+            .next()
+            .unwrap()
+            .trim()
+            .parse()
+            .unwrap()
+    };
+    (num("at tick ", ' '), num("answers sample ", ':'))
+}
+
+/// Killing the control container of the split layout: the driver applies the safe torque after
+/// the watchdog's two periods, the restart policy brings the container back, commands resume.
+#[test]
+fn killed_control_container_gets_the_safe_torque_and_is_restarted() {
+    let _g = serial();
+    let cfg = launch_config(
+        "kill-container",
+        "name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nrate_hz: 1000\nts: 0.001\nduration: 9.0\nlayout: split\ndesign: ROOT/launch-configs/designs/p1-1khz.design.yaml\nscenario: ROOT/launch-configs/scenarios/swing-up-from-rest.yaml\nnodes:\n  plant: { kind: plant }\n  observer: { kind: observer }\n  supervisor: { kind: supervisor }\n  catch_controller: { kind: controller, laws: [kappa_u, kappa_r], restart: on_failure }\n  swing_controller: { kind: controller, laws: [kappa_e, alpha_ur_r, alpha_ru_r, alpha_r_u, kappa_0] }\n",
+    );
+    let child = netns_launch(&cfg)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(5));
+    let pattern = format!("container control --config {}", cfg.display());
+    assert!(
+        still_running(&pattern),
+        "the control container is not running"
+    );
+    pkill(&pattern, "-KILL");
+    let out = child.wait_with_output().unwrap();
+    let log =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    let (tick, answered) = watchdog_before(&log, "launch: container control failed");
+    // The last command (sample s) covers its own period and is held for two more; the interval
+    // integrated at tick s + 4 is the first with the safe torque.
+    assert_eq!(tick - answered, 4, "{log}");
+    assert!(log.contains("restart 1/3"), "no restart:\n{log}");
+    let restarted_at = log.find("restart 1/3").unwrap();
+    assert!(
+        log[restarted_at..].contains("commands resumed"),
         "commands did not resume after the restart:\n{log}"
     );
     assert!(

@@ -61,6 +61,17 @@ struct Report {
     answered: Vec<DisturbanceAck>,
 }
 
+/// The state of the plant loop (one value instead of seven threaded through every function).
+struct PlantLoop<'a> {
+    setup: &'a Setup,
+    host: &'a mut Host,
+    io: Io,
+    driver: Box<dyn Driver>,
+    safety: Safety,
+    report: Report,
+    stop: &'a AtomicBool,
+}
+
 /// Counts this thread's allocations over the segments of the loop path.
 struct AllocMeter {
     at: u64,
@@ -221,20 +232,25 @@ pub fn run(
 ) -> Result<bool> {
     let ns = setup.namespace().to_string();
     let node = ep.node(name)?;
-    let mut io = Io {
+    let io = Io {
         ack: dds::publisher(node, &ns, topics::DISTURBANCE_ACK)?,
         dist: dds::subscription(node, &ns, topics::DISTURBANCE)?,
     };
     let sc = &setup.scenario;
-    let mut driver = driver_for(setup);
     let p = &setup.launch.config.plant;
-    let mut safety = Safety::new(
-        sc.plant.hardware.torque_limit,
-        p.watchdog_periods,
-        p.safe_torque,
-    );
-    let mut report = Report::default();
-    let _ = &mut io;
+    let mut pl = PlantLoop {
+        setup,
+        host,
+        io,
+        driver: driver_for(setup),
+        safety: Safety::new(
+            sc.plant.hardware.torque_limit,
+            p.watchdog_periods,
+            p.safe_torque,
+        ),
+        report: Report::default(),
+        stop,
+    };
     let mode = if setup.lockstep() {
         "lockstep"
     } else {
@@ -244,7 +260,7 @@ pub fn run(
         "{} samples at Ts = {} s ({mode}, {} layout), domain {}, {}",
         setup.samples(),
         sc.ts,
-        host.layout,
+        pl.host.layout,
         setup.network.domain_id,
         if setup.network.localhost_only {
             "localhost only"
@@ -256,26 +272,17 @@ pub fn run(
         std::thread::sleep(Duration::from_secs_f64(p.startup_delay_s));
     }
     let finished = if setup.lockstep() {
-        lockstep(
-            setup,
-            host,
-            &io,
-            driver.as_mut(),
-            &mut safety,
-            &mut report,
-            stop,
-        )
+        lockstep(&mut pl)
     } else {
-        realtime(
-            setup,
-            host,
-            &io,
-            driver.as_mut(),
-            &mut safety,
-            &mut report,
-            stop,
-        )
+        realtime(&mut pl)
     };
+    let PlantLoop {
+        host,
+        driver,
+        safety,
+        report,
+        ..
+    } = pl;
     let snap = PlantSnap::of(&report, &safety, driver.time(), host.layout, true);
     info!("{}", snap.summary(setup.lockstep()));
     if crate::alloc_probe::installed() {
@@ -442,15 +449,19 @@ fn serve_disturbances(setup: &Setup, io: &Io, driver: &mut dyn Driver, report: &
     }
 }
 
-fn lockstep(
-    setup: &Setup,
-    host: &mut Host,
-    io: &Io,
-    driver: &mut dyn Driver,
-    safety: &mut Safety,
-    report: &mut Report,
-    stop: &AtomicBool,
-) -> bool {
+fn lockstep(pl: &mut PlantLoop) -> bool {
+    let PlantLoop {
+        setup,
+        host,
+        io,
+        driver,
+        safety,
+        report,
+        stop,
+    } = pl;
+    let (setup, stop, io): (&Setup, &AtomicBool, &Io) = (*setup, *stop, io);
+    let host: &mut Host = host;
+    let driver: &mut dyn Driver = driver.as_mut();
     let p = &setup.launch.config.plant;
     let retry = Duration::from_secs_f64(p.retry_interval_s);
     let mut effort = 0.0;
@@ -545,17 +556,26 @@ fn lockstep(
         if k > 0 {
             report.counted_samples += 1;
         }
-        if last_diag.elapsed() >= Duration::from_secs(1) {
-            host.plant_diagnostics(
-                PlantSnap::of(report, safety, driver.time(), host.layout, false),
-                false,
-            );
-            host.diagnostics(false);
-            last_diag = Instant::now();
-        }
+        diagnostics_1hz(host, report, safety, driver, &mut last_diag);
         meter.end(report);
     }
     true
+}
+
+/// The plant's and the process's nodes' /diagnostics, once a second.
+fn diagnostics_1hz(
+    host: &mut Host,
+    report: &Report,
+    safety: &Safety,
+    driver: &dyn Driver,
+    last: &mut Instant,
+) {
+    if last.elapsed() >= Duration::from_secs(1) {
+        let snap = PlantSnap::of(report, safety, driver.time(), host.layout, false);
+        host.plant_diagnostics(snap, false);
+        host.diagnostics(false);
+        *last = Instant::now();
+    }
 }
 
 /// Takes the commands that reached the plant: into the safety layer, latency of those that
@@ -582,15 +602,19 @@ fn take_commands(
     host.inbox.clear();
 }
 
-fn realtime(
-    setup: &Setup,
-    host: &mut Host,
-    io: &Io,
-    driver: &mut dyn Driver,
-    safety: &mut Safety,
-    report: &mut Report,
-    stop: &AtomicBool,
-) -> bool {
+fn realtime(pl: &mut PlantLoop) -> bool {
+    let PlantLoop {
+        setup,
+        host,
+        io,
+        driver,
+        safety,
+        report,
+        stop,
+    } = pl;
+    let (setup, stop, io): (&Setup, &AtomicBool, &Io) = (*setup, *stop, io);
+    let host: &mut Host = host;
+    let driver: &mut dyn Driver = driver.as_mut();
     let p = &setup.launch.config.plant;
     let n = setup.samples();
     let period = Duration::from_secs_f64(setup.clock.ts);
@@ -715,14 +739,7 @@ fn realtime(
         pub_wall[(k as usize) % RING] = wall_nanos();
         report.published += 1;
         host.publish(joints(setup, driver, k, y, effort));
-        if last_diag.elapsed() >= Duration::from_secs(1) {
-            host.plant_diagnostics(
-                PlantSnap::of(report, safety, driver.time(), host.layout, false),
-                false,
-            );
-            host.diagnostics(false);
-            last_diag = Instant::now();
-        }
+        diagnostics_1hz(host, report, safety, driver, &mut last_diag);
         meter.end(report);
     }
     let held_back = watchdog_limit.take_suppressed();

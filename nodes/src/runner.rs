@@ -40,6 +40,8 @@ use tracing::{info, warn};
 const IDLE_WAKE: Duration = Duration::from_millis(100);
 /// Samples queued for the mirror thread (a few periods; a full queue drops, counted).
 const MIRROR_QUEUE: usize = 1024;
+/// How often the mirror thread looks at its queue.
+const MIRROR_PERIOD: Duration = Duration::from_millis(1);
 /// Commands a local plant can receive between two of its ticks.
 const INBOX: usize = 256;
 pub const JOINTS: [&str; 2] = ["shoulder", "elbow"];
@@ -359,9 +361,21 @@ fn mirror_loop(rx: Receiver<MirrorMsg>, c: Convert, p: MirrorPubs, lockstep: boo
             "/diagnostics",
         );
     };
-    while let Ok(m) = rx.recv() {
+    // The mirror drains its queue every millisecond: the loop's `try_send` then never has a
+    // waiting receiver to wake (no syscall on the loop path), and the DDS writes of a period
+    // are done in one go.
+    let mut closing = false;
+    while !closing {
+        let m = match rx.try_recv() {
+            Ok(m) => m,
+            Err(std::sync::mpsc::TryRecvError::Empty) => {
+                std::thread::sleep(MIRROR_PERIOD);
+                continue;
+            }
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => break,
+        };
         match m {
-            MirrorMsg::Stop => break,
+            MirrorMsg::Stop => closing = true,
             MirrorMsg::Sample { s, synced, fresh } => match s {
                 Sample::Joints {
                     k,
@@ -647,6 +661,19 @@ impl DdsIn {
     }
 }
 
+/// A subscription registered with the reactor under `token`.
+fn subscribe<M: pendubot_msgs::RosMessage + 'static>(
+    node: &mut ros2_client::Node,
+    ns: &str,
+    t: (&str, dds::QosClass),
+    reactor: &Reactor,
+    token: usize,
+) -> Result<Subscription<M>> {
+    let mut s = dds::subscription(node, ns, t)?;
+    reactor.register(&mut s, token)?;
+    Ok(s)
+}
+
 /// A command that reached the process's plant (in-process or over DDS).
 #[derive(Debug, Clone, Copy)]
 pub struct Received {
@@ -769,26 +796,17 @@ impl Host {
                 .unwrap_or_default();
             let node = ep.node(&reader)?;
             let token = inputs.len();
+            let r = &reactor;
             let input = match t {
                 Topic::Joints => {
-                    let mut s = dds::subscription(node, &ns, topics::JOINT_STATES)?;
-                    reactor.register(&mut s, token)?;
-                    DdsIn::Joints(s)
+                    DdsIn::Joints(subscribe(node, &ns, topics::JOINT_STATES, r, token)?)
                 }
                 Topic::Estimate => {
-                    let mut s = dds::subscription(node, &ns, topics::STATE_ESTIMATE)?;
-                    reactor.register(&mut s, token)?;
-                    DdsIn::Estimate(s)
+                    DdsIn::Estimate(subscribe(node, &ns, topics::STATE_ESTIMATE, r, token)?)
                 }
-                Topic::Status => {
-                    let mut s = dds::subscription(node, &ns, topics::STATUS)?;
-                    reactor.register(&mut s, token)?;
-                    DdsIn::Status(s)
-                }
+                Topic::Status => DdsIn::Status(subscribe(node, &ns, topics::STATUS, r, token)?),
                 Topic::Command => {
-                    let mut s = dds::subscription(node, &ns, topics::TORQUE_COMMAND)?;
-                    reactor.register(&mut s, token)?;
-                    DdsIn::Command(s)
+                    DdsIn::Command(subscribe(node, &ns, topics::TORQUE_COMMAND, r, token)?)
                 }
             };
             inputs.push(input);

@@ -68,15 +68,7 @@ impl Latency {
         }
     }
     pub fn summary(&self) -> String {
-        format!(
-            "n={} p50={:.0}us p99={:.0}us p99.9={:.0}us max={:.0}us mean={:.1}us",
-            self.count,
-            self.percentile_us(0.5),
-            self.percentile_us(0.99),
-            self.percentile_us(0.999),
-            self.max_us(),
-            self.mean_us()
-        )
+        self.snap().summary()
     }
     /// The percentiles as a `Copy` value (what /diagnostics reports; no allocation).
     pub fn snap(&self) -> LatSnap {
@@ -108,16 +100,7 @@ impl Latency {
         out
     }
     pub fn key_values(&self, prefix: &str) -> Vec<KeyValue> {
-        let kv = |k: &str, v: String| KeyValue {
-            key: format!("{prefix}{k}"),
-            value: v,
-        };
-        vec![
-            kv("samples", self.count.to_string()),
-            kv("p50_us", format!("{:.0}", self.percentile_us(0.5))),
-            kv("p99_us", format!("{:.0}", self.percentile_us(0.99))),
-            kv("max_us", format!("{:.0}", self.max_us())),
-        ]
+        self.snap().key_values(prefix)
     }
 }
 
