@@ -155,7 +155,8 @@ fn lockstep_with_the_mpc_controller_node_in_a_container_equals_offline() {
 
 /// The loop path of a container (driver read and write, every stage, the in-process hand-over
 /// of every sample, the safety layer) makes no heap allocation: counted by the binary's
-/// allocator on the loop thread, over every sample after the first.
+/// allocator on the loop thread, over every sample after the first; the container pinned to a
+/// CPU with its memory locked.
 #[test]
 fn the_container_loop_allocates_nothing() {
     let _g = serial();
@@ -163,10 +164,16 @@ fn the_container_loop_allocates_nothing() {
     let report = dir.join("report.json");
     let cfg = launch_config(
         "alloc",
-        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nlayout: single\nduration: 6.0\nscenario: ROOT/launch-configs/scenarios/seed002-exp1.yaml\nplant: {{ report_file: {} }}\n", report.display()),
+        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nduration: 6.0\nscenario: ROOT/launch-configs/scenarios/seed002-exp1.yaml\nplant: {{ report_file: {} }}\ncontainers:\n  rt: {{ nodes: [plant, observer, supervisor, catch_controller, swing_controller], cpu_affinity: [0], lock_memory: true }}\n", report.display()),
     );
     let (log, out) = run_launch(&cfg);
     assert!(out.status.success(), "launch failed:\n{log}");
+    // The process's real-time options were applied (or refused with a warning, never silently).
+    assert!(log.contains("pinned to CPUs [0]"), "{log}");
+    assert!(
+        log.contains("memory locked") || log.contains("cannot lock memory"),
+        "{log}"
+    );
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(r["layout"], "single", "{r}");
@@ -240,7 +247,7 @@ fn realtime_1khz_reaches_upright(scenario: &str, layout: &str) {
     );
     let (log, out) = run_launch(&cfg);
     assert!(out.status.success(), "launch failed:\n{log}");
-    assert!(log.contains(&format!("({layout} layout)")), "{log}");
+    assert!(log.contains(&format!("{layout} layout, domain")), "{log}");
     let jumps = logged_jumps(&log);
     let last = jumps.last().unwrap_or_else(|| panic!("no jumps:\n{log}"));
     assert_eq!(
@@ -258,6 +265,12 @@ fn realtime_1khz_reaches_upright(scenario: &str, layout: &str) {
         "{x:?}\n{log}"
     );
     assert!(log.contains("loop latency"), "no latency report:\n{log}");
+    if layout == "single" {
+        // No DDS on the loop: the command of k is computed before tick k + 1, and nothing on
+        // the loop path allocates.
+        assert!(log.contains("missed deadlines 0,"), "{log}");
+        assert!(log.contains("loop path: 0 heap allocations"), "{log}");
+    }
 }
 
 #[test]

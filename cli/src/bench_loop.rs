@@ -262,9 +262,9 @@ pub fn run(
                 f("latency_p99_us"),
                 f("latency_p999_us"),
                 f("latency_max_us"),
-                l["missed_deadlines"],
+                l["missed_deadlines"].as_u64().unwrap_or(0),
                 100.0 * r.missed_deadline_rate,
-                l["safe_torque_samples"],
+                l["safe_torque_samples"].as_u64().unwrap_or(0),
                 if r.caught { "yes" } else { "NO" },
                 match met {
                     Some(true) => "met",

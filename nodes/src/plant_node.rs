@@ -72,6 +72,31 @@ struct PlantLoop<'a> {
     stop: &'a AtomicBool,
 }
 
+type Parts<'s> = (
+    &'s Setup,
+    &'s mut Host,
+    &'s Io,
+    &'s mut dyn Driver,
+    &'s mut Safety,
+    &'s mut Report,
+    &'s AtomicBool,
+);
+
+impl PlantLoop<'_> {
+    /// Its parts, borrowed apart.
+    fn parts(&mut self) -> Parts<'_> {
+        (
+            self.setup,
+            &mut *self.host,
+            &self.io,
+            self.driver.as_mut(),
+            &mut self.safety,
+            &mut self.report,
+            self.stop,
+        )
+    }
+}
+
 /// Counts this thread's allocations over the segments of the loop path.
 struct AllocMeter {
     at: u64,
@@ -257,7 +282,7 @@ pub fn run(
         "real time"
     };
     info!(
-        "{} samples at Ts = {} s ({mode}, {} layout), domain {}, {}",
+        "{} samples at Ts = {} s ({mode}), {} layout, domain {}, {}",
         setup.samples(),
         sc.ts,
         pl.host.layout,
@@ -450,18 +475,7 @@ fn serve_disturbances(setup: &Setup, io: &Io, driver: &mut dyn Driver, report: &
 }
 
 fn lockstep(pl: &mut PlantLoop) -> bool {
-    let PlantLoop {
-        setup,
-        host,
-        io,
-        driver,
-        safety,
-        report,
-        stop,
-    } = pl;
-    let (setup, stop, io): (&Setup, &AtomicBool, &Io) = (*setup, *stop, io);
-    let host: &mut Host = host;
-    let driver: &mut dyn Driver = driver.as_mut();
+    let (setup, host, io, driver, safety, report, stop) = pl.parts();
     let p = &setup.launch.config.plant;
     let retry = Duration::from_secs_f64(p.retry_interval_s);
     let mut effort = 0.0;
@@ -603,18 +617,7 @@ fn take_commands(
 }
 
 fn realtime(pl: &mut PlantLoop) -> bool {
-    let PlantLoop {
-        setup,
-        host,
-        io,
-        driver,
-        safety,
-        report,
-        stop,
-    } = pl;
-    let (setup, stop, io): (&Setup, &AtomicBool, &Io) = (*setup, *stop, io);
-    let host: &mut Host = host;
-    let driver: &mut dyn Driver = driver.as_mut();
+    let (setup, host, io, driver, safety, report, stop) = pl.parts();
     let p = &setup.launch.config.plant;
     let n = setup.samples();
     let period = Duration::from_secs_f64(setup.clock.ts);

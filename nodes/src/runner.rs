@@ -361,18 +361,26 @@ fn mirror_loop(rx: Receiver<MirrorMsg>, c: Convert, p: MirrorPubs, lockstep: boo
             "/diagnostics",
         );
     };
-    // The mirror drains its queue every millisecond: the loop's `try_send` then never has a
-    // waiting receiver to wake (no syscall on the loop path), and the DDS writes of a period
-    // are done in one go.
+    // Real time: the mirror drains its queue every millisecond, so the loop's `try_send` never
+    // has a waiting receiver to wake (no syscall on the loop path). Lockstep (as fast as the
+    // loop goes): it wakes per sample, so that subscribers with a short history (the loop QoS
+    // keeps 4) are not handed bursts.
     let mut closing = false;
     while !closing {
-        let m = match rx.try_recv() {
-            Ok(m) => m,
-            Err(std::sync::mpsc::TryRecvError::Empty) => {
-                std::thread::sleep(MIRROR_PERIOD);
-                continue;
+        let m = if lockstep {
+            match rx.recv() {
+                Ok(m) => m,
+                Err(_) => break,
             }
-            Err(std::sync::mpsc::TryRecvError::Disconnected) => break,
+        } else {
+            match rx.try_recv() {
+                Ok(m) => m,
+                Err(std::sync::mpsc::TryRecvError::Empty) => {
+                    std::thread::sleep(MIRROR_PERIOD);
+                    continue;
+                }
+                Err(std::sync::mpsc::TryRecvError::Disconnected) => break,
+            }
         };
         match m {
             MirrorMsg::Stop => closing = true,
