@@ -153,10 +153,10 @@ fn lockstep_with_the_mpc_controller_node_in_a_container_equals_offline() {
     lockstep_with_nodes_equals_offline("nmpc-catch", &format!("layout: split\n{nodes}"));
 }
 
-/// The loop path of a container (driver read and write, every stage, the in-process hand-over
-/// of every sample, the safety layer) makes no heap allocation: counted by the binary's
-/// allocator on the loop thread, over every sample after the first; the container pinned to a
-/// CPU with its memory locked.
+/// The real-time loop path of a container (driver read and write, every stage, the in-process
+/// hand-over of every sample, the safety layer, the hand-over to the DDS mirror thread) makes
+/// no heap allocation at 2 kHz: counted by the binary's allocator on the loop thread, over every
+/// sample; the container pinned to a CPU with its memory locked.
 #[test]
 fn the_container_loop_allocates_nothing() {
     let _g = serial();
@@ -164,7 +164,7 @@ fn the_container_loop_allocates_nothing() {
     let report = dir.join("report.json");
     let cfg = launch_config(
         "alloc",
-        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nduration: 6.0\nscenario: ROOT/launch-configs/scenarios/seed002-exp1.yaml\nplant: {{ report_file: {} }}\ncontainers:\n  rt: {{ nodes: [plant, observer, supervisor, catch_controller, swing_controller], cpu_affinity: [0], lock_memory: true }}\n", report.display()),
+        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nrate_hz: 2000\nduration: 6.0\nscenario: ROOT/launch-configs/scenarios/seed002-exp1.yaml\nplant: {{ report_file: {} }}\ncontainers:\n  rt: {{ nodes: [plant, observer, supervisor, catch_controller, swing_controller], cpu_affinity: [0], lock_memory: true }}\n", report.display()),
     );
     let (log, out) = run_launch(&cfg);
     assert!(out.status.success(), "launch failed:\n{log}");
@@ -177,7 +177,8 @@ fn the_container_loop_allocates_nothing() {
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(r["layout"], "single", "{r}");
-    assert_eq!(r["allocation_counted_samples"], 11999, "{r}");
+    assert_eq!(r["allocation_counted_samples"], 12000, "{r}");
+    assert_eq!(r["missed_deadlines"], 0, "{r}");
     assert_eq!(r["loop_path_allocations"], 0, "{r}");
     // The run had jumps (they are reported from the mirror thread, not the loop).
     assert!(logged_jumps(&log).len() >= 2, "{log}");

@@ -9,8 +9,9 @@
 //! Passing: a sample whose consumer is in the same process is handed over in-process,
 //! synchronously, as a plain `Copy` value (no DDS, no allocation). Every topic is still
 //! published on DDS so tools and foreign peers see the same graph: synchronously from the loop
-//! thread when a node of another process consumes it on the loop, otherwise from the process's
-//! *mirror* thread (a bounded queue; the loop never waits for it). The plant/driver loop
+//! thread when a node of another process consumes it on the loop, otherwise (real time) from the
+//! process's *mirror* thread (a bounded queue; the loop never waits for it) or (lockstep, not
+//! timed) from the loop thread too, at the loop's pace. The plant/driver loop
 //! (`plant_node.rs`) is the clock of the process that hosts it and drives the host.
 
 use crate::config::{NodeKind, ProcessSpec};
@@ -349,41 +350,49 @@ struct MirrorPubs {
     print_jumps: bool,
 }
 
-fn mirror_loop(rx: Receiver<MirrorMsg>, c: Convert, p: MirrorPubs, lockstep: bool) {
+/// Publishes what the loop hands over (a thread of its own in real time; inline, on the loop
+/// thread, in lockstep).
+struct Mirror {
+    c: Convert,
+    p: MirrorPubs,
+    lockstep: bool,
+}
+
+/// The mirror thread (real time). It drains its queue every millisecond, so the loop's
+/// `try_send` never has a waiting receiver to wake (no syscall on the loop path).
+fn mirror_loop(rx: Receiver<MirrorMsg>, mirror: Mirror) {
     crate::rt::normal_thread();
-    let diag = |publ: &Publisher<DiagnosticArray>, status: DiagnosticStatus| {
-        dds::send(
-            publ,
-            DiagnosticArray {
-                header: c.clock.header(0),
-                status: vec![status],
-            },
-            "/diagnostics",
-        );
-    };
-    // Real time: the mirror drains its queue every millisecond, so the loop's `try_send` never
-    // has a waiting receiver to wake (no syscall on the loop path). Lockstep (as fast as the
-    // loop goes): it wakes per sample, so that subscribers with a short history (the loop QoS
-    // keeps 4) are not handed bursts.
-    let mut closing = false;
-    while !closing {
-        let m = if lockstep {
-            match rx.recv() {
-                Ok(m) => m,
-                Err(_) => break,
+    loop {
+        let m = match rx.try_recv() {
+            Ok(m) => m,
+            Err(std::sync::mpsc::TryRecvError::Empty) => {
+                std::thread::sleep(MIRROR_PERIOD);
+                continue;
             }
-        } else {
-            match rx.try_recv() {
-                Ok(m) => m,
-                Err(std::sync::mpsc::TryRecvError::Empty) => {
-                    std::thread::sleep(MIRROR_PERIOD);
-                    continue;
-                }
-                Err(std::sync::mpsc::TryRecvError::Disconnected) => break,
-            }
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => break,
+        };
+        if !mirror.handle(m) {
+            break;
+        }
+    }
+}
+
+impl Mirror {
+    /// Publishes one hand-over; false at the end.
+    fn handle(&self, m: MirrorMsg) -> bool {
+        let (c, p, lockstep) = (&self.c, &self.p, self.lockstep);
+        let diag = |publ: &Publisher<DiagnosticArray>, status: DiagnosticStatus| {
+            dds::send(
+                publ,
+                DiagnosticArray {
+                    header: c.clock.header(0),
+                    status: vec![status],
+                },
+                "/diagnostics",
+            );
         };
         match m {
-            MirrorMsg::Stop => closing = true,
+            MirrorMsg::Stop => return false,
             MirrorMsg::Sample { s, synced, fresh } => match s {
                 Sample::Joints {
                     k,
@@ -450,7 +459,9 @@ fn mirror_loop(rx: Receiver<MirrorMsg>, c: Convert, p: MirrorPubs, lockstep: boo
                 }
             },
             MirrorMsg::NodeDiag { node, snap, last } => {
-                let Some(pb) = p.diag.get(node) else { continue };
+                let Some(pb) = p.diag.get(node) else {
+                    return true;
+                };
                 let kv = |k: &str, v: String| KeyValue {
                     key: k.into(),
                     value: v,
@@ -482,6 +493,7 @@ fn mirror_loop(rx: Receiver<MirrorMsg>, c: Convert, p: MirrorPubs, lockstep: boo
                 }
             }
         }
+        true
     }
 }
 
@@ -702,7 +714,9 @@ pub struct Host {
     nodes: Vec<Hosted>,
     inputs: Vec<DdsIn>,
     sync: SyncPubs,
-    mirror_tx: SyncSender<MirrorMsg>,
+    mirror_tx: Option<SyncSender<MirrorMsg>>,
+    /// Lockstep: the mirror runs on the loop thread.
+    inline: Option<Mirror>,
     mirror: Option<std::thread::JoinHandle<()>>,
     pub reactor: Reactor,
     /// Commands for the local plant, drained by its loop.
@@ -893,12 +907,23 @@ impl Host {
                 mp.commands.push(cmd);
             }
         }
-        let (mirror_tx, rx) = sync_channel(MIRROR_QUEUE);
-        let (c2, lockstep) = (conv.clone(), setup.lockstep());
-        let mirror = std::thread::Builder::new()
-            .name("dds-mirror".into())
-            .spawn(move || mirror_loop(rx, c2, mp, lockstep))
-            .map_err(|e| anyhow!("cannot start the DDS mirror thread: {e}"))?;
+        let mirror = Mirror {
+            c: conv.clone(),
+            p: mp,
+            lockstep: setup.lockstep(),
+        };
+        // Lockstep (not timed) publishes from the loop thread at the loop's pace, as one loop
+        // did before containers; real time hands over to the mirror thread.
+        let (mirror_tx, inline, thread) = if setup.lockstep() {
+            (None, Some(mirror), None)
+        } else {
+            let (tx, rx) = sync_channel(MIRROR_QUEUE);
+            let t = std::thread::Builder::new()
+                .name("dds-mirror".into())
+                .spawn(move || mirror_loop(rx, mirror))
+                .map_err(|e| anyhow!("cannot start the DDS mirror thread: {e}"))?;
+            (Some(tx), None, Some(t))
+        };
         Ok(Self {
             lockstep: setup.lockstep(),
             container: members.len() > 1,
@@ -908,7 +933,8 @@ impl Host {
             inputs,
             sync,
             mirror_tx,
-            mirror: Some(mirror),
+            inline,
+            mirror: thread,
             reactor,
             inbox: Vec::with_capacity(INBOX),
             inbox_dropped: 0,
@@ -920,17 +946,25 @@ impl Host {
         })
     }
 
-    /// Queues for the mirror, yielding while the queue is full (no allocation, unlike a
-    /// blocking send's first waiter registration).
-    fn send_waiting(&mut self, mut m: MirrorMsg) {
+    /// Hands over to the mirror: inline in lockstep; in real time without waiting (a full queue
+    /// drops, counted) unless `must` (jumps, final diagnostics), which yields until there is
+    /// room (no allocation, unlike a blocking send's first waiter registration).
+    fn to_mirror(&mut self, mut m: MirrorMsg, must: bool) {
+        if let Some(mirror) = &self.inline {
+            mirror.handle(m);
+            return;
+        }
+        let Some(tx) = &self.mirror_tx else {
+            return;
+        };
         loop {
-            match self.mirror_tx.try_send(m) {
+            match tx.try_send(m) {
                 Ok(()) => return,
-                Err(std::sync::mpsc::TrySendError::Full(back)) => {
+                Err(std::sync::mpsc::TrySendError::Full(back)) if must => {
                     m = back;
                     std::thread::yield_now();
                 }
-                Err(std::sync::mpsc::TrySendError::Disconnected(_)) => {
+                Err(_) => {
                     self.mirror_dropped += 1;
                     return;
                 }
@@ -951,15 +985,11 @@ impl Host {
     fn emit(&mut self, origin: Option<usize>, s: Sample, fresh: bool) {
         let synced = self.sync.publish(&self.conv, &s);
         let m = MirrorMsg::Sample { s, synced, fresh };
-        // Lockstep publishes everything (it waits for the mirror); real time never waits,
-        // except for a sample with jumps, which must be reported.
+        // Real time never waits for the mirror, except for a sample with jumps, which must be
+        // reported.
         let jumped = fresh
             && matches!(s, Sample::Status { d, .. } if d.mode_jump.is_some() || d.path_jump.is_some());
-        if self.lockstep || jumped {
-            self.send_waiting(m);
-        } else if self.mirror_tx.try_send(m).is_err() {
-            self.mirror_dropped += 1;
-        }
+        self.to_mirror(m, jumped);
         let rx = if self.has_plant && matches!(s, Sample::Command { .. }) {
             wall_nanos()
         } else {
@@ -1068,21 +1098,13 @@ impl Host {
                 snap: self.nodes[node].stats.snap(),
                 last,
             };
-            if last || self.lockstep {
-                self.send_waiting(m);
-            } else if self.mirror_tx.try_send(m).is_err() {
-                self.mirror_dropped += 1;
-            }
+            self.to_mirror(m, last);
         }
     }
 
     /// The plant's /diagnostics status (published by the mirror thread).
     pub fn plant_diagnostics(&mut self, snap: crate::plant_node::PlantSnap, last: bool) {
-        if last || self.lockstep {
-            self.send_waiting(MirrorMsg::Plant(snap));
-        } else if self.mirror_tx.try_send(MirrorMsg::Plant(snap)).is_err() {
-            self.mirror_dropped += 1;
-        }
+        self.to_mirror(MirrorMsg::Plant(snap), last);
     }
 
     /// Runs a process without a plant: wakes on its subscriptions until stopped.
@@ -1099,7 +1121,9 @@ impl Host {
     pub fn finish(&mut self) {
         self.diagnostics(true);
         // The final messages must not be dropped: block on the queue now.
-        let _ = self.mirror_tx.send(MirrorMsg::Stop);
+        if let Some(tx) = self.mirror_tx.take() {
+            let _ = tx.send(MirrorMsg::Stop);
+        }
         if let Some(t) = self.mirror.take() {
             let _ = t.join();
         }
