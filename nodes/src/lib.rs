@@ -6,6 +6,7 @@
 //! controller nodes that each compute a set of laws. [`launch`] starts them as processes.
 
 pub mod bagging;
+pub mod command_gaps;
 pub mod config;
 pub mod convert;
 pub mod dds;

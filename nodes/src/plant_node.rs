@@ -8,6 +8,7 @@
 //! command the watchdog accepts (ZOH), then sample k is published. A command for k−1 that has not
 //! arrived by tick k is a missed deadline.
 
+use crate::command_gaps::{CommandGaps, LONG_GAP_S};
 use crate::dds::{self, topics, Reactor};
 use crate::driver::{Driver, Override, Safety, SimDriver};
 use crate::graph::Setup;
@@ -59,6 +60,8 @@ struct Report {
     published: u64,
     /// Acknowledgements sent (requests are few; a repeated id is answered from here).
     answered: Vec<DisturbanceAck>,
+    /// Stretches without a fresh command (real time) and who sent commands.
+    gaps: CommandGaps,
 }
 
 pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
@@ -127,7 +130,7 @@ pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
     } else {
         realtime(setup, &io, &mut driver, &mut safety, &mut report, stop)
     };
-    let summary = summary_line(&report, &safety, setup.lockstep());
+    let summary = summary_line(&report, &safety, setup.lockstep(), sc.ts);
     info!("{summary}");
     if let Some(x) = driver.true_state() {
         let w_u = pendubot_core::model::energy::w(
@@ -160,6 +163,10 @@ pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
 /// The run's statistics as JSON (for `pendubot bench loop`).
 fn report_json(setup: &Setup, r: &Report, s: &Safety, steps: u64, finished: bool) -> String {
     let l = &r.latency;
+    let gap_ms = r
+        .gaps
+        .longest_so_far()
+        .map_or(0.0, |g| g.ms(setup.clock.ts));
     let c = &s.counters;
     let num = |v: f64| {
         if v.is_finite() {
@@ -169,7 +176,7 @@ fn report_json(setup: &Setup, r: &Report, s: &Safety, steps: u64, finished: bool
         }
     };
     format!(
-        "{{\"clock\": \"{}\", \"ts\": {}, \"samples\": {steps}, \"finished\": {finished}, \"latency_samples\": {}, \"latency_p50_us\": {}, \"latency_p99_us\": {}, \"latency_p999_us\": {}, \"latency_max_us\": {}, \"latency_mean_us\": {}, \"missed_deadlines\": {}, \"late_ticks\": {}, \"timeouts\": {}, \"republications\": {}, \"safe_torque_samples\": {}, \"non_finite_rejected\": {}, \"saturated\": {}}}\n",
+        "{{\"clock\": \"{}\", \"ts\": {}, \"samples\": {steps}, \"finished\": {finished}, \"latency_samples\": {}, \"latency_p50_us\": {}, \"latency_p99_us\": {}, \"latency_p999_us\": {}, \"latency_max_us\": {}, \"latency_mean_us\": {}, \"missed_deadlines\": {}, \"late_ticks\": {}, \"timeouts\": {}, \"republications\": {}, \"safe_torque_samples\": {}, \"non_finite_rejected\": {}, \"saturated\": {}, \"longest_command_gap_ms\": {gap_ms:.1}, \"long_command_gaps\": {}}}\n",
         if setup.lockstep() { "lockstep" } else { "realtime" },
         setup.clock.ts,
         l.count(),
@@ -184,11 +191,12 @@ fn report_json(setup: &Setup, r: &Report, s: &Safety, steps: u64, finished: bool
         r.retries,
         c.stale,
         c.non_finite,
-        c.saturated
+        c.saturated,
+        r.gaps.long_gaps
     )
 }
 
-fn summary_line(r: &Report, s: &Safety, lockstep: bool) -> String {
+fn summary_line(r: &Report, s: &Safety, lockstep: bool, ts: f64) -> String {
     let c = &s.counters;
     let mut line = format!(
         "loop latency (joint_states -> torque_command) {}; commands {}, saturated {}, non-finite rejected {}, safe-torque samples {}",
@@ -205,8 +213,10 @@ fn summary_line(r: &Report, s: &Safety, lockstep: bool) -> String {
         );
     } else {
         line += &format!(
-            ", missed deadlines {}, late ticks {}",
-            r.missed_deadlines, r.late_ticks
+            ", missed deadlines {}, late ticks {}; {}",
+            r.missed_deadlines,
+            r.late_ticks,
+            r.gaps.summary(ts)
         );
     }
     line
@@ -439,6 +449,11 @@ fn realtime(
     }
     // Sample 0 was just answered with a command computed from y0; the clock starts now.
     let t0 = Instant::now();
+    info!(
+        "real-time clock started: tick k is due k × {:.3} ms from now (sample 0 answered after {:.2} s)",
+        setup.clock.ts * 1e3,
+        t_start.elapsed().as_secs_f64()
+    );
     pub_wall[0] = wall_nanos();
     publish_sample(setup, io, driver, 0, y0, 0.0, report);
     let mut effort = 0.0;
@@ -446,6 +461,7 @@ fn realtime(
     // A loaded machine can trip the watchdog at loop rate: report the first ones, then 1/s.
     let (mut watchdog_limit, mut resumed_limit) = (RateLimit::LOOP, RateLimit::LOOP);
     let mut last_diag = Instant::now();
+    let long_gap_ticks = ((LONG_GAP_S / setup.clock.ts).ceil() as u64).max(1);
     for k in 1..=n {
         let tick = t0 + period * k as u32;
         sleep_until(tick);
@@ -466,6 +482,7 @@ fn realtime(
                 );
                 continue;
             }
+            report.gaps.command_from(&c.source, c.sample);
             if c.sample + (RING as u64) > k && c.sample < k {
                 let rx = info
                     .received_timestamp()
@@ -480,6 +497,33 @@ fn realtime(
         }
         serve_disturbances(setup, io, driver, report);
         let (u, why) = safety.torque_for(k - 1);
+        // A long stretch without commands (a stopped or dead upstream node) is always reported,
+        // when it becomes long and when it ends, whatever the rate limit of the short ones.
+        let ended = report.gaps.tick(k, why.is_some(), safety.latest_sample());
+        if let Some(g) = report.gaps.open().filter(|g| g.ticks == long_gap_ticks) {
+            warn!(
+                "watchdog: no torque command for {:.0} ms (since tick {}; the newest command answers sample {}): holding the safe torque {}",
+                g.ms(setup.clock.ts),
+                g.from_tick,
+                g.newest_before.map_or("none".to_string(), |s| s.to_string()),
+                p.safe_torque
+            );
+        }
+        let long_gap = ended.filter(|g| g.ticks >= long_gap_ticks);
+        if let Some(g) = ended {
+            report.gaps.closed(g, setup.clock.ts);
+        }
+        if let (Some(g), true) = (long_gap, in_watchdog) {
+            in_watchdog = false;
+            info!(
+                "commands resumed at tick {k} after {:.0} ms without a fresh torque command: the safe torque {} was held over ticks {}..={} ({} samples)",
+                g.ms(setup.clock.ts),
+                p.safe_torque,
+                g.from_tick,
+                k - 1,
+                g.ticks
+            );
+        }
         match (why, in_watchdog) {
             (Some(_), false) => {
                 in_watchdog = true;
@@ -558,17 +602,38 @@ fn publish_diagnostics(
         kv("timeouts", r.timeouts.to_string()),
         kv("republications", r.retries.to_string()),
         kv("disturbances", r.disturbances.to_string()),
+        kv(
+            "command_gap_open_ms",
+            format!("{:.0}", r.gaps.open().map_or(0.0, |g| g.ms(setup.clock.ts))),
+        ),
+        kv(
+            "longest_command_gap_ms",
+            format!(
+                "{:.0}",
+                r.gaps
+                    .longest_so_far()
+                    .map_or(0.0, |g| g.ms(setup.clock.ts))
+            ),
+        ),
+        kv("long_command_gaps", r.gaps.long_gaps.to_string()),
         kv("final", last.to_string()),
     ]);
-    let level = if r.timeouts > 0 || r.missed_deadlines > 0 {
+    let stale_now = r.gaps.open_reason(setup.clock.ts);
+    let level = if stale_now.is_some() {
+        DiagnosticStatus::ERROR
+    } else if r.timeouts > 0 || r.missed_deadlines > 0 {
         DiagnosticStatus::WARN
     } else {
         DiagnosticStatus::OK
     };
+    let summary = summary_line(r, s, setup.lockstep(), setup.clock.ts);
     let status = DiagnosticStatus {
         level,
         name: format!("{}/{name}", setup.namespace()),
-        message: summary_line(r, s, setup.lockstep()),
+        message: match stale_now {
+            Some(why) => format!("{why} (safe torque held); {summary}"),
+            None => summary,
+        },
         hardware_id: "simulated_pendubot".into(),
         values,
     };
