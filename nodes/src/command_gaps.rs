@@ -184,7 +184,7 @@ mod tests {
     #[test]
     fn short_gaps_are_not_long_and_the_longest_is_kept() {
         let mut g = CommandGaps::default();
-        let mut run = |g: &mut CommandGaps, from: u64, n: u64| {
+        let run = |g: &mut CommandGaps, from: u64, n: u64| {
             for k in from..from + n {
                 g.tick(k, true, None);
             }
