@@ -5,6 +5,7 @@
 //! node died (RustDDS 0.15.1 lost its event-loop and discovery threads on the EINTR that
 //! SIGCONT causes; vendor/rustdds/PATCHES.md). Always inside a private loopback-only network
 //! namespace (tools/netns-run). Assertions are on resumption and survival, not on tight timing.
+//! The lockstep graph goes on after a stopped observer too.
 
 mod common;
 use common::*;
@@ -13,6 +14,15 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+
+/// One graph at a time: five processes each, and the real-time one runs on a 2-core machine.
+static ONE_GRAPH_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_GRAPH_AT_A_TIME
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+}
 
 const TS: f64 = 0.001;
 const SAMPLES: u64 = 16_000;
@@ -205,25 +215,37 @@ fn commands_by_source(log: &str) -> Vec<(String, u64, u64)> {
         .collect()
 }
 
-fn launch_config() -> PathBuf {
+fn launch_config(tag: &str, body: &str) -> PathBuf {
     let root = repo_root().canonicalize().unwrap();
-    let dir = scratch_dir("pause");
-    let p = dir.join("launch.yaml");
-    std::fs::write(
-        &p,
-        format!(
-            "name: pause\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nrate_hz: 1000\nts: {TS}\nduration: {}\ndesign: {r}/launch-configs/designs/p1-1khz.design.yaml\nscenario: {r}/launch-configs/scenarios/swing-up-from-rest.yaml\n",
-            SAMPLES as f64 * TS,
-            r = root.display()
-        ),
-    )
-    .unwrap();
+    let p = scratch_dir(tag).join("launch.yaml");
+    std::fs::write(&p, body.replace("ROOT", &root.to_string_lossy())).unwrap();
     p
+}
+
+fn assert_no_rustdds_thread_ended(log: &str) {
+    // RustDDS's last words when its event loop or discovery thread ends.
+    for dying in [
+        "poll failed",
+        "Failed in waiting of poll",
+        "not responding to",
+    ] {
+        assert!(
+            !log.contains(dying),
+            "a RustDDS thread ended ({dying:?}):\n{log}"
+        );
+    }
 }
 
 #[test]
 fn every_node_survives_sigstop_and_sigcont_and_commands_resume() {
-    let cfg = launch_config();
+    let _g = serial();
+    let cfg = launch_config(
+        "pause-rt",
+        &format!(
+            "name: pause\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nrate_hz: 1000\nts: {TS}\nduration: {}\ndesign: ROOT/launch-configs/designs/p1-1khz.design.yaml\nscenario: ROOT/launch-configs/scenarios/swing-up-from-rest.yaml\n",
+            SAMPLES as f64 * TS
+        ),
+    );
     let mut launch = Launch::start(&cfg);
     // Tick k is due k·Ts after the plant's clock starts (the line arrives a little later, so
     // ticks estimated from it are a little early: the checks below allow for it).
@@ -262,17 +284,7 @@ fn every_node_survives_sigstop_and_sigcont_and_commands_resume() {
         !log.contains("FAILED") && !log.contains("restart"),
         "a node died:\n{log}"
     );
-    // RustDDS's own threads survived in every node (these are its last words when they end).
-    for dying in [
-        "poll failed",
-        "Failed in waiting of poll",
-        "not responding to",
-    ] {
-        assert!(
-            !log.contains(dying),
-            "a RustDDS thread ended ({dying:?}):\n{log}"
-        );
-    }
+    assert_no_rustdds_thread_ended(&log);
     let gaps = reported_gaps(&lines);
     // What happened (shown with --nocapture or on failure).
     for (name, stopped, continued) in &windows {
@@ -352,4 +364,51 @@ fn every_node_survives_sigstop_and_sigcont_and_commands_resume() {
     assert!(stale >= held, "{summary}");
     let long: u64 = number(after(summary, "(long gaps "));
     assert!(long >= 2, "{summary}");
+}
+
+/// Lockstep: the observer stopped for longer than the plant's command timeout misses a sample
+/// (the plant applies the safe torque to it, reported) and then the graph goes on in lockstep:
+/// one or two timeouts, not one per sample for the rest of the run (the observer used to wait
+/// for a status of the sample it never estimated, its 1 s wait restarted by every
+/// re-publication).
+#[test]
+fn lockstep_graph_goes_on_after_sigstop_of_the_observer() {
+    let _g = serial();
+    let cfg = launch_config(
+        "pause-ls",
+        "name: pause\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nduration: 15.0\nscenario: ROOT/launch-configs/scenarios/swing-up-from-rest.yaml\n",
+    );
+    let mut launch = Launch::start(&cfg);
+    launch.wait_for("plant: 30000 samples", Duration::from_secs(60));
+    // Discovery and sample 0 take a moment; 30 000 lockstep samples take 5-15 s here.
+    std::thread::sleep(Duration::from_millis(800));
+    let pid = node_pid("observer", &cfg);
+    signal(pid, "-STOP");
+    launch.paused.push(pid);
+    std::thread::sleep(Duration::from_millis(1500));
+    signal(pid, "-CONT");
+    launch.paused.clear();
+    let ok = launch.wait(Duration::from_secs(90));
+    let log = launch.log();
+    assert!(ok, "the launch failed:\n{log}");
+    assert!(log.contains("launch: plant finished the scenario"), "{log}");
+    assert_no_rustdds_thread_ended(&log);
+    let summary = log
+        .lines()
+        .find(|l| l.contains("plant: loop latency"))
+        .unwrap_or_else(|| panic!("no plant summary:\n{log}"));
+    let timeouts: u64 = number(after(summary, "timeouts "));
+    assert!(
+        (1..=3).contains(&timeouts),
+        "the 1.5 s stop should cost one or two samples their command, not more: {summary}\n{log}"
+    );
+    // Every node went on to the end (each reports its count of samples at exit).
+    for node in ["observer", "supervisor"] {
+        let line = log
+            .lines()
+            .find(|l| l.contains(&format!("{node}: ")) && l.contains(" samples, input hop"))
+            .unwrap_or_else(|| panic!("no summary of {node}:\n{log}"));
+        let n: u64 = number(after(line, &format!("{node}: ")));
+        assert!(n + 10 >= 30_000, "{node} stopped early: {line}");
+    }
 }

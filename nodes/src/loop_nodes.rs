@@ -155,7 +155,12 @@ pub fn observer(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
         while let Some((js, hop)) = dds::take_timed(&js_sub, "joint_states") {
             let k = setup.clock.sample_of(js.header.stamp);
             if pending.as_ref().is_none_or(|(pk, _, _, _)| k >= *pk) {
-                pending = Some((k, js, Instant::now(), hop));
+                // A re-publication of the pending sample keeps its wait's start.
+                let since = match &pending {
+                    Some((pk, _, since, _)) if *pk == k => *since,
+                    _ => Instant::now(),
+                };
+                pending = Some((k, js, since, hop));
             }
         }
         if let Some((k, js, since, hop)) = pending.take() {
@@ -169,7 +174,9 @@ pub fn observer(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
                 Step::Old => {}
                 Step::New => {
                     // Lockstep: the estimate of k needs the calibration decided at k−1.
-                    let need = k.checked_sub(1);
+                    // A status for k−1 comes only if this node estimated k−1: after a sample
+                    // it never saw (a lockstep timeout, e.g. while it was stopped) none will.
+                    let need = k.checked_sub(1).filter(|n| last == Some(*n));
                     let have = need.is_none() || status_k.is_some_and(|s| Some(s) >= need);
                     if lockstep && !have && since.elapsed() < Duration::from_secs(1) {
                         pending = Some((k, js, since, hop));
