@@ -366,11 +366,11 @@ fn every_node_survives_sigstop_and_sigcont_and_commands_resume() {
     assert!(long >= 2, "{summary}");
 }
 
-/// Lockstep: the observer stopped for longer than the plant's command timeout misses a sample
-/// (the plant applies the safe torque to it, reported) and then the graph goes on in lockstep:
-/// one or two timeouts, not one per sample for the rest of the run (the observer used to wait
-/// for a status of the sample it never estimated, its 1 s wait restarted by every
-/// re-publication).
+/// Lockstep: the observer stopped for 2.5 s, longer than two of the plant's 1 s command
+/// timeouts, misses samples (the plant applies the safe torque to them, reported) and then the
+/// graph goes on in lockstep: two or three timeouts, not one per sample for the rest of the run
+/// (the observer used to wait for a status of a sample it never estimated, its 1 s wait
+/// restarted by every re-publication).
 #[test]
 fn lockstep_graph_goes_on_after_sigstop_of_the_observer() {
     let _g = serial();
@@ -385,7 +385,7 @@ fn lockstep_graph_goes_on_after_sigstop_of_the_observer() {
     let pid = node_pid("observer", &cfg);
     signal(pid, "-STOP");
     launch.paused.push(pid);
-    std::thread::sleep(Duration::from_millis(1500));
+    std::thread::sleep(Duration::from_millis(2500));
     signal(pid, "-CONT");
     launch.paused.clear();
     let ok = launch.wait(Duration::from_secs(90));
@@ -397,10 +397,16 @@ fn lockstep_graph_goes_on_after_sigstop_of_the_observer() {
         .lines()
         .find(|l| l.contains("plant: loop latency"))
         .unwrap_or_else(|| panic!("no plant summary:\n{log}"));
+    for l in log.lines().filter(|l| {
+        l.contains("no torque command for sample") || l.contains("no supervisor status")
+    }) {
+        eprintln!("{l}");
+    }
+    eprintln!("{summary}");
     let timeouts: u64 = number(after(summary, "timeouts "));
     assert!(
-        (1..=3).contains(&timeouts),
-        "the 1.5 s stop should cost one or two samples their command, not more: {summary}\n{log}"
+        (2..=4).contains(&timeouts),
+        "the 2.5 s stop should cost two or three samples their command, not more: {summary}\n{log}"
     );
     // Every node went on to the end (each reports its count of samples at exit).
     for node in ["observer", "supervisor"] {
