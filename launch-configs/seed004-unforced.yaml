@@ -1,6 +1,7 @@
 # Unified mode (seed 004, issue 8) as the DDS graph, lockstep: the NMPC alone on the
 # mpc_controller node follows the scenario's setpoints (↓↓ → ↓↑ → ↑↑ → ↓↓, 5 s apart) by sample
-# time; the seed-002 laws keep their owners (unused in this mode).
+# time (the plant reports each setpoint, reached and held, on the true state); the seed-002
+# laws keep their owners (unused in this mode).
 name: seed004-unforced
 description: NMPC alone (seed 004) on its own controller node, lockstep.
 namespace: /pendubot

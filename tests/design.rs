@@ -46,7 +46,11 @@ fn assert_close(a: &serde_json::Value, b: &serde_json::Value, path: &str) {
 }
 
 fn check_design(plant: &str, design_file: &str) -> serde_json::Value {
-    let (fresh, out) = pendubot_json(&["design", plant, "--json"]);
+    check_design_with(&["design", plant, "--json"], design_file)
+}
+
+fn check_design_with(args: &[&str], design_file: &str) -> serde_json::Value {
+    let (fresh, out) = pendubot_json(args);
     assert!(
         out.status.success(),
         "{}",
@@ -105,6 +109,81 @@ fn p1_design_is_reproduced_and_verified() {
     assert!(
         th["c_u"].as_f64().unwrap() <= basin
             && th["c_u_exit"].as_f64().unwrap() > th["c_u"].as_f64().unwrap()
+    );
+}
+
+/// The NMPC catch (issue 8): `pendubot design --catch-law nmpc` estimates the basin of the MPC
+/// catch with the estimator it uses for κ_u and proposes c_u, c_u_exit from it; the committed
+/// p1-nmpc design is exactly that, and the nmpc-catch scenario runs it without overriding them.
+#[test]
+fn nmpc_catch_design_is_reproduced_and_its_thresholds_come_from_the_mpc_basin() {
+    let d = check_design_with(
+        &[
+            "design",
+            "launch-configs/plants/p1.yaml",
+            "--catch-law",
+            "nmpc",
+            "--json",
+        ],
+        "launch-configs/designs/p1-nmpc.design.yaml",
+    );
+    let ev = &d["evidence"];
+    assert_eq!(
+        ev["catch_law"], "nmpc",
+        "the design records the catch it was made for"
+    );
+    let stored = committed("launch-configs/designs/p1-nmpc.design.yaml");
+    assert_close(&ev["basin"], &stored["evidence"]["basin"], "evidence.basin");
+    let level = |basin: &serde_json::Value, w: f64| {
+        basin["levels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|l| (l["w_u"].as_f64().unwrap() - w).abs() < 1e-12)
+            .map(|l| l["caught_fraction"].as_f64().unwrap())
+            .unwrap()
+    };
+    // The goal: >= 95 % caught at W_u = 0.55 (seed 002's c̄_u), against κ_u's basin there.
+    let kappa_u = committed("launch-configs/designs/p1.design.yaml");
+    let (mpc, ku) = (
+        level(&ev["basin"], 0.55),
+        level(&kappa_u["evidence"]["basin"], 0.55),
+    );
+    assert!(
+        mpc >= 0.95 && ku < 0.5,
+        "W_u = 0.55: nmpc {mpc}, kappa_u {ku}"
+    );
+    // The thresholds follow the design's rule from this basin (not from κ_u's).
+    let th = &d["supervisor"]["thresholds"];
+    let (c_u, c_u_exit) = (
+        th["c_u"].as_f64().unwrap(),
+        th["c_u_exit"].as_f64().unwrap(),
+    );
+    let c_basin = ev["basin"]["c_basin"].as_f64().unwrap();
+    let c_even = ev["basin"]["c_even_odds"].as_f64().unwrap();
+    assert!((c_u - (0.5 * c_basin).min(0.08)).abs() < 1e-12, "c_u {c_u}");
+    assert!(
+        (c_u_exit - c_even.max(2.0 * c_u)).abs() < 1e-12,
+        "c_u_exit {c_u_exit}"
+    );
+    assert!(
+        c_u_exit
+            > kappa_u["supervisor"]["thresholds"]["c_u_exit"]
+                .as_f64()
+                .unwrap()
+    );
+    // The scenario runs this design with the NMPC catch and sets no thresholds of its own.
+    let sc = std::fs::read_to_string(repo_root().join("launch-configs/scenarios/nmpc-catch.yaml"))
+        .unwrap();
+    let sc: serde_yaml::Value = serde_yaml::from_str(&sc).unwrap();
+    assert_eq!(
+        sc["controller"]["design"].as_str(),
+        Some("../designs/p1-nmpc.design.yaml")
+    );
+    assert_eq!(sc["controller"]["catch_law"].as_str(), Some("nmpc"));
+    assert!(
+        sc["controller"].get("supervisor").is_none(),
+        "no hand-set thresholds"
     );
 }
 

@@ -139,23 +139,76 @@ fn lockstep_with_the_mpc_controller_node_equals_offline_and_itself() {
     lockstep_with_nodes_equals_offline("nmpc-catch", nodes);
 }
 
-/// Unified mode (seed 004) on the mpc_controller node, setpoints by sample time: lockstep ==
-/// offline, bit for bit, and the offline run reaches and holds every setpoint.
-#[test]
-fn lockstep_unified_mode_equals_offline() {
-    let _g = serial();
+/// The setpoint lines of the plant node: (target, commanded_at_s, reached_at_s, held).
+fn logged_setpoints(log: &str) -> Vec<(String, f64, Option<f64>, bool)> {
+    log.lines()
+        .filter_map(|l| l.split_once("plant: setpoint ").map(|(_, r)| r))
+        .map(|r| {
+            let f: Vec<&str> = r.split_whitespace().collect();
+            assert_eq!(f.len(), 7, "setpoint line: {r}");
+            assert_eq!(
+                (f[1], f[3], f[5]),
+                ("commanded_at_s", "reached_at_s", "held"),
+                "{r}"
+            );
+            let reached = if f[4] == "none" {
+                None
+            } else {
+                Some(f[4].parse().unwrap())
+            };
+            (
+                f[0].to_string(),
+                f[2].parse().unwrap(),
+                reached,
+                f[6] == "true",
+            )
+        })
+        .collect()
+}
+
+/// Unified mode (seed 004) on the mpc_controller node of `launch-configs/{name}.yaml`, setpoints
+/// by sample time, with the scenario's torque limit set to `limit`: the graph (judged by the plant
+/// node on the true state) reaches and holds every setpoint, exactly when the offline run does,
+/// and ends in the offline run's final state, bit for bit.
+fn lockstep_unified_equals_offline(name: &str, limit: f64) {
     let launch =
-        std::fs::read_to_string(repo_root().join("launch-configs/seed004-unforced.yaml")).unwrap();
+        std::fs::read_to_string(repo_root().join(format!("launch-configs/{name}.yaml"))).unwrap();
     let nodes = &launch[launch
         .find("nodes:")
-        .expect("nodes in seed004-unforced.yaml")..];
+        .unwrap_or_else(|| panic!("nodes in {name}.yaml"))..];
+    assert!(nodes.contains("laws: [nmpc]"), "{name}.yaml");
+    let scenario_rel = launch
+        .lines()
+        .find_map(|l| l.strip_prefix("scenario: "))
+        .expect("scenario in the launch config");
+    let text =
+        std::fs::read_to_string(repo_root().join("launch-configs").join(scenario_rel)).unwrap();
+    let design = repo_root()
+        .join("launch-configs/designs/p1.design.yaml")
+        .canonicalize()
+        .unwrap();
+    let text = text
+        .replace("torque_limit: 10.0", &format!("torque_limit: {limit}"))
+        .replace(
+            "design: ../designs/p1.design.yaml",
+            &format!("design: {}", design.display()),
+        );
+    assert!(text.contains(&format!("torque_limit: {limit}")));
+    let tag = format!("ls-{name}-{limit}");
+    let scenario = scratch_dir(&tag).join("scenario.yaml");
+    std::fs::write(&scenario, text).unwrap();
     let cfg = launch_config(
-        "ls-seed004-unforced",
-        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nscenario: ROOT/launch-configs/scenarios/seed004-unforced.yaml\n{nodes}"),
+        &tag,
+        &format!(
+            "name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nscenario: {}\n{nodes}",
+            scenario.display()
+        ),
     );
     let (log, out) = run_launch(&cfg);
     assert!(out.status.success(), "launch failed:\n{log}");
-    let off = offline("seed004-unforced", &[]);
+    let sc = scenario.to_string_lossy().to_string();
+    let (off, off_out) = pendubot_json(&["sim", &sc, "--json", "--no-output"]);
+    assert!(off_out.status.success(), "{off}");
     let foff: Vec<f64> = off["final_state"]
         .as_array()
         .unwrap()
@@ -165,13 +218,63 @@ fn lockstep_unified_mode_equals_offline() {
     assert_eq!(
         logged_final_state(&log),
         foff,
-        "final state differs from the offline run (bit for bit)"
+        "{name} at {limit} N·m: final state differs from the offline run (bit for bit)"
     );
+    let graph = logged_setpoints(&log);
+    let offline: Vec<(String, f64, Option<f64>, bool)> = off["setpoints"]
+        .as_array()
+        .expect("setpoints in the offline summary")
+        .iter()
+        .map(|s| {
+            (
+                s["target"].as_str().unwrap().to_string(),
+                s["commanded_at_s"].as_f64().unwrap(),
+                s["reached_at_s"].as_f64(),
+                s["held"].as_bool().unwrap(),
+            )
+        })
+        .collect();
+    assert!(
+        !graph.is_empty(),
+        "no setpoints logged by the plant:\n{log}"
+    );
+    assert_eq!(
+        graph, offline,
+        "{name} at {limit} N·m: graph vs offline setpoints"
+    );
+    for (target, at, reached, held) in &graph {
+        let r = reached.unwrap_or_else(|| panic!("{name} at {limit} N·m: {target} not reached"));
+        assert!(
+            *held && r >= *at && r < at + 5.0,
+            "{name} at {limit} N·m: {target} {at} {r}"
+        );
+        eprintln!(
+            "{name} {limit} N·m graph: {target} commanded {at} s reached {r:.4} s held {held}"
+        );
+    }
     assert_eq!(off["caught"], true, "{}", off["setpoints"]);
     assert!(
         log.contains("timeouts 0"),
         "a lockstep sample timed out:\n{log}"
     );
+}
+
+/// seed004-unforced as the DDS graph (launch-configs/seed004-unforced.yaml) at 6 and 10 N·m.
+#[test]
+fn lockstep_seed004_unforced_reaches_every_setpoint_at_6_and_10_nm_and_equals_offline() {
+    let _g = serial();
+    for limit in [6.0, 10.0] {
+        lockstep_unified_equals_offline("seed004-unforced", limit);
+    }
+}
+
+/// seed004-forced as the DDS graph (launch-configs/seed004-forced.yaml) at 6 and 10 N·m.
+#[test]
+fn lockstep_seed004_forced_reaches_every_setpoint_at_6_and_10_nm_and_equals_offline() {
+    let _g = serial();
+    for limit in [6.0, 10.0] {
+        lockstep_unified_equals_offline("seed004-forced", limit);
+    }
 }
 
 #[test]

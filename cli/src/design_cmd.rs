@@ -3,6 +3,7 @@
 use anyhow::{anyhow, Context, Result};
 use clap::Args;
 use pendubot_core::design::{design, Design, DesignOptions, ThrowMethod};
+use pendubot_core::laws::mpc::CatchLaw;
 use pendubot_nodes::files::load_plant_file;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -31,6 +32,17 @@ pub struct DesignArgs {
     /// Optional bound on the optimized nominal's torque rate [N·m/s].
     #[arg(long)]
     pub rate_limit: Option<f64>,
+    /// The upright catch whose basin is estimated and c_u / c_u_exit proposed from: `kappa-u`
+    /// (the saturated LQR) or `nmpc` (the NMPC catch law, `controller.nmpc`). Default: the
+    /// input's `controller.catch_law` (κ_u for a plant file).
+    #[arg(long, value_enum)]
+    pub catch_law: Option<CatchLawArg>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CatchLawArg {
+    KappaU,
+    Nmpc,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -40,7 +52,12 @@ pub enum ThrowsArg {
 }
 
 pub fn run(a: DesignArgs) -> Result<bool> {
-    let pf = load_plant_file(&a.config)?;
+    let mut pf = load_plant_file(&a.config)?;
+    match a.catch_law {
+        Some(CatchLawArg::KappaU) => pf.controller.catch_law = CatchLaw::KappaU,
+        Some(CatchLawArg::Nmpc) => pf.controller.catch_law = CatchLaw::Nmpc,
+        None => {}
+    }
     if !(a.torque_fraction > 0.0 && a.torque_fraction <= 1.0) {
         return Err(anyhow!(
             "--torque-fraction must be in (0, 1], got {}",
@@ -113,8 +130,10 @@ pub fn print_summary(d: &Design) {
         max4(&e.catch_rest_moduli)
     );
     println!(
-        "basin of the saturated upright catch ({} samples per level, |u| <= {} N·m):",
-        e.basin.samples_per_level, d.plant.torque_limit
+        "basin of the upright catch, {} ({} samples per level, |u| <= {} N·m):",
+        e.catch_law.describe(),
+        e.basin.samples_per_level,
+        d.plant.torque_limit
     );
     let row: Vec<String> = e
         .basin
@@ -124,6 +143,11 @@ pub fn print_summary(d: &Design) {
         .collect();
     println!("  W_u level:caught  {}", row.join("  "));
     println!("  verified basin W_u < {:.3}", e.basin.c_basin);
+    println!(
+        "  c_u = min(c_basin / 2, {:.3}), c_u_exit = max(c_even_odds {:.3}, 2 c_u)",
+        pendubot_core::supervisor::Thresholds::default().c_u,
+        e.basin.c_even_odds
+    );
     println!("proposed thresholds: c_u {:.3}  c_u_exit {:.3}  c_r {:.3}  c_r_exit {:.3}  c_r_to_u {:.3}  c_ur_to_r {:.3}  c_ru_to_r {:.3}",
         th.c_u, th.c_u_exit, th.c_r, th.c_r_exit, th.c_r_to_u, th.c_ur_to_r, th.c_ru_to_r);
     println!("proposed timers: T_r_to_u {:.2} s  T_ur_to_r {:.2} s  T_ru_to_r {:.2} s  T_reset {:.1} s  T_calib {:.1} s",

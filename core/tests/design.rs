@@ -319,3 +319,36 @@ fn a_scenario_with_another_observer_than_the_designs_evidence_gets_a_caveat() {
     // A caveat, not a refusal: comparing observers under one design stays possible.
     assert!(d.assemble(&sc).is_ok());
 }
+
+#[test]
+fn a_scenario_catching_with_another_law_than_the_designs_basin_gets_a_caveat() {
+    use pendubot_core::laws::mpc::CatchLaw;
+    let d = design();
+    let mut sc = scenario();
+    // The committed P-1 design's basin and c_u / c_u_exit are κ_u's (no catch_law key).
+    assert_eq!(
+        d.evidence.as_ref().map(|e| e.catch_law),
+        Some(CatchLaw::KappaU)
+    );
+    assert_eq!(d.catch_law_caveat(&sc.controller), None);
+    sc.controller.catch_law = CatchLaw::Nmpc;
+    let caveat = d.catch_law_caveat(&sc.controller).expect("a caveat");
+    assert!(
+        caveat.contains("NMPC")
+            && caveat.contains("kappa_u")
+            && caveat.contains("--catch-law nmpc"),
+        "{caveat}"
+    );
+    // Thresholds set by the scenario itself: no caveat.
+    sc.controller.supervisor = Some(d.supervisor);
+    assert_eq!(d.catch_law_caveat(&sc.controller), None);
+    // The NMPC catch's own design: no caveat with the NMPC catch.
+    let text = std::fs::read_to_string(format!("{ROOT}/designs/p1-nmpc.design.yaml")).unwrap();
+    let dn: pendubot_core::design::Design = serde_yaml::from_str(&text).unwrap();
+    assert_eq!(
+        dn.evidence.as_ref().map(|e| e.catch_law),
+        Some(CatchLaw::Nmpc)
+    );
+    sc.controller.supervisor = None;
+    assert_eq!(dn.catch_law_caveat(&sc.controller), None);
+}

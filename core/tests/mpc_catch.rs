@@ -170,3 +170,122 @@ fn malformed_nmpc_catch_config_is_rejected_with_its_key_path() {
         assert!(r.is_err(), "{bad} accepted");
     }
 }
+
+/// A state near the upright with W_u = `level` (random direction, scaled onto the level set).
+fn on_level(p: &Params, level: f64, rng: &mut pendubot_core::rng::Rng) -> [f64; 4] {
+    use pendubot_core::model::{energy::w, Equilibrium};
+    let d = [
+        rng.normal(),
+        3.0 * rng.normal(),
+        rng.normal(),
+        3.0 * rng.normal(),
+    ];
+    let at = |s: f64| [s * d[0], s * d[1], s * d[2], s * d[3]];
+    let (mut lo, mut hi) = (0.0, 1e-3);
+    while w(p, Equilibrium::Upright, &at(hi)) < level && hi < 100.0 {
+        lo = hi;
+        hi *= 2.0;
+    }
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if w(p, Equilibrium::Upright, &at(mid)) < level {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    at(lo)
+}
+
+/// Catches from `runs` states on W_u = `level` with the law detached and every plan handed back
+/// `delay` loop samples after its request (`None`: inline). Every sample is answered at once
+/// (κ_u before the entry's first plan, as `LawSet` does); returns (caught, runs).
+fn detached_catches(delay: Option<u64>, level: f64, runs: usize, limit: f64) -> (usize, usize) {
+    use pendubot_core::laws::mpc::{MpcLaw, MpcPlan};
+    use pendubot_core::model::{energy::w, integrate::rk4_step, Equilibrium};
+    use pendubot_core::mpc::NmpcConfig;
+    let p = Params::p1();
+    let lqr = Lqr::design(&p, 0.0, 0.0, TS, &ControllerConfig::default().catch_weights).unwrap();
+    let mut rng = pendubot_core::rng::Rng::new(11);
+    let mut caught = 0;
+    let mut law = MpcLaw::upright(&p, NmpcConfig::catch_upright(), TS);
+    let mut solver = delay.map(|_| law.detach().expect("detaches once"));
+    assert_eq!(law.is_detached(), delay.is_some());
+    for _ in 0..runs {
+        let mut x = on_level(&p, level, &mut rng);
+        let mut in_flight: Option<(u64, MpcPlan)> = None;
+        law.enter(&x, limit);
+        for k in 0..(3.0 / TS) as u64 {
+            if let Some((due, plan)) = in_flight {
+                if k >= due {
+                    assert!(law.offer_plan(plan));
+                    if let Some(s) = solver.as_mut() {
+                        s.prepare();
+                    }
+                    in_flight = None;
+                }
+            }
+            let u = law.torque_or(&x, |x| lqr.torque(x));
+            assert!(u.is_finite() && u.abs() <= limit, "u = {u}");
+            if let (Some(s), Some(r)) = (solver.as_mut(), law.take_request()) {
+                assert!(in_flight.is_none(), "a request while one is out");
+                in_flight = Some((k + delay.unwrap_or(0).max(1), s.solve(&r)));
+            }
+            x = rk4_step(&p, &x, u, [0.0; 2], TS);
+        }
+        if w(&p, Equilibrium::Upright, &x) < 0.005 {
+            caught += 1;
+        }
+    }
+    (caught, runs)
+}
+
+/// Real time (issue 8): a solve that takes longer than a loop sample, or than Ts_mpc, never
+/// holds up a sample; the loop is answered from the newest plan plus its first-stage feedback and
+/// still catches where the inline law catches.
+#[test]
+fn detached_law_answers_every_sample_and_catches_with_late_plans() {
+    let runs = 12;
+    let (inline, _) = detached_catches(None, 0.3, runs, 10.0);
+    assert_eq!(inline, runs, "inline law at W_u = 0.3");
+    // Up to twice Ts_mpc (20 samples at 2 kHz) late: the law follows the plan's own trajectory
+    // interval by interval. (60 samples late, three intervals, catches about half: a solver
+    // that slow cannot keep up with the plant any more.)
+    for delay in [1, 4, 20, 40] {
+        let (c, n) = detached_catches(Some(delay), 0.3, runs, 10.0);
+        eprintln!("plans {delay} samples late: caught {c}/{n} at W_u = 0.3");
+        assert_eq!(c, n, "plans {delay} samples late");
+    }
+}
+
+#[test]
+fn detached_law_drops_the_plans_of_an_earlier_entry() {
+    use pendubot_core::laws::mpc::MpcLaw;
+    use pendubot_core::mpc::NmpcConfig;
+    let p = Params::p1();
+    let mut law = MpcLaw::upright(&p, NmpcConfig::catch_upright(), TS);
+    let mut solver = law.detach().unwrap();
+    assert!(law.detach().is_none(), "detaches once");
+    let x = [0.05, 0.0, -0.05, 0.0];
+    law.enter(&x, 10.0);
+    let first = law.take_request().expect("the entry asks for a solve");
+    assert!(first.entry && first.sample == 0);
+    assert!(law.take_request().is_none(), "taken once");
+    assert!(!law.has_plan());
+    // The feed-forward (0 at the upright) until a plan is back.
+    assert_eq!(law.torque(&x), 0.0);
+    let old = solver.solve(&first);
+    law.enter(&x, 10.0);
+    let second = law.take_request().unwrap();
+    assert!(second.generation != first.generation);
+    assert!(
+        !law.offer_plan(old),
+        "a plan of the earlier entry is dropped"
+    );
+    assert!(!law.has_plan());
+    let plan = solver.solve(&second);
+    assert!(law.offer_plan(plan));
+    assert!(law.has_plan());
+    let u = law.torque(&x);
+    assert!(u.is_finite() && u.abs() <= 10.0);
+}

@@ -161,6 +161,9 @@ pub fn obtain_design(
             if let Some(caveat) = d.observer_caveat(c) {
                 tracing::warn!("{}: {caveat}", p.display());
             }
+            if let Some(caveat) = d.catch_law_caveat(c) {
+                tracing::warn!("{}: {caveat}", p.display());
+            }
             Ok(d)
         }
         None => {

@@ -16,6 +16,7 @@ pub mod inject;
 pub mod launch;
 pub mod logging;
 mod loop_nodes;
+pub mod mpc_worker;
 pub mod pingpong;
 mod plant_node;
 pub mod stats;

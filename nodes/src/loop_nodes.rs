@@ -330,6 +330,18 @@ pub fn controller(setup: &Setup, name: &str, laws: &[Law], stop: &AtomicBool) ->
         "computes {}",
         laws.iter().map(|l| l.name()).collect::<Vec<_>>().join(", ")
     );
+    // Real time: the MPC solves on a worker thread, every sample answered at once from the
+    // newest plan (lockstep keeps the solve inside its sample: lockstep == offline).
+    let mut worker = match stage.laws.mpc.as_mut() {
+        Some(m) if !setup.lockstep() && laws.contains(&Law::Mpc) => {
+            let w = crate::mpc_worker::MpcWorker::start(m, name)?;
+            info!(
+                "the MPC solves on a worker thread; every sample is answered from the newest plan"
+            );
+            w
+        }
+        _ => None,
+    };
     let mut last: Option<u64> = None;
     let mut cached: Option<TorqueCommand> = None;
     let mut last_law: Option<Law> = None;
@@ -400,7 +412,13 @@ pub fn controller(setup: &Setup, name: &str, laws: &[Law], stop: &AtomicBool) ->
                         }
                     }
                     let t0 = Instant::now();
+                    if let (Some(w), Some(m)) = (worker.as_mut(), stage.laws.mpc.as_mut()) {
+                        w.collect(m);
+                    }
                     let u = stage.step(&d);
+                    if let (Some(w), Some(m)) = (worker.as_mut(), stage.laws.mpc.as_mut()) {
+                        w.dispatch(m);
+                    }
                     stats.cost.record(t0.elapsed().as_nanos() as u64);
                     stats.processed += 1;
                     let cmd = TorqueCommand {
@@ -423,5 +441,8 @@ pub fn controller(setup: &Setup, name: &str, laws: &[Law], stop: &AtomicBool) ->
     }
     stats.publish(true);
     info!("{}", stats.summary());
+    if let Some(w) = worker.as_ref() {
+        info!("MPC worker: {} plans taken", w.plans_taken);
+    }
     Ok(true)
 }

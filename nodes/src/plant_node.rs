@@ -15,6 +15,7 @@ use crate::logging::{self, RateLimit};
 use crate::stats::Latency;
 use crate::warn_limited;
 use anyhow::Result;
+use pendubot_core::mpc::SetpointTracker;
 use pendubot_core::plant::{Disturbance, Joint, SimulatedPlant};
 use pendubot_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use pendubot_msgs::pendubot_msgs::{DisturbanceAck, DisturbanceRequest, TorqueCommand};
@@ -59,6 +60,20 @@ struct Report {
     published: u64,
     /// Acknowledgements sent (requests are few; a repeated id is answered from here).
     answered: Vec<DisturbanceAck>,
+    /// Unified mode: the scenario's setpoints judged on the true state at each sample, as the
+    /// offline run judges them (its labels beside it).
+    setpoints: Option<(SetpointTracker, Vec<String>)>,
+}
+
+impl Report {
+    /// The true state of the sample about to be published (unified mode only).
+    fn observe_setpoints(&mut self, driver: &impl Driver) {
+        if let (Some((tracker, _)), Some(x)) = (self.setpoints.as_mut(), driver.true_state()) {
+            let t = driver.time();
+            tracker.change_at(t);
+            tracker.observe(t, &x);
+        }
+    }
 }
 
 pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
@@ -95,6 +110,13 @@ pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
         p.safe_torque,
     );
     let mut report = Report::default();
+    if sc.unified() {
+        let schedule = sc
+            .setpoint_schedule()
+            .map_err(|e| anyhow::anyhow!("{name}: setpoints: {e}"))?;
+        let labels = sc.setpoints.iter().map(|s| s.target.label()).collect();
+        report.setpoints = Some((SetpointTracker::new(schedule), labels));
+    }
     let mode = if setup.lockstep() {
         "lockstep"
     } else {
@@ -140,6 +162,18 @@ pub fn run(setup: &Setup, name: &str, stop: &AtomicBool) -> Result<bool> {
             "plant: final true state {x:?} after {} samples, W_u = {w_u:.6}",
             driver.plant.steps()
         );
+    }
+    if let Some((tracker, labels)) = report.setpoints.take() {
+        // One line per setpoint, times exact, for comparison with `pendubot sim --json`.
+        for (o, label) in tracker.finish().iter().zip(&labels) {
+            println!(
+                "plant: setpoint {label} commanded_at_s {:?} reached_at_s {} held {}",
+                o.commanded_at_s,
+                o.reached_at_s
+                    .map_or("none".to_string(), |r| format!("{r:?}")),
+                o.held
+            );
+        }
     }
     publish_diagnostics(setup, &io, name, &report, &safety, driver.time(), true);
     if let Some(path) = setup.launch.report_path() {
@@ -328,6 +362,7 @@ fn lockstep(
             return false;
         }
         serve_disturbances(setup, io, driver, report);
+        report.observe_setpoints(driver);
         let y = driver.read();
         let t_pub = Instant::now();
         let wall_pub = wall_nanos();
@@ -414,6 +449,7 @@ fn realtime(
     let n = setup.samples();
     let period = Duration::from_secs_f64(setup.clock.ts);
     // Start only once the graph answers: sample 0 is re-published until its command arrives.
+    report.observe_setpoints(driver);
     let y0 = driver.read();
     let t_start = Instant::now();
     let mut pub_wall = [0i64; RING];
@@ -504,6 +540,7 @@ fn realtime(
         if k == n {
             break;
         }
+        report.observe_setpoints(driver);
         let y = driver.read();
         pub_wall[(k as usize) % RING] = wall_nanos();
         publish_sample(setup, io, driver, k, y, effort, report);

@@ -185,6 +185,11 @@ pub struct Evidence {
     /// another.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub observer: Option<ObserverConfig>,
+    /// The upright catch the basin above was estimated for, and c_u / c̄_u proposed from
+    /// (`controller.catch_law` of the design's input, or `pendubot design --catch-law`). Written
+    /// only for the NMPC catch: a design file without the key is one for κ_u.
+    #[serde(default, skip_serializing_if = "CatchLaw::is_kappa_u")]
+    pub catch_law: CatchLaw,
 }
 
 /// The basin estimate in the evidence, in W_u levels (see `basin.rs`).
@@ -423,6 +428,20 @@ impl Design {
                 "the scenario runs observer {} but the design's basin, throw trials and timers were measured with {}; its timers may not fit ({REGENERATE} with that observer for figures that do)",
                 c.observer.describe(),
                 made_with.describe()
+            )
+        })
+    }
+
+    /// A warning when the scenario catches at the upright with another law than the one this
+    /// design's basin and c_u / c̄_u were made for, and does not set its own thresholds.
+    pub fn catch_law_caveat(&self, c: &ControllerConfig) -> Option<String> {
+        let made_for = self.evidence.as_ref()?.catch_law;
+        (made_for != c.catch_law && c.supervisor.is_none()).then(|| {
+            format!(
+                "the scenario catches at the upright with {} but the design's basin and catch thresholds c_u, c_u_exit were made for {}; {REGENERATE} --catch-law {} (or set controller.supervisor.thresholds)",
+                c.catch_law.describe(),
+                made_for.describe(),
+                c.catch_law.flag()
             )
         })
     }

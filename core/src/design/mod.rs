@@ -104,7 +104,10 @@ pub fn design(
     let rest = Lqr::design(&params, PI, 0.0, ts, &c.catch_weights)
         .map_err(|e| DesignError::Lqr("kappa_r", e))?;
 
-    progress("basin of the saturated upright catch");
+    progress(match c.catch_law {
+        crate::laws::mpc::CatchLaw::KappaU => "basin of the saturated upright catch kappa_u",
+        crate::laws::mpc::CatchLaw::Nmpc => "basin of the NMPC upright catch",
+    });
     let basin = basin::estimate(&params, &up, &plant.hardware, ts, c, opts)?;
     let seed = Thresholds::default();
     // Enter the catch well inside the verified basin; give up on it only where a catch has
@@ -347,6 +350,7 @@ pub fn design(
             ev(ThrowKind::DownFromRu, &down_from_ru, th.c_r, ru_check),
         ],
         observer: Some(c.observer),
+        catch_law: c.catch_law,
     });
     // A throw that does not land in every closed-loop trial is an error naming it, not a
     // weaker design (the closed loop is the evidence; a nominal margin ≤ 0 is warned about by

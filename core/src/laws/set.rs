@@ -49,7 +49,19 @@ impl LawSet {
             Law::Throw(k) => self.throw_mut(k).torque(step, x),
             Law::Kappa0 => reset_torque(x),
             Law::Mpc => match self.mpc.as_mut() {
-                Some(m) => m.torque(x),
+                // A detached MPC answers with κ_u at the upright (else the target's
+                // feed-forward) until the first plan of its entry is back.
+                Some(m) => {
+                    let target = m.target();
+                    let kappa_u = &self.catch_upright;
+                    m.torque_or(x, |x| {
+                        if target == crate::mpc::Target::upright() {
+                            kappa_u.torque(x)
+                        } else {
+                            target.u_ref
+                        }
+                    })
+                }
                 None => self.catch_upright.torque(x),
             },
         }
