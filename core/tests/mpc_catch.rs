@@ -288,4 +288,44 @@ fn detached_law_drops_the_plans_of_an_earlier_entry() {
     assert!(law.has_plan());
     let u = law.torque(&x);
     assert!(u.is_finite() && u.abs() <= 10.0);
+    // Whatever a plan holds, the torque stays finite and within the entry's limit, on every
+    // sample and interval of the plan (property: garbage plans, late plans, garbage estimates).
+    let mut rng = pendubot_core::rng::Rng::new(3);
+    law.enter(&x, 6.0);
+    let r = law.take_request().unwrap();
+    let junk = [
+        f64::NAN,
+        f64::INFINITY,
+        -f64::INFINITY,
+        1e300,
+        -1e300,
+        0.0,
+        5.0,
+    ];
+    for k in 0..2000u64 {
+        if k % 7 == 0 {
+            let mut p = solver.solve(&r);
+            let pick = |rng: &mut pendubot_core::rng::Rng| junk[(rng.next_u64() % 7) as usize];
+            p.u = pick(&mut rng);
+            p.gain[(k % 5) as usize] = pick(&mut rng);
+            p.x[(k % 4) as usize] = pick(&mut rng);
+            let j = (k as usize / 7) % p.stages.len();
+            p.stages[j].0 = pick(&mut rng);
+            p.stages[j].1[(k % 4) as usize] = pick(&mut rng);
+            law.offer_plan(p);
+        }
+        let xe = if k % 13 == 0 {
+            [junk[(k % 7) as usize], 0.0, 0.0, 0.0]
+        } else {
+            [
+                rng.range(-1.0, 1.0),
+                rng.range(-20.0, 20.0),
+                rng.range(-1.0, 1.0),
+                rng.range(-20.0, 20.0),
+            ]
+        };
+        let u = law.torque_or(&xe, |_| f64::NAN);
+        assert!(u.is_finite() && u.abs() <= 6.0, "sample {k}: u = {u}");
+        let _ = law.take_request();
+    }
 }

@@ -3,7 +3,7 @@
 
 use crate::config::{ClockMode, LoadedLaunch};
 use crate::dds::Network;
-use crate::files::{obtain_design, LoadedScenario};
+use crate::files::{load_design, obtain_design, LoadedScenario};
 use anyhow::{anyhow, bail, Result};
 use pendubot_core::config::Scenario;
 use pendubot_core::design::Design;
@@ -68,14 +68,20 @@ impl Setup {
             }
         }
         let design_file = launch.design_path().or_else(|| loaded.design_path());
-        let design = obtain_design(
-            None,
-            design_file,
-            &scenario.plant,
-            &scenario.controller,
-            scenario.ts,
-            true,
-        )?;
+        let design = match design_file {
+            // Unified mode runs the NMPC alone: the design's laws are not used, so any design
+            // file will do (no plant check, as in the offline run: e.g. the 10 N·m design for a
+            // 6 N·m run).
+            Some(p) if scenario.unified() => load_design(&p)?,
+            design_file => obtain_design(
+                None,
+                design_file,
+                &scenario.plant,
+                &scenario.controller,
+                scenario.ts,
+                true,
+            )?,
+        };
         let network = Network::resolve(c.domain_id, c.localhost_only)?;
         let clock = SampleClock::new(scenario.ts);
         let params = scenario.plant.params();
