@@ -277,6 +277,67 @@ fn lockstep_seed004_forced_reaches_every_setpoint_at_6_and_10_nm_and_equals_offl
     }
 }
 
+/// Real time at 2 kHz (launch-configs/seed004-unforced-realtime-2khz.yaml): the MPC solves on the
+/// mpc_controller node's worker thread and every loop sample is answered from the newest plan
+/// (plans flow, nothing non-finite reaches the driver, the plant judges every setpoint). With
+/// `strict`, every setpoint must also be reached and held: true on this machine when it is not
+/// loaded, but with load average ~9 on its 2 cores the watchdog's safe-torque samples (missed
+/// deadlines of every node, not solves) can cost the upright balance.
+fn realtime_2khz_unified(strict: bool) {
+    let cfg = repo_root()
+        .join("launch-configs/seed004-unforced-realtime-2khz.yaml")
+        .canonicalize()
+        .unwrap();
+    let (log, out) = run_launch(&cfg);
+    assert!(out.status.success(), "launch failed:\n{log}");
+    assert!(
+        log.contains("the MPC solves on a worker thread"),
+        "no worker:\n{log}"
+    );
+    let plans: u64 = log
+        .lines()
+        .find_map(|l| l.split_once("MPC worker: ").map(|(_, r)| r))
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no worker report:\n{log}"));
+    // 15 s at Ts_mpc = 10 ms: up to 1500 solves; a loaded machine delays some.
+    assert!(plans > 500, "{plans} plans");
+    assert!(
+        log.contains("non-finite rejected 0"),
+        "a non-finite torque reached the driver:\n{log}"
+    );
+    let sps = logged_setpoints(&log);
+    let names: Vec<&str> = sps.iter().map(|s| s.0.as_str()).collect();
+    assert_eq!(names, ["down_up", "up_up", "down_down"], "{log}");
+    // The swing-up from rest to the first setpoint is reached however loaded the machine is.
+    assert!(sps[0].2.is_some(), "down_up not reached:\n{log}");
+    for (target, at, reached, held) in &sps {
+        eprintln!("real time: {target} commanded {at} s reached {reached:?} held {held}");
+        if strict {
+            assert!(
+                *held && reached.is_some_and(|r| r >= *at && r < at + 5.0),
+                "{target}: reached {reached:?}, held {held}:\n{log}"
+            );
+        }
+    }
+    assert!(log.contains("loop latency"), "no latency report:\n{log}");
+}
+
+#[test]
+fn realtime_2khz_unified_mode_runs_the_mpc_on_a_worker_thread() {
+    let _g = serial();
+    realtime_2khz_unified(false);
+}
+
+/// `tools/netns-run cargo test --release -p pendubot --test graph realtime_2khz -- --ignored`
+/// (on a machine that is not loaded by other work).
+#[test]
+#[ignore]
+fn realtime_2khz_unified_mode_reaches_and_holds_every_setpoint() {
+    let _g = serial();
+    realtime_2khz_unified(true);
+}
+
 #[test]
 fn a_scenario_with_the_nmpc_catch_needs_a_node_for_law_nmpc() {
     let cfg = launch_config(
