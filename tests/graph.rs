@@ -280,9 +280,10 @@ fn lockstep_seed004_forced_reaches_every_setpoint_at_6_and_10_nm_and_equals_offl
 /// Real time at 2 kHz (launch-configs/seed004-unforced-realtime-2khz.yaml): the MPC solves on the
 /// mpc_controller node's worker thread and every loop sample is answered from the newest plan
 /// (plans flow, nothing non-finite reaches the driver, the plant judges every setpoint). With
-/// `strict`, every setpoint must also be reached and held: true on this machine when it is not
-/// loaded, but with load average ~9 on its 2 cores the watchdog's safe-torque samples (missed
-/// deadlines of every node, not solves) can cost the upright balance.
+/// `strict`, every setpoint must also be reached and held: it was in a run at load average ~9 on
+/// this 2-core machine, but another run at that load applied the watchdog's safe torque on 17 %
+/// of the samples (missed deadlines of every node, not solves: the κ_u graphs failed alike) and
+/// reached none, so the default suite checks only what load cannot break.
 fn realtime_2khz_unified(strict: bool) {
     let cfg = repo_root()
         .join("launch-configs/seed004-unforced-realtime-2khz.yaml")
@@ -309,8 +310,6 @@ fn realtime_2khz_unified(strict: bool) {
     let sps = logged_setpoints(&log);
     let names: Vec<&str> = sps.iter().map(|s| s.0.as_str()).collect();
     assert_eq!(names, ["down_up", "up_up", "down_down"], "{log}");
-    // The swing-up from rest to the first setpoint is reached however loaded the machine is.
-    assert!(sps[0].2.is_some(), "down_up not reached:\n{log}");
     for (target, at, reached, held) in &sps {
         eprintln!("real time: {target} commanded {at} s reached {reached:?} held {held}");
         if strict {
