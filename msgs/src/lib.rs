@@ -11,11 +11,13 @@
 
 pub mod builtin_interfaces;
 pub mod diagnostic_msgs;
+pub mod geometry_msgs;
 pub mod pendubot_msgs;
 pub mod rcl_interfaces;
 pub mod rosgraph_msgs;
 pub mod sensor_msgs;
 pub mod std_msgs;
+pub mod tf2_msgs;
 pub mod type_hash;
 
 use serde::{de::DeserializeOwned, Serialize};
@@ -161,7 +163,13 @@ macro_rules! for_all_messages {
             $crate::pendubot_msgs::DisturbanceRequest,
             $crate::pendubot_msgs::DisturbanceAck,
             $crate::rcl_interfaces::Log,
-            $crate::pendubot_msgs::Setpoint
+            $crate::pendubot_msgs::Setpoint,
+            $crate::std_msgs::StringMsg,
+            $crate::geometry_msgs::Vector3,
+            $crate::geometry_msgs::Quaternion,
+            $crate::geometry_msgs::Transform,
+            $crate::geometry_msgs::TransformStamped,
+            $crate::tf2_msgs::TFMessage
         }
     };
 }

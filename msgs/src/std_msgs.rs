@@ -1,4 +1,4 @@
-//! `std_msgs`: the standard header of stamped messages.
+//! `std_msgs`: the standard header of stamped messages, and `String` (robot_description).
 
 use crate::builtin_interfaces::Time;
 use crate::ros_message;
@@ -38,4 +38,24 @@ builtin_interfaces/Time stamp
 string frame_id
 ",
     [Time]
+);
+
+/// `std_msgs/msg/String` (what `robot_description` carries: the URDF text).
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct StringMsg {
+    pub data: String,
+}
+
+ros_message!(
+    StringMsg,
+    "std_msgs",
+    "String",
+    "# This was originally provided as an example message.
+# It is deprecated as of Foxy
+# It is recommended to create your own semantically meaningful message.
+# However if you would like to continue using this please use the equivalent in example_msgs.
+
+string data
+",
+    []
 );

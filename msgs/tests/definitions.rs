@@ -2,11 +2,13 @@
 
 use pendubot_msgs::builtin_interfaces::{Duration, Time};
 use pendubot_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
+use pendubot_msgs::geometry_msgs::{Quaternion, Transform, TransformStamped, Vector3};
 use pendubot_msgs::pendubot_msgs::*;
 use pendubot_msgs::rcl_interfaces::Log;
 use pendubot_msgs::rosgraph_msgs::Clock;
 use pendubot_msgs::sensor_msgs::JointState;
-use pendubot_msgs::std_msgs::Header;
+use pendubot_msgs::std_msgs::{Header, StringMsg};
+use pendubot_msgs::tf2_msgs::TFMessage;
 use pendubot_msgs::{all_definitions, MsgDef, RosMessage, SCHEMA_DELIMITER};
 use serde_yaml::Value;
 use std::collections::BTreeSet;
@@ -40,13 +42,17 @@ fn parse(text: &str) -> Vec<Line<'_>> {
                     constant: Some(v.trim()),
                 },
                 None => {
+                    // `TYPE NAME [DEFAULT]`: only geometry_msgs/Quaternion (`float64 w 1`)
+                    // has default values; they are not part of the Rust type.
+                    let mut words = rest.split_whitespace();
+                    let name = words.next().unwrap_or_else(|| panic!("bad line {l:?}"));
                     assert!(
-                        !rest.contains(char::is_whitespace),
-                        "default values unused: {l:?}"
+                        words.next().is_none() || ty.starts_with("float64"),
+                        "default values only on the standard Quaternion: {l:?}"
                     );
                     Line {
                         ty,
-                        name: rest,
+                        name,
                         constant: None,
                     }
                 }
@@ -143,6 +149,16 @@ fn names() {
     assert_eq!(
         Setpoint::dds_type_name(),
         "pendubot_msgs::msg::dds_::Setpoint_"
+    );
+    assert_eq!(StringMsg::full_name(), "std_msgs/msg/String");
+    assert_eq!(StringMsg::dds_type_name(), "std_msgs::msg::dds_::String_");
+    assert_eq!(
+        TFMessage::dds_type_name(),
+        "tf2_msgs::msg::dds_::TFMessage_"
+    );
+    assert_eq!(
+        TransformStamped::full_name(),
+        "geometry_msgs/msg/TransformStamped"
     );
     let all: BTreeSet<String> = all_definitions().iter().map(|d| d.full_name()).collect();
     assert_eq!(all.len(), all_definitions().len(), "no duplicates");
@@ -329,11 +345,22 @@ fn rust_fields_follow_msg_text() {
     fields_of(&Jump::default());
     fields_of(&StateEstimate::default());
     fields_of(&SupervisorStatus::default());
-    fields_of(&TorqueCommand::none(h, 0, "c".into()));
+    fields_of(&TorqueCommand::none(h.clone(), 0, "c".into()));
     fields_of(&DisturbanceRequest::default());
     fields_of(&DisturbanceAck::default());
     fields_of(&Log::default());
     fields_of(&Setpoint::default());
+    fields_of(&StringMsg { data: "u".into() });
+    fields_of(&Vector3::default());
+    fields_of(&Quaternion::default());
+    fields_of(&Transform::default());
+    fields_of(&TFMessage {
+        transforms: vec![TransformStamped {
+            header: h.clone(),
+            child_frame_id: "link1".into(),
+            transform: Transform::default(),
+        }],
+    });
 }
 
 #[test]

@@ -7,7 +7,8 @@ use pendubot_msgs::builtin_interfaces::{Duration, Time};
 use pendubot_msgs::diagnostic_msgs::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use pendubot_msgs::rosgraph_msgs::Clock;
 use pendubot_msgs::sensor_msgs::JointState;
-use pendubot_msgs::std_msgs::Header;
+use pendubot_msgs::std_msgs::{Header, StringMsg};
+use pendubot_msgs::tf2_msgs::TFMessage;
 use pendubot_msgs::type_hash::{
     field_type, is_rihs01, schema_type_hash, IndividualTypeDescription, TypeDescription,
 };
@@ -18,7 +19,7 @@ use std::path::PathBuf;
 /// Hashes of ROS 2 Jazzy (the `type_hashes` of `share/<pkg>/msg/<Type>.json` of a Jazzy
 /// install, as `ros2 topic info --verbose` prints them). Each was found in at least two
 /// independent public sources (generated code and captures of live Jazzy graphs).
-const JAZZY: [(&MsgDef, &str); 8] = [
+const JAZZY: [(&MsgDef, &str); 10] = [
     (
         Time::DEF,
         "RIHS01_b106235e25a4c5ed35098aa0a61a3ee9c9b18d197f398b0e4206cea9acf9c197",
@@ -50,6 +51,16 @@ const JAZZY: [(&MsgDef, &str); 8] = [
     (
         DiagnosticArray::DEF,
         "RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e",
+    ),
+    // robot_description (the `chatter` type of the ROS 2 demos: rmw_zenoh key expressions).
+    (
+        StringMsg::DEF,
+        "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18",
+    ),
+    // /tf and /tf_static (liveliness tokens of Jazzy's static_transform_publisher).
+    (
+        TFMessage::DEF,
+        "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
     ),
 ];
 
