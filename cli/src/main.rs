@@ -6,6 +6,7 @@ mod bench_loop;
 mod bench_mpc;
 mod bench_observers;
 mod design_cmd;
+mod foxglove_cmd;
 mod inject_cmd;
 mod monte_carlo;
 mod plot;
@@ -14,6 +15,7 @@ mod setpoint_cmd;
 mod sim_cmd;
 mod sim_output;
 mod topic_cmd;
+mod urdf;
 mod watch_cmd;
 
 use anyhow::Result;
@@ -75,6 +77,12 @@ enum Command {
         #[arg(long)]
         config: PathBuf,
     },
+    /// Live bridge to Foxglove / Lichtblick (Foxglove WebSocket protocol, ros2msg schemas):
+    /// every decodable topic of the domain, lazily subscribed, loop topics down-sampled per
+    /// client; publishes robot_description (URDF) and /tf. Localhost by default.
+    Foxglove(foxglove_cmd::FoxgloveArgs),
+    /// Print the URDF of a plant (from its physical parameters, or θ with nominal lengths).
+    Urdf(urdf::UrdfArgs),
     /// Benchmarks.
     Bench(bench::BenchArgs),
 }
@@ -103,6 +111,8 @@ fn main() -> ExitCode {
         Command::Plot(a) => plot_cmd::run(a),
         Command::Watch(a) => watch_cmd::run(a),
         Command::Bag(a) => bag_cmd::run(a),
+        Command::Foxglove(a) => foxglove_cmd::run(a),
+        Command::Urdf(a) => urdf::run(a),
     };
     match result {
         Ok(true) => ExitCode::SUCCESS,

@@ -147,6 +147,51 @@ pub struct LaunchConfig {
     /// On shutdown, SIGKILL what has not exited this long after SIGTERM [s].
     #[serde(default = "default_shutdown_timeout")]
     pub shutdown_timeout_s: f64,
+    /// Also start the Foxglove WebSocket bridge (`pendubot foxglove`) with these settings.
+    #[serde(default)]
+    pub foxglove: Option<FoxgloveParams>,
+}
+
+/// The Foxglove bridge of a launch (`foxglove:` key; `pendubot foxglove` defaults).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FoxgloveParams {
+    /// TCP port of the WebSocket server.
+    pub port: u16,
+    /// Address to listen on (default loopback only).
+    pub address: String,
+    /// Per client, best-effort (loop) topics are down-sampled to at most this rate [Hz].
+    pub max_rate_hz: f64,
+}
+
+impl Default for FoxgloveParams {
+    fn default() -> Self {
+        Self {
+            port: 8765,
+            address: "127.0.0.1".into(),
+            max_rate_hz: 200.0,
+        }
+    }
+}
+
+impl FoxgloveParams {
+    /// Checks the values; messages start with the key path under `prefix`.
+    pub fn validate(&self, prefix: &str) -> Result<()> {
+        if self.port == 0 {
+            bail!("{prefix}.port: 0: expected a TCP port 1..=65535");
+        }
+        if self.address.parse::<std::net::IpAddr>().is_err() {
+            bail!(
+                "{prefix}.address: {:?}: expected an IP address, e.g. 127.0.0.1 (loopback only) or 0.0.0.0 (every interface)",
+                self.address
+            );
+        }
+        let r = self.max_rate_hz;
+        if !(r.is_finite() && (0.1..=20000.0).contains(&r)) {
+            bail!("{prefix}.max_rate_hz: {r}: expected 0.1..=20000 Hz");
+        }
+        Ok(())
+    }
 }
 
 fn default_namespace() -> String {
@@ -292,6 +337,9 @@ impl LaunchConfig {
                 self.shutdown_timeout_s
             );
         }
+        if let Some(f) = &self.foxglove {
+            f.validate("foxglove")?;
+        }
         for (name, spec) in &self.nodes {
             let ok_name = name.chars().next().is_some_and(|c| c.is_ascii_alphabetic())
                 && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
@@ -390,6 +438,23 @@ mod tests {
         assert!(err("duration: 0\n").starts_with("duration: 0: expected 0 < duration <= 3600 s"));
         assert!(err("plant: { watchdog_periods: 0 }\n").starts_with("plant.watchdog_periods"));
         assert!(err("realtime_priority: 0\n").starts_with("realtime_priority"));
+        assert!(err("foxglove: { port: 0 }\n").starts_with("foxglove.port: 0"));
+        assert!(err("foxglove: { address: localhost }\n").starts_with("foxglove.address"));
+        assert!(err("foxglove: { max_rate_hz: 0 }\n").starts_with("foxglove.max_rate_hz"));
+        assert!(
+            serde_yaml::from_str::<LaunchConfig>(&format!("{BASE}foxglove: {{ prot: 1 }}\n"))
+                .is_err(),
+            "unknown foxglove keys rejected"
+        );
+        let f = parse(&format!("{BASE}foxglove: {{ port: 9000 }}\n")).unwrap();
+        assert_eq!(
+            f.foxglove,
+            Some(FoxgloveParams {
+                port: 9000,
+                ..FoxgloveParams::default()
+            })
+        );
+        assert_eq!(parse(BASE).unwrap().foxglove, None);
         let two_owners = "nodes:\n  plant: {kind: plant}\n  observer: {kind: observer}\n  supervisor: {kind: supervisor}\n  a: {kind: controller, laws: [kappa_u, kappa_r, kappa_e, alpha_ur_r, alpha_ru_r, alpha_r_u, kappa_0]}\n  b: {kind: controller, laws: [kappa_u]}\n";
         assert!(err(two_owners)
             .contains("law kappa_u must be computed by exactly one controller, found 2 (a, b)"));

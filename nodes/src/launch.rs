@@ -5,6 +5,7 @@
 
 use crate::config::{LoadedLaunch, NodeKind, RestartPolicy};
 use anyhow::{Context, Result};
+use std::ffi::OsStr;
 use std::io::{BufRead, BufReader};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -37,10 +38,20 @@ struct Running {
 }
 
 fn spawn(exe: &Path, config: &Path, name: &str, tx: &mpsc::Sender<String>) -> Result<Child> {
+    let args = [OsStr::new("node"), OsStr::new(name), OsStr::new("--config")];
+    spawn_with(exe, &args, config, name, tx)
+}
+
+/// `exe ARGS CONFIG` with the log level, its output prefixed with `name`.
+fn spawn_with(
+    exe: &Path,
+    args: &[&OsStr],
+    config: &Path,
+    name: &str,
+    tx: &mpsc::Sender<String>,
+) -> Result<Child> {
     let mut cmd = Command::new(exe);
-    cmd.arg("node")
-        .arg(name)
-        .arg("--config")
+    cmd.args(args)
         .arg(config)
         .args(crate::logging::child_args())
         .stdout(Stdio::piped())
@@ -110,6 +121,19 @@ pub fn launch_with(config: &Path, exe: &Path, sink: &mut dyn FnMut(&str)) -> Res
         .canonicalize()
         .unwrap_or_else(|_| config.to_path_buf());
     let (tx, rx) = mpsc::channel::<String>();
+    // The Foxglove bridge (`foxglove:` key) first, so it sees the graph come up. It is not a
+    // node of the graph: its failure is reported, but never stops the run.
+    let mut bridge = match &cfg.foxglove {
+        Some(_) => Some(spawn_with(
+            exe,
+            &[OsStr::new("foxglove"), OsStr::new("--config")],
+            &config,
+            "foxglove",
+            &tx,
+        )?),
+        None => None,
+    };
+    let mut bridge_failure: Option<String> = None;
     let mut running: Vec<Running> = Vec::new();
     // Plant last: the others are listening when sample 0 goes out.
     let mut order: Vec<(&String, _)> = cfg.nodes.iter().collect();
@@ -144,6 +168,18 @@ pub fn launch_with(config: &Path, exe: &Path, sink: &mut dyn FnMut(&str)) -> Res
             outcome.interrupted = true;
             sink("launch: signal received, stopping all nodes");
             break;
+        }
+        if let Some(b) = bridge.as_mut() {
+            if let Ok(Some(status)) = b.try_wait() {
+                let why = describe(status);
+                sink(&format!(
+                    "launch: the foxglove bridge exited ({why}); the graph keeps running"
+                ));
+                bridge = None;
+                if !status.success() {
+                    bridge_failure = Some(why);
+                }
+            }
         }
         let mut i = 0;
         while i < running.len() {
@@ -195,6 +231,16 @@ pub fn launch_with(config: &Path, exe: &Path, sink: &mut dyn FnMut(&str)) -> Res
                 break 'supervise;
             }
         }
+    }
+    if let Some(child) = bridge {
+        running.push(Running {
+            name: "foxglove".into(),
+            child,
+            restarts: 0,
+        });
+    }
+    if let Some(why) = bridge_failure {
+        outcome.failures.push(("foxglove".into(), why));
     }
     shutdown(
         &mut running,
