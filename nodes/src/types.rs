@@ -157,7 +157,9 @@ mod tests {
             assert_eq!(ty.full_name(), def.full_name());
             assert_eq!(ty.schema_text(), def.schema_text());
         }
-        assert!(known_type("std_msgs/msg/String").is_none());
+        assert!(known_type("std_msgs/msg/Float64MultiArray").is_none());
+        assert!(known_type("std_msgs/msg/String").is_some());
+        assert!(known_type("tf2_msgs/msg/TFMessage").is_some());
         assert!(known_type_names().contains(&"sensor_msgs/msg/JointState".to_string()));
     }
 }
