@@ -220,7 +220,7 @@ fn a_foxglove_client_decodes_joint_states_jumps_urdf_and_tf_of_a_lockstep_run() 
     let (c, d) = (cfg.display(), dir.display());
     let script = format!(
         "{exe} launch {c} > {d}/launch.log 2>&1 & L=$!\n\
-         {py} {client} ws://127.0.0.1:8765 --wait-for /pendubot/joint_states /pendubot/supervisor/jumps --subscribe /pendubot/joint_states /pendubot/supervisor/jumps /pendubot/robot_description /tf --timeout 90 > {d}/client.json 2> {d}/client.err; echo client=$? >> {d}/status\n\
+         {py} {client} ws://127.0.0.1:8765 --wait-for /pendubot/joint_states /pendubot/supervisor/jumps --subscribe /pendubot/joint_states /pendubot/supervisor/jumps /pendubot/robot_description /tf /pendubot/supervisor/thresholds --timeout 90 > {d}/client.json 2> {d}/client.err; echo client=$? >> {d}/status\n\
          wait $L; echo launch=$? >> {d}/status\n",
         client = client.display()
     );
@@ -297,6 +297,60 @@ fn a_foxglove_client_decodes_joint_states_jumps_urdf_and_tf_of_a_lockstep_run() 
     ] {
         assert!(topics.contains(&t), "{t} advertised: {topics:?}");
     }
+    // The shipped layout (docs/foxglove-layout.json) plots only what the bridge serves: every
+    // topic it names is advertised, every field it reads is in that channel's schema.
+    let layout: Value = serde_json::from_str(
+        &std::fs::read_to_string(root.join("docs/foxglove-layout.json")).unwrap(),
+    )
+    .unwrap();
+    let mut refs: Vec<String> = Vec::new();
+    fn walk(v: &Value, out: &mut Vec<String>) {
+        match v {
+            Value::Object(o) => {
+                for (k, x) in o {
+                    if let (true, Some(s)) = (
+                        ["value", "topicPath", "topic", "topicToRender"].contains(&k.as_str()),
+                        x.as_str(),
+                    ) {
+                        if s.starts_with('/') {
+                            out.push(s.to_string());
+                        }
+                    }
+                    walk(x, out);
+                }
+            }
+            Value::Array(a) => a.iter().for_each(|x| walk(x, out)),
+            _ => {}
+        }
+    }
+    walk(&layout["configById"], &mut refs);
+    assert!(refs.len() >= 15, "{refs:?}");
+    for r in &refs {
+        let (topic, field) = match r.split_once('.') {
+            Some((t, f)) => (t, Some(f.split(['[', '.']).next().unwrap())),
+            None => (r.as_str(), None),
+        };
+        let c = channels
+            .iter()
+            .find(|c| c["topic"] == topic)
+            .unwrap_or_else(|| panic!("layout reads {r}: {topic} is not advertised ({topics:?})"));
+        if let Some(f) = field {
+            let schema = c["schema"].as_str().unwrap();
+            let in_schema = if c["encoding"] == "json" {
+                schema.contains(&format!("\"{f}\""))
+            } else {
+                schema.lines().any(|l| {
+                    let mut w = l.split_whitespace();
+                    w.next().is_some() && w.next() == Some(f)
+                })
+            };
+            assert!(
+                in_schema,
+                "layout reads {r}: no field {f} in {topic}'s schema"
+            );
+        }
+    }
+
     // Lazy: only what the client viewed was subscribed on DDS.
     assert!(
         launch.contains("foxglove: subscribed to /pendubot/joint_states on DDS"),
@@ -432,6 +486,24 @@ fn a_foxglove_client_decodes_joint_states_jumps_urdf_and_tf_of_a_lockstep_run() 
         "tf and joint states from the same samples: {matched} of {}",
         tfs.len()
     );
+
+    // The design's thresholds (launch-configs/designs/p1.design.yaml), for the energy plots.
+    let th = msgs["/pendubot/supervisor/thresholds"]
+        .as_array()
+        .expect(&ctx);
+    assert!(th.len() >= 10, "10 Hz over the run: {}", th.len());
+    let design: serde_yaml::Value = serde_yaml::from_str(
+        &std::fs::read_to_string(root.join("launch-configs/designs/p1.design.yaml")).unwrap(),
+    )
+    .unwrap();
+    for key in ["c_u", "c_u_exit", "c_r", "c_r_to_u"] {
+        let want = design["supervisor"]["thresholds"][key].as_f64().unwrap();
+        assert!(
+            close(&th[0]["msg"][key], want),
+            "{key}: {} vs {want}",
+            th[0]["msg"]
+        );
+    }
 
     // robot_description: the URDF of the launch's plant (the P-1), once, to the subscriber.
     let desc = msgs["/pendubot/robot_description"].as_array().expect(&ctx);

@@ -106,7 +106,7 @@ async def main():
                     for c in m["channels"]:
                         channels[c["id"]] = c
                         out["channels"].append(c)
-                        if not a.count_only:
+                        if not a.count_only and c.get("schemaEncoding") == "ros2msg":
                             try:
                                 register_schema(store, c["schemaName"], c["schema"])
                             except Exception as e:  # reported, asserted on by the test
@@ -127,6 +127,9 @@ async def main():
                 lst.append({"log_time": log_time})
                 continue
             try:
+                if c["encoding"] == "json":
+                    lst.append({"log_time": log_time, "msg": json.loads(bytes(frame[13:]))})
+                    continue
                 msg = store.deserialize_cdr(bytes(frame[13:]), c["schemaName"])
                 lst.append({"log_time": log_time, "msg": to_plain(msg)})
             except Exception as e:

@@ -12,7 +12,9 @@
 //!   channel's metadata. Latched topics are replayed to a client that subscribes later.
 //! * `robot_description` (std_msgs/String, reliable + transient local: latched) with the URDF of
 //!   the launch's plant, and `/tf` (tf2_msgs/TFMessage) from `joint_states`, both on DDS (for
-//!   ROS 2 tools) and as channels, so the 3D panel shows the arm moving.
+//!   ROS 2 tools) and as channels, so the 3D panel shows the arm moving; and
+//!   `supervisor/thresholds` (JSON, Foxglove only): the design's thresholds, to plot the
+//!   energies against.
 //!
 //! The bridge is a separate process with its own DDS participant: the loop's writers are best
 //! effort (they never wait for a reader), so a slow bridge or client can drop samples, never
@@ -260,6 +262,44 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
             ("downsampling", downsampling_note(loop_gap_ns, max_rate)),
         ]),
     )?;
+    // The supervisor's thresholds (of the design the graph loads), for plotting the energies
+    // against them: a Foxglove-only JSON channel, sent to its subscribers at 10 Hz.
+    let th = &setup.design.supervisor.thresholds;
+    let thresholds_topic = topic_name(&ns, "supervisor/thresholds");
+    let thresholds_json = serde_json::json!({
+        "c_u": th.c_u, "c_u_exit": th.c_u_exit, "c_r": th.c_r, "c_r_exit": th.c_r_exit,
+        "c_r_to_u": th.c_r_to_u, "c_ur_to_r": th.c_ur_to_r, "c_ru_to_r": th.c_ru_to_r,
+    });
+    let thresholds_bytes = serde_json::to_vec(&thresholds_json)?;
+    let schema_props: serde_json::Map<String, serde_json::Value> = thresholds_json
+        .as_object()
+        .map(|o| {
+            o.keys()
+                .map(|k| (k.clone(), serde_json::json!({"type": "number"})))
+                .collect()
+        })
+        .unwrap_or_default();
+    let thresholds_schema = serde_json::json!({"type": "object", "properties": schema_props});
+    let thresholds_channel = fctx
+        .channel_builder(&thresholds_topic)
+        .message_encoding("json")
+        .schema(Schema::new(
+            "pendubot.SupervisorThresholds",
+            "jsonschema",
+            serde_json::to_vec(&thresholds_schema)?,
+        ))
+        .metadata(meta(&[
+            (
+                "source",
+                "this bridge: the thresholds of the design the graph loads (W_* are compared with them)"
+                    .into(),
+            ),
+            ("rate", "10 Hz to each subscriber".into()),
+        ]))
+        .build_raw()
+        .map_err(|e| anyhow!("cannot create the Foxglove channel {thresholds_topic}: {e}"))?;
+    let mut thresholds_clients: Vec<SinkId> = Vec::new();
+    let mut last_thresholds = Instant::now();
     let mut desc_clients: Vec<SinkId> = Vec::new();
     let mut tf_clients: Vec<ClientState> = Vec::new();
     let mut tf_dds_readers = false;
@@ -271,7 +311,11 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
     let mut reactor = Reactor::new()?;
     let mut next_token = 1usize;
     let mut last_discovery = Instant::now() - DISCOVERY_PERIOD;
-    let own_topics = [desc_topic.clone(), tf_topic.clone()];
+    let own_topics = [
+        desc_topic.clone(),
+        tf_topic.clone(),
+        thresholds_topic.clone(),
+    ];
 
     while !stop.load(Ordering::Relaxed) {
         // Discovery: new channels, vanished ones.
@@ -383,6 +427,8 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
                             PartialMetadata::default(),
                             Some(sink),
                         );
+                    } else if id == thresholds_channel.id() {
+                        thresholds_clients.push(sink);
                     } else if id == tf_channel.id() {
                         tf_clients.push(ClientState {
                             sink,
@@ -414,6 +460,9 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
                 }
                 Event::Unsubscribe(id, sink) => {
                     desc_clients.retain(|s| *s != sink);
+                    if id == thresholds_channel.id() {
+                        thresholds_clients.retain(|s| *s != sink);
+                    }
                     if id == tf_channel.id() {
                         tf_clients.retain(|c| c.sink != sink);
                     } else if let Some(b) = by_channel.get(&id).and_then(|n| bridged.get_mut(n)) {
@@ -521,6 +570,17 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
                     }
                     b.history.push_back((s.cdr, t_ns.max(0) as u64));
                 }
+            }
+        }
+        if !thresholds_clients.is_empty() && last_thresholds.elapsed() >= Duration::from_millis(100)
+        {
+            last_thresholds = Instant::now();
+            for sink in &thresholds_clients {
+                thresholds_channel.log_with_meta_to_sink(
+                    &thresholds_bytes,
+                    PartialMetadata::default(),
+                    Some(*sink),
+                );
             }
         }
         reactor.wait(Instant::now() + Duration::from_millis(10));
