@@ -75,14 +75,20 @@ async def main():
     next_sub = 1
     deadline = time.monotonic() + a.timeout
 
+    advertised_at = {}
+
     async def maybe_subscribe():
         nonlocal next_sub
         advertised = {c["topic"] for c in channels.values()}
         if not all(any(t.endswith(w) for t in advertised) for w in a.wait_for):
             return
         new = []
+        now = time.monotonic()
         for cid, c in channels.items():
-            if cid in subscribed:
+            # Subscribing in the same instant as the advertisement arrives can race the
+            # server's own bookkeeping (foxglove SDK 0.30: "attempted to subscribe to unknown
+            # channel"); a viewer subscribes later anyway.
+            if cid in subscribed or now - advertised_at[cid] < 0.3:
                 continue
             if a.all or any(c["topic"].endswith(s) for s in a.subscribe):
                 subscribed.add(cid)
@@ -92,12 +98,17 @@ async def main():
         if new:
             await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
 
+    last_check = time.monotonic()
     try:
         while time.monotonic() < deadline:
             try:
-                frame = await asyncio.wait_for(ws.recv(), timeout=max(0.1, deadline - time.monotonic()))
+                frame = await asyncio.wait_for(ws.recv(), timeout=0.1)
             except asyncio.TimeoutError:
-                break
+                await maybe_subscribe()
+                continue
+            if time.monotonic() - last_check > 0.1:
+                last_check = time.monotonic()
+                await maybe_subscribe()
             if isinstance(frame, str):
                 m = json.loads(frame)
                 if m["op"] == "serverInfo":
@@ -105,6 +116,7 @@ async def main():
                 elif m["op"] == "advertise":
                     for c in m["channels"]:
                         channels[c["id"]] = c
+                        advertised_at[c["id"]] = time.monotonic()
                         out["channels"].append(c)
                         if not a.count_only and c.get("schemaEncoding") == "ros2msg":
                             try:

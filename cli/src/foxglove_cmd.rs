@@ -126,6 +126,10 @@ struct Bridged {
     /// Latched topics: the samples received since the subscription was made.
     history: VecDeque<(Vec<u8>, u64)>,
     last_seen: Instant,
+    /// Down-sampled topics are polled (a reader of depth 1, read every half limiter period)
+    /// instead of woken per sample: the bridge then decodes about 2·max_rate samples a second
+    /// of such a topic, not the loop rate.
+    last_poll: Instant,
     forwarded: u64,
 }
 
@@ -311,6 +315,7 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
     let mut reactor = Reactor::new()?;
     let mut next_token = 1usize;
     let mut last_discovery = Instant::now() - DISCOVERY_PERIOD;
+    let mut totals: BTreeMap<String, u64> = BTreeMap::new();
     let own_topics = [
         desc_topic.clone(),
         tf_topic.clone(),
@@ -398,6 +403,7 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
                         clients: Vec::new(),
                         history: VecDeque::new(),
                         last_seen: Instant::now(),
+                        last_poll: Instant::now(),
                         forwarded: 0,
                     },
                 );
@@ -410,6 +416,7 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
             for name in gone {
                 if let Some(b) = bridged.remove(&name) {
                     tracing::info!("foxglove: {name} has no publisher any more; withdrawn");
+                    *totals.entry(name.clone()).or_default() += b.forwarded;
                     by_channel.remove(&b.channel.id());
                     b.channel.close();
                 }
@@ -488,10 +495,14 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
             let wanted = !b.clients.is_empty() || (tf_needed && *name == js_topic);
             match (&b.sub, wanted) {
                 (None, true) => {
+                    let polled = b.min_gap_ns > 0;
+                    let depth = if polled { 1 } else { 64 };
                     let mut sub =
-                        b.ty.subscribe(&mut node, name, &matching_qos(&b.info, 64))?;
-                    sub.register(&reactor, next_token)?;
-                    next_token += 1;
+                        b.ty.subscribe(&mut node, name, &matching_qos(&b.info, depth))?;
+                    if !polled {
+                        sub.register(&reactor, next_token)?;
+                        next_token += 1;
+                    }
                     b.sub = Some(sub);
                     b.history.clear();
                     tracing::info!("foxglove: subscribed to {name} on DDS");
@@ -506,8 +517,17 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
         }
 
         // Forward what arrived.
+        let poll_period = Duration::from_nanos((loop_gap_ns / 2).max(1) as u64);
+        let mut polling = false;
         for (name, b) in bridged.iter_mut() {
             let Some(sub) = &b.sub else { continue };
+            if b.min_gap_ns > 0 {
+                polling = true;
+                if b.last_poll.elapsed() < poll_period {
+                    continue;
+                }
+                b.last_poll = Instant::now();
+            }
             while let Some(s) = sub.take() {
                 let t_ns = s.source_ns.unwrap_or_else(now_ns);
                 let log_time = PartialMetadata {
@@ -583,12 +603,20 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
                 );
             }
         }
-        reactor.wait(Instant::now() + Duration::from_millis(10));
+        let nap = if polling {
+            poll_period.min(Duration::from_millis(10))
+        } else {
+            Duration::from_millis(10)
+        };
+        reactor.wait(Instant::now() + nap);
     }
-    let summary: Vec<String> = bridged
+    for (n, b) in &bridged {
+        *totals.entry(n.clone()).or_default() += b.forwarded;
+    }
+    let summary: Vec<String> = totals
         .iter()
-        .filter(|(_, b)| b.forwarded > 0)
-        .map(|(n, b)| format!("{n} {}", b.forwarded))
+        .filter(|(_, f)| **f > 0)
+        .map(|(n, f)| format!("{n} {f}"))
         .collect();
     println!(
         "foxglove: stopped; messages forwarded: {}; /tf published on DDS: {tf_published}",
