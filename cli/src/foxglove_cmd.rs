@@ -130,6 +130,8 @@ struct Bridged {
     /// instead of woken per sample: the bridge then decodes about 2·max_rate samples a second
     /// of such a topic, not the loop rate.
     last_poll: Instant,
+    /// The DDS subscription could not be made (reported once, not retried).
+    broken: bool,
     forwarded: u64,
 }
 
@@ -316,6 +318,7 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
     let mut next_token = 1usize;
     let mut last_discovery = Instant::now() - DISCOVERY_PERIOD;
     let mut totals: BTreeMap<String, u64> = BTreeMap::new();
+    let mut unbridgeable: std::collections::BTreeSet<String> = std::collections::BTreeSet::new();
     let own_topics = [
         desc_topic.clone(),
         tf_topic.clone(),
@@ -331,7 +334,10 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
                 .iter()
                 .any(|t| t.name == tf_topic && !t.subscribers.is_empty());
             for t in topics {
-                if own_topics.contains(&t.name) || t.publishers.is_empty() {
+                if own_topics.contains(&t.name)
+                    || t.publishers.is_empty()
+                    || unbridgeable.contains(&t.name)
+                {
                     continue;
                 }
                 if let Some(b) = bridged.get_mut(&t.name) {
@@ -378,8 +384,17 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
                             },
                         ),
                     ]))
-                    .build_raw()
-                    .map_err(|e| anyhow!("cannot create the Foxglove channel {}: {e}", t.name))?;
+                    .build_raw();
+                // A name from the network that the SDK refuses costs that topic, not the bridge.
+                let channel = match channel {
+                    Ok(c) => c,
+                    Err(e) => {
+                        if unbridgeable.insert(t.name.clone()) {
+                            tracing::warn!("foxglove: cannot advertise {}: {e}; skipped", t.name);
+                        }
+                        continue;
+                    }
+                };
                 tracing::info!(
                     "foxglove: advertising {} ({}{})",
                     t.name,
@@ -404,6 +419,7 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
                         history: VecDeque::new(),
                         last_seen: Instant::now(),
                         last_poll: Instant::now(),
+                        broken: false,
                         forwarded: 0,
                     },
                 );
@@ -494,15 +510,27 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
         for (name, b) in bridged.iter_mut() {
             let wanted = !b.clients.is_empty() || (tf_needed && *name == js_topic);
             match (&b.sub, wanted) {
-                (None, true) => {
+                (None, true) if !b.broken => {
                     let polled = b.min_gap_ns > 0;
                     let depth = if polled { 1 } else { 64 };
-                    let mut sub =
-                        b.ty.subscribe(&mut node, name, &matching_qos(&b.info, depth))?;
-                    if !polled {
-                        sub.register(&reactor, next_token)?;
-                        next_token += 1;
-                    }
+                    let made =
+                        b.ty.subscribe(&mut node, name, &matching_qos(&b.info, depth))
+                            .and_then(|mut sub| {
+                                if !polled {
+                                    sub.register(&reactor, next_token)?;
+                                    next_token += 1;
+                                }
+                                Ok(sub)
+                            });
+                    let sub = match made {
+                        Ok(sub) => sub,
+                        Err(e) => {
+                            // Reported once; its clients get nothing, the bridge goes on.
+                            tracing::warn!("foxglove: cannot subscribe to {name}: {e:#}");
+                            b.broken = true;
+                            continue;
+                        }
+                    };
                     b.sub = Some(sub);
                     b.history.clear();
                     tracing::info!("foxglove: subscribed to {name} on DDS");
