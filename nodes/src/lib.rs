@@ -9,6 +9,7 @@
 
 pub mod alloc_probe;
 pub mod bagging;
+pub mod command_gaps;
 pub mod config;
 pub mod convert;
 pub mod dds;
@@ -18,6 +19,7 @@ pub mod graph;
 pub mod inject;
 pub mod launch;
 pub mod logging;
+pub mod mpc_worker;
 pub mod pingpong;
 mod plant_node;
 pub mod rt;

@@ -11,6 +11,7 @@
 //! arrived by tick k (plus `plant.deadline_slack` of a period while a command from another
 //! process may still be on its way) is a missed deadline.
 
+use crate::command_gaps::{CommandGaps, LONG_GAP_S};
 use crate::dds::{self, topics};
 use crate::driver::{Driver, Override, Safety, SimDriver};
 use crate::graph::Setup;
@@ -19,6 +20,8 @@ use crate::runner::{wall_nanos, Endpoints, Host, Sample};
 use crate::stats::{LatSnap, Latency};
 use crate::warn_limited;
 use anyhow::Result;
+use pendubot_core::laws::Law;
+use pendubot_core::mpc::SetpointTracker;
 use pendubot_core::plant::{Disturbance, Joint, SimulatedPlant};
 use pendubot_msgs::diagnostic_msgs::{DiagnosticStatus, KeyValue};
 use pendubot_msgs::pendubot_msgs::{DisturbanceAck, DisturbanceRequest};
@@ -59,6 +62,32 @@ struct Report {
     counted_samples: u64,
     /// Acknowledgements sent (requests are few; a repeated id is answered from here).
     answered: Vec<DisturbanceAck>,
+    /// Stretches without a fresh command (real time) and which controller nodes sent commands.
+    gaps: CommandGaps,
+    /// The controller node of each law (a command names its law; the launch config says which
+    /// node computes it).
+    law_nodes: Vec<(Law, String)>,
+    /// Unified mode: the scenario's setpoints judged on the true state at each sample, as the
+    /// offline run judges them (its labels beside it).
+    setpoints: Option<(SetpointTracker, Vec<String>)>,
+}
+
+impl Report {
+    /// The true state of the sample about to be published (unified mode only).
+    fn observe_setpoints(&mut self, driver: &dyn Driver) {
+        if let (Some((tracker, _)), Some(x)) = (self.setpoints.as_mut(), driver.true_state()) {
+            let t = driver.time();
+            tracker.change_at(t);
+            tracker.observe(t, &x);
+        }
+    }
+
+    /// An accepted command for `sample` that says it computed `law`.
+    fn command_from(&mut self, law: Option<Law>, sample: u64) {
+        let node = law.and_then(|l| self.law_nodes.iter().find(|(n, _)| *n == l));
+        self.gaps
+            .command_from(node.map_or("unknown", |(_, name)| name.as_str()), sample);
+    }
 }
 
 /// The state of the plant loop (one value instead of seven threaded through every function).
@@ -131,14 +160,27 @@ pub struct PlantSnap {
     published: u64,
     disturbances: u64,
     driver_errors: u64,
+    /// Ticks of the open command gap (0: none), where it began, the longest gap so far, and
+    /// the count of long gaps (real time).
+    gap_open_ticks: u64,
+    gap_from_tick: u64,
+    longest_gap_ticks: u64,
+    long_gaps: u64,
+    ts: f64,
     layout: &'static str,
     last: bool,
 }
 
 impl PlantSnap {
-    fn of(r: &Report, s: &Safety, t: f64, layout: &'static str, last: bool) -> Self {
+    fn of(r: &Report, s: &Safety, t: f64, ts: f64, layout: &'static str, last: bool) -> Self {
         let c = &s.counters;
+        let open = r.gaps.open();
         Self {
+            gap_open_ticks: open.map_or(0, |g| g.ticks),
+            gap_from_tick: open.map_or(0, |g| g.from_tick),
+            longest_gap_ticks: r.gaps.longest_so_far().map_or(0, |g| g.ticks),
+            long_gaps: r.gaps.long_gaps,
+            ts,
             latency: r.latency.snap(),
             hist: r.latency.buckets(HIST_EDGES_US),
             t,
@@ -214,9 +256,28 @@ impl PlantSnap {
             kv("republications", self.retries.to_string()),
             kv("disturbances", self.disturbances.to_string()),
             kv("driver_errors", self.driver_errors.to_string()),
+            kv(
+                "command_gap_open_ms",
+                format!("{:.0}", self.gap_open_ticks as f64 * self.ts * 1e3),
+            ),
+            kv(
+                "longest_command_gap_ms",
+                format!("{:.0}", self.longest_gap_ticks as f64 * self.ts * 1e3),
+            ),
+            kv("long_command_gaps", self.long_gaps.to_string()),
             kv("final", self.last.to_string()),
         ]);
-        let level = if self.timeouts > 0 || self.missed > 0 || self.driver_errors > 0 {
+        // A long stretch without commands (a stopped or dead upstream node) is an error now.
+        let open_ms = self.gap_open_ticks as f64 * self.ts * 1e3;
+        let stale_now = (open_ms >= LONG_GAP_S * 1e3).then(|| {
+            format!(
+                "commands stale since tick {}: no torque command for {open_ms:.0} ms (safe torque held); ",
+                self.gap_from_tick
+            )
+        });
+        let level = if stale_now.is_some() {
+            DiagnosticStatus::ERROR
+        } else if self.timeouts > 0 || self.missed > 0 || self.driver_errors > 0 {
             DiagnosticStatus::WARN
         } else {
             DiagnosticStatus::OK
@@ -224,7 +285,7 @@ impl PlantSnap {
         DiagnosticStatus {
             level,
             name: format!("{namespace}/{name}"),
-            message: self.summary(lockstep),
+            message: stale_now.unwrap_or_default() + &self.summary(lockstep),
             hardware_id: "simulated_pendubot".into(),
             values,
         }
@@ -276,6 +337,22 @@ pub fn run(
         report: Report::default(),
         stop,
     };
+    // Every controller node is known before the loop: counting its commands never allocates.
+    for (node_name, spec) in &setup.launch.config.nodes {
+        for law in &spec.laws {
+            pl.report.law_nodes.push((*law, node_name.clone()));
+        }
+        if !spec.laws.is_empty() {
+            pl.report.gaps.expect(node_name);
+        }
+    }
+    if sc.unified() {
+        let schedule = sc
+            .setpoint_schedule()
+            .map_err(|e| anyhow::anyhow!("{name}: setpoints: {e}"))?;
+        let labels = sc.setpoints.iter().map(|s| s.target.label()).collect();
+        pl.report.setpoints = Some((SetpointTracker::new(schedule), labels));
+    }
     let mode = if setup.lockstep() {
         "lockstep"
     } else {
@@ -305,11 +382,15 @@ pub fn run(
         host,
         driver,
         safety,
-        report,
+        mut report,
         ..
     } = pl;
-    let snap = PlantSnap::of(&report, &safety, driver.time(), host.layout, true);
-    info!("{}", snap.summary(setup.lockstep()));
+    let snap = PlantSnap::of(&report, &safety, driver.time(), sc.ts, host.layout, true);
+    if setup.lockstep() {
+        info!("{}", snap.summary(true));
+    } else {
+        info!("{}; {}", snap.summary(false), report.gaps.summary(sc.ts));
+    }
     if crate::alloc_probe::installed() {
         info!(
             "loop path: {} heap allocations over {} samples ({} layout)",
@@ -327,6 +408,18 @@ pub fn run(
             "plant: final true state {x:?} after {} samples, W_u = {w_u:.6}",
             report.steps
         );
+    }
+    if let Some((tracker, labels)) = report.setpoints.take() {
+        // One line per setpoint, times exact, for comparison with `pendubot sim --json`.
+        for (o, label) in tracker.finish().iter().zip(&labels) {
+            println!(
+                "plant: setpoint {label} commanded_at_s {:?} reached_at_s {} held {}",
+                o.commanded_at_s,
+                o.reached_at_s
+                    .map_or("none".to_string(), |r| format!("{r:?}")),
+                o.held
+            );
+        }
     }
     host.plant_diagnostics(snap, true);
     if let Some(path) = setup.launch.report_path() {
@@ -349,13 +442,17 @@ fn report_json(setup: &Setup, layout: &str, r: &Report, s: &Safety, finished: bo
             "null".into()
         }
     };
+    let gap_ms = r
+        .gaps
+        .longest_so_far()
+        .map_or(0.0, |g| g.ms(setup.clock.ts));
     let allocs = if crate::alloc_probe::installed() {
         r.loop_allocations.to_string()
     } else {
         "null".into()
     };
     format!(
-        "{{\"clock\": \"{}\", \"layout\": \"{layout}\", \"ts\": {}, \"samples\": {}, \"finished\": {finished}, \"latency_samples\": {}, \"latency_p50_us\": {}, \"latency_p99_us\": {}, \"latency_p999_us\": {}, \"latency_max_us\": {}, \"latency_mean_us\": {}, \"missed_deadlines\": {}, \"late_ticks\": {}, \"timeouts\": {}, \"republications\": {}, \"safe_torque_samples\": {}, \"non_finite_rejected\": {}, \"saturated\": {}, \"driver_errors\": {}, \"loop_path_allocations\": {allocs}, \"allocation_counted_samples\": {}}}\n",
+        "{{\"clock\": \"{}\", \"layout\": \"{layout}\", \"ts\": {}, \"samples\": {}, \"finished\": {finished}, \"latency_samples\": {}, \"latency_p50_us\": {}, \"latency_p99_us\": {}, \"latency_p999_us\": {}, \"latency_max_us\": {}, \"latency_mean_us\": {}, \"missed_deadlines\": {}, \"late_ticks\": {}, \"timeouts\": {}, \"republications\": {}, \"safe_torque_samples\": {}, \"non_finite_rejected\": {}, \"saturated\": {}, \"driver_errors\": {}, \"loop_path_allocations\": {allocs}, \"allocation_counted_samples\": {}, \"longest_command_gap_ms\": {gap_ms:.1}, \"long_command_gaps\": {}}}\n",
         if setup.lockstep() { "lockstep" } else { "realtime" },
         setup.clock.ts,
         r.steps,
@@ -373,7 +470,8 @@ fn report_json(setup: &Setup, layout: &str, r: &Report, s: &Safety, finished: bo
         c.non_finite,
         c.saturated,
         r.driver_errors,
-        r.counted_samples
+        r.counted_samples,
+        r.gaps.long_gaps
     )
 }
 
@@ -486,6 +584,7 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
             return false;
         }
         serve_disturbances(setup, io, driver, report);
+        report.observe_setpoints(driver);
         let meter = AllocMeter::begin();
         let Some(y) = read(driver, k, report) else {
             // No measurement: the safe torque for this sample.
@@ -570,7 +669,7 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
         if k > 0 {
             report.counted_samples += 1;
         }
-        diagnostics_1hz(host, report, safety, driver, &mut last_diag);
+        diagnostics_1hz(setup.clock.ts, host, report, safety, driver, &mut last_diag);
         meter.end(report);
     }
     true
@@ -578,6 +677,7 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
 
 /// The plant's and the process's nodes' /diagnostics, once a second.
 fn diagnostics_1hz(
+    ts: f64,
     host: &mut Host,
     report: &Report,
     safety: &Safety,
@@ -585,7 +685,7 @@ fn diagnostics_1hz(
     last: &mut Instant,
 ) {
     if last.elapsed() >= Duration::from_secs(1) {
-        let snap = PlantSnap::of(report, safety, driver.time(), host.layout, false);
+        let snap = PlantSnap::of(report, safety, driver.time(), ts, host.layout, false);
         host.plant_diagnostics(snap, false);
         host.diagnostics(false);
         *last = Instant::now();
@@ -607,6 +707,7 @@ fn take_commands(
             warn_limited!("sample {}: non-finite torque {} rejected", c.k, c.torque);
             continue;
         }
+        report.command_from(c.law, c.k);
         if c.k + (RING as u64) > k && c.k < k {
             report
                 .latency
@@ -623,6 +724,7 @@ fn realtime(pl: &mut PlantLoop) -> bool {
     let period = Duration::from_secs_f64(setup.clock.ts);
     let slack = Duration::from_secs_f64(setup.clock.ts * p.deadline_slack);
     // Start only once the graph answers: sample 0 is re-published until its command arrives.
+    report.observe_setpoints(driver);
     let y0 = loop {
         if let Some(y) = read(driver, 0, report) {
             break y;
@@ -664,6 +766,11 @@ fn realtime(pl: &mut PlantLoop) -> bool {
     }
     // Sample 0 was just answered with a command computed from y0; the clock starts now.
     let t0 = Instant::now();
+    info!(
+        "real-time clock started: tick k is due k × {:.3} ms from now (sample 0 answered after {:.2} s)",
+        setup.clock.ts * 1e3,
+        t_start.elapsed().as_secs_f64()
+    );
     pub_wall[0] = wall_nanos();
     report.published += 1;
     host.publish(s0);
@@ -672,6 +779,7 @@ fn realtime(pl: &mut PlantLoop) -> bool {
     // A loaded machine can trip the watchdog at loop rate: report the first ones, then 1/s.
     let (mut watchdog_limit, mut resumed_limit) = (RateLimit::LOOP, RateLimit::LOOP);
     let mut last_diag = Instant::now();
+    let long_gap_ticks = ((LONG_GAP_S / setup.clock.ts).ceil() as u64).max(1);
     for k in 1..=n {
         let tick = t0 + period * k as u32;
         sleep_until(tick);
@@ -707,7 +815,34 @@ fn realtime(pl: &mut PlantLoop) -> bool {
         serve_disturbances(setup, io, driver, report);
         let meter = AllocMeter::begin();
         let (u, why) = safety.torque_for(k - 1);
+        // A long stretch without commands (a stopped or dead upstream node) is always reported,
+        // when it becomes long and when it ends, whatever the rate limit of the short ones.
+        let ended = report.gaps.tick(k, why.is_some(), safety.latest_sample());
         meter.end(report);
+        if let Some(g) = report.gaps.open().filter(|g| g.ticks == long_gap_ticks) {
+            warn!(
+                "watchdog: no torque command for {:.0} ms (since tick {}; the newest command answers sample {}): holding the safe torque {}",
+                g.ms(setup.clock.ts),
+                g.from_tick,
+                g.newest_before.map_or("none".to_string(), |s| s.to_string()),
+                p.safe_torque
+            );
+        }
+        let long_gap = ended.filter(|g| g.ticks >= long_gap_ticks);
+        if let Some(g) = ended {
+            report.gaps.closed(g, setup.clock.ts);
+        }
+        if let (Some(g), true) = (long_gap, in_watchdog) {
+            in_watchdog = false;
+            info!(
+                "commands resumed at tick {k} after {:.0} ms without a fresh torque command: the safe torque {} was held over ticks {}..={} ({} samples)",
+                g.ms(setup.clock.ts),
+                p.safe_torque,
+                g.from_tick,
+                k - 1,
+                g.ticks
+            );
+        }
         match (why, in_watchdog) {
             (Some(_), false) => {
                 in_watchdog = true;
@@ -735,6 +870,9 @@ fn realtime(pl: &mut PlantLoop) -> bool {
             meter.end(report);
             break;
         }
+        meter.end(report);
+        report.observe_setpoints(driver);
+        let meter = AllocMeter::begin();
         let Some(y) = read(driver, k, report) else {
             meter.end(report);
             continue;
@@ -742,7 +880,7 @@ fn realtime(pl: &mut PlantLoop) -> bool {
         pub_wall[(k as usize) % RING] = wall_nanos();
         report.published += 1;
         host.publish(joints(setup, driver, k, y, effort));
-        diagnostics_1hz(host, report, safety, driver, &mut last_diag);
+        diagnostics_1hz(setup.clock.ts, host, report, safety, driver, &mut last_diag);
         meter.end(report);
     }
     let held_back = watchdog_limit.take_suppressed();

@@ -699,6 +699,8 @@ fn subscribe<M: pendubot_msgs::RosMessage + 'static>(
 pub struct Received {
     pub k: u64,
     pub torque: f64,
+    /// The law the command says it computed (which names its controller node).
+    pub law: Option<Law>,
     /// Reception time (wall clock, ns).
     pub rx_wall: i64,
 }
@@ -1001,11 +1003,12 @@ impl Host {
     fn deliver(&mut self, s: Sample, hop: Option<u64>, rx: i64, origin: Option<usize>) {
         let topic = s.topic();
         if topic == Topic::Command && self.has_plant {
-            if let Sample::Command { k, torque, .. } = s {
+            if let Sample::Command { k, torque, law, .. } = s {
                 if self.inbox.len() < self.inbox.capacity() {
                     self.inbox.push(Received {
                         k,
                         torque,
+                        law,
                         rx_wall: rx,
                     });
                 } else {
@@ -1156,6 +1159,8 @@ impl Host {
 struct ObserverNode {
     stage: pendubot_core::stages::EstimatorStage,
     status_k: Option<u64>,
+    /// The last sample this node estimated.
+    estimated: Option<u64>,
 }
 
 impl ObserverNode {
@@ -1163,6 +1168,7 @@ impl ObserverNode {
         Ok(Self {
             stage: setup.stack()?.estimator,
             status_k: None,
+            estimated: None,
         })
     }
 }
@@ -1183,15 +1189,19 @@ impl Stage for ObserverNode {
             }
         }
     }
-    /// Lockstep: the estimate of k needs the calibration decided at k − 1.
+    /// Lockstep: the estimate of k needs the calibration decided at k − 1. A status for k − 1
+    /// comes only if this node estimated k − 1: after a sample it never saw (a lockstep
+    /// timeout, e.g. while it was stopped) none will.
     fn ready(&self, k: u64) -> bool {
         k.checked_sub(1)
+            .filter(|n| self.estimated == Some(*n))
             .is_none_or(|need| self.status_k.is_some_and(|s| s >= need))
     }
     fn step(&mut self, s: &Sample) -> Option<Sample> {
         let Sample::Joints { k, y, effort, .. } = *s else {
             return None;
         };
+        self.estimated = Some(k);
         Some(Sample::Estimate {
             k,
             x_hat: self.stage.step(y, effort),
@@ -1269,6 +1279,9 @@ struct ControllerNode {
     /// Unified mode: the node computing the NMPC follows the scenario's setpoint schedule by
     /// sample time, as the offline run does (changes take effect at the sample of their time).
     schedule: Option<pendubot_core::mpc::SetpointTracker>,
+    /// Real time: the MPC solves on a worker thread, every sample answered at once from the
+    /// newest plan (lockstep keeps the solve inside its sample: lockstep == offline).
+    worker: Option<crate::mpc_worker::MpcWorker>,
 }
 
 impl ControllerNode {
@@ -1287,12 +1300,22 @@ impl ControllerNode {
             "{name}: computes {}",
             laws.iter().map(|l| l.name()).collect::<Vec<_>>().join(", ")
         );
+        let mut stage = setup.stack()?.controller;
+        let worker = match stage.laws.mpc.as_mut() {
+            Some(m) if !setup.lockstep() && laws.contains(&Law::Mpc) => {
+                let w = crate::mpc_worker::MpcWorker::start(m, name)?;
+                info!("{name}: the MPC solves on a worker thread; every sample is answered from the newest plan");
+                w
+            }
+            _ => None,
+        };
         Ok(Self {
             name: name.to_string(),
             laws: laws.to_vec(),
-            stage: setup.stack()?.controller,
+            stage,
             params: setup.params,
             schedule,
+            worker,
         })
     }
 }
@@ -1319,7 +1342,13 @@ impl Stage for ControllerNode {
                 }
             }
         }
+        if let (Some(w), Some(m)) = (self.worker.as_mut(), self.stage.laws.mpc.as_mut()) {
+            w.collect(m);
+        }
         let torque = self.stage.step(&d);
+        if let (Some(w), Some(m)) = (self.worker.as_mut(), self.stage.laws.mpc.as_mut()) {
+            w.dispatch(m);
+        }
         Some(Sample::Command {
             k,
             torque,
@@ -1329,6 +1358,11 @@ impl Stage for ControllerNode {
     }
     fn wants_setpoints(&self) -> bool {
         self.laws.contains(&Law::Mpc)
+    }
+    fn finish(&self) {
+        if let Some(w) = self.worker.as_ref() {
+            info!("{}: MPC worker: {} plans taken", self.name, w.plans_taken);
+        }
     }
     fn on_setpoint(&mut self, sp: &Setpoint) {
         let target = if sp.name.is_empty() {
