@@ -324,76 +324,27 @@ fn still_running(pattern: &str) -> bool {
     }
 }
 
-#[test]
-fn killed_controller_gets_the_safe_torque_after_two_periods_and_is_restarted() {
-    let _g = serial();
-    let cfg = launch_config(
-        "kill",
-        "name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nduration: 9.0\nscenario: ROOT/launch-configs/scenarios/swing-up-from-rest.yaml\nnodes:\n  plant: { kind: plant }\n  observer: { kind: observer }\n  supervisor: { kind: supervisor }\n  catch_controller: { kind: controller, laws: [kappa_u, kappa_r], restart: on_failure }\n  swing_controller: { kind: controller, laws: [kappa_e, alpha_ur_r, alpha_ru_r, alpha_r_u, kappa_0] }\n",
-    );
-    let child = netns_launch(&cfg)
+/// Launches `cfg`, SIGKILLs the process matching `pattern` after `after`, and returns the log,
+/// whether the launch succeeded, and the watchdog report the kill caused: its tick and the
+/// sample its newest command answered (the last report before the launcher saw `failed`; a
+/// loaded machine may trip the watchdog briefly earlier, which is fine).
+fn kill_during_run(
+    cfg: &PathBuf,
+    pattern: &str,
+    after: Duration,
+    failed: &str,
+) -> (String, bool, u64, u64) {
+    let child = netns_launch(cfg)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    // The arm is caught at the upright after ~3 s (plus discovery); kill κ_u's node while it holds.
-    std::thread::sleep(Duration::from_secs(6));
-    let pattern = format!("node catch_controller --config {}", cfg.display());
-    assert!(
-        still_running(&pattern),
-        "the catch controller is not running"
-    );
-    pkill(&pattern, "-KILL");
+    std::thread::sleep(after);
+    assert!(still_running(pattern), "not running: {pattern}");
+    pkill(pattern, "-KILL");
     let out = child.wait_with_output().unwrap();
     let log =
         String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
-    // The watchdog report caused by the kill: the last one before the launcher noticed the
-    // failure (a loaded machine may trip the watchdog briefly earlier, which is fine).
-    let lines: Vec<&str> = log.lines().collect();
-    let failed_at = lines
-        .iter()
-        .position(|l| l.contains("launch: node catch_controller failed"))
-        .unwrap_or_else(|| panic!("the launcher did not see the kill:\n{log}"));
-    let line = lines[..failed_at]
-        .iter()
-        .rev()
-        .find(|l| l.contains("watchdog: at tick") && !l.contains("answers sample none"))
-        .unwrap_or_else(|| panic!("no watchdog report before the failure:\n{log}"));
-    let tick: u64 = line
-        .split_once("at tick ")
-        .unwrap()
-        .1
-        .split_whitespace()
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
-    let answered: u64 = line
-        .split_once("answers sample ")
-        .unwrap()
-        .1
-        .split(':')
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
-    // The last command (sample s) covers its own period and is held for two more; the interval
-    // integrated at tick s + 4 is the first with the safe torque.
-    assert_eq!(tick - answered, 4, "{line}");
-    assert!(log.contains("restart 1/3"), "no restart:\n{log}");
-    assert!(
-        log.contains("commands resumed"),
-        "commands did not resume after the restart:\n{log}"
-    );
-    assert!(
-        out.status.success(),
-        "the launch should complete after the restart:\n{log}"
-    );
-}
-
-/// The watchdog line the kill caused: tick and the sample its newest command answered (the last
-/// report before the launcher saw the failure; a loaded machine may trip it earlier too).
-fn watchdog_before(log: &str, failed: &str) -> (u64, u64) {
     let lines: Vec<&str> = log.lines().collect();
     let failed_at = lines
         .iter()
@@ -415,7 +366,47 @@ fn watchdog_before(log: &str, failed: &str) -> (u64, u64) {
             .parse()
             .unwrap()
     };
-    (num("at tick ", ' '), num("answers sample ", ':'))
+    let (tick, answered) = (num("at tick ", ' '), num("answers sample ", ':'));
+    (log, out.status.success(), tick, answered)
+}
+
+/// After a kill: the safe torque exactly when the watchdog says, a restart, commands resumed
+/// after it, and the launch completes.
+fn safe_torque_then_restart(log: &str, success: bool, tick: u64, answered: u64) {
+    // The last command (sample s) covers its own period and is held for two more; the interval
+    // integrated at tick s + 4 is the first with the safe torque.
+    assert_eq!(tick - answered, 4, "{log}");
+    let restarted_at = log
+        .find("restart 1/3")
+        .unwrap_or_else(|| panic!("no restart:\n{log}"));
+    assert!(
+        log[restarted_at..].contains("commands resumed"),
+        "commands did not resume after the restart:\n{log}"
+    );
+    assert!(
+        success,
+        "the launch should complete after the restart:\n{log}"
+    );
+}
+
+const KILL_NODES: &str = "nodes:\n  plant: { kind: plant }\n  observer: { kind: observer }\n  supervisor: { kind: supervisor }\n  catch_controller: { kind: controller, laws: [kappa_u, kappa_r], restart: on_failure }\n  swing_controller: { kind: controller, laws: [kappa_e, alpha_ur_r, alpha_ru_r, alpha_r_u, kappa_0] }\n";
+
+#[test]
+fn killed_controller_gets_the_safe_torque_after_two_periods_and_is_restarted() {
+    let _g = serial();
+    let cfg = launch_config(
+        "kill",
+        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nduration: 9.0\nscenario: ROOT/launch-configs/scenarios/swing-up-from-rest.yaml\n{KILL_NODES}"),
+    );
+    // The arm is caught at the upright after ~3 s (plus discovery); kill κ_u's node while it holds.
+    let pattern = format!("node catch_controller --config {}", cfg.display());
+    let (log, ok, tick, answered) = kill_during_run(
+        &cfg,
+        &pattern,
+        Duration::from_secs(6),
+        "launch: node catch_controller failed",
+    );
+    safe_torque_then_restart(&log, ok, tick, answered);
 }
 
 /// Killing the control container of the split layout: the driver applies the safe torque after
@@ -425,37 +416,16 @@ fn killed_control_container_gets_the_safe_torque_and_is_restarted() {
     let _g = serial();
     let cfg = launch_config(
         "kill-container",
-        "name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nrate_hz: 1000\nts: 0.001\nduration: 9.0\nlayout: split\ndesign: ROOT/launch-configs/designs/p1-1khz.design.yaml\nscenario: ROOT/launch-configs/scenarios/swing-up-from-rest.yaml\nnodes:\n  plant: { kind: plant }\n  observer: { kind: observer }\n  supervisor: { kind: supervisor }\n  catch_controller: { kind: controller, laws: [kappa_u, kappa_r], restart: on_failure }\n  swing_controller: { kind: controller, laws: [kappa_e, alpha_ur_r, alpha_ru_r, alpha_r_u, kappa_0] }\n",
+        &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nrate_hz: 1000\nts: 0.001\nduration: 9.0\nlayout: split\ndesign: ROOT/launch-configs/designs/p1-1khz.design.yaml\nscenario: ROOT/launch-configs/scenarios/swing-up-from-rest.yaml\n{KILL_NODES}"),
     );
-    let child = netns_launch(&cfg)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(Duration::from_secs(5));
     let pattern = format!("container control --config {}", cfg.display());
-    assert!(
-        still_running(&pattern),
-        "the control container is not running"
+    let (log, ok, tick, answered) = kill_during_run(
+        &cfg,
+        &pattern,
+        Duration::from_secs(5),
+        "launch: container control failed",
     );
-    pkill(&pattern, "-KILL");
-    let out = child.wait_with_output().unwrap();
-    let log =
-        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
-    let (tick, answered) = watchdog_before(&log, "launch: container control failed");
-    // The last command (sample s) covers its own period and is held for two more; the interval
-    // integrated at tick s + 4 is the first with the safe torque.
-    assert_eq!(tick - answered, 4, "{log}");
-    assert!(log.contains("restart 1/3"), "no restart:\n{log}");
-    let restarted_at = log.find("restart 1/3").unwrap();
-    assert!(
-        log[restarted_at..].contains("commands resumed"),
-        "commands did not resume after the restart:\n{log}"
-    );
-    assert!(
-        out.status.success(),
-        "the launch should complete after the restart:\n{log}"
-    );
+    safe_torque_then_restart(&log, ok, tick, answered);
 }
 
 #[test]
