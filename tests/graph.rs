@@ -241,6 +241,39 @@ fn a_scenario_with_the_nmpc_catch_needs_a_node_for_law_nmpc() {
     assert!(log.contains("must compute law nmpc"), "{log}");
 }
 
+/// A bad container is refused before anything starts, with the file and the key path.
+#[test]
+fn bad_containers_are_refused_with_the_file_and_key_path() {
+    for (tag, extra, expected) in [
+        (
+            "c-node",
+            "containers:\n  ctl: { nodes: [observer, obsrver] }\n",
+            "containers.ctl.nodes[1]: \"obsrver\": no such node",
+        ),
+        (
+            "c-key",
+            "containers:\n  ctl: { nodes: [observer], priority: 50 }\n",
+            "containers.ctl.priority: unknown field `priority`",
+        ),
+        (
+            "c-layout",
+            "layout: star\n",
+            "layout: unknown variant `star`",
+        ),
+    ] {
+        let cfg = launch_config(
+            tag,
+            &format!("name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nscenario: ROOT/launch-configs/scenarios/swing-up-from-rest.yaml\n{extra}"),
+        );
+        let (log, out) = run_launch(&cfg);
+        assert!(!out.status.success(), "{log}");
+        assert!(
+            log.contains(&format!("{}: {expected}", cfg.display())),
+            "expected {expected:?} after the file name:\n{log}"
+        );
+    }
+}
+
 fn realtime_1khz_reaches_upright(scenario: &str, layout: &str) {
     let cfg = launch_config(
         &format!("rt-{scenario}-{layout}"),
