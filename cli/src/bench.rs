@@ -105,6 +105,21 @@ pub enum BenchWhat {
         #[arg(long)]
         json: bool,
     },
+    /// A swing-up from rest in the leaderboards' figures (swing-up time: tip above 90 % of its
+    /// maximum height until the end; energy ∫|u·φ̇1|dt; torque cost ∫u²dt; smoothness std(Δu);
+    /// velocity cost ∫(φ̇1²+φ̇2²)dt; max |u|) for the scenario's design beside the PFL-search
+    /// throws designed in the same run.
+    Swingup {
+        /// Scenario (default: the swing-up from rest).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Closed-loop trials per throw of the PFL design made for the comparison (0: its
+        /// timers come from the nominal landing times alone).
+        #[arg(long, default_value_t = 0)]
+        trials: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// One side of the RustDDS ping-pong yardstick (used by `bench loop`).
     #[command(hide = true)]
     Pong,
@@ -175,6 +190,11 @@ pub fn run(a: BenchArgs) -> Result<bool> {
             seconds,
             json,
         } => crate::bench_mpc::run(torque_limit, repeat, &sequence, seconds, json),
+        BenchWhat::Swingup {
+            scenario,
+            trials,
+            json,
+        } => crate::bench_swingup::run(scenario, trials, json),
         BenchWhat::Pong => {
             let stop = pendubot_nodes::stop_flag()?;
             let net = pendubot_nodes::dds::Network {

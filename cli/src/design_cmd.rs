@@ -20,10 +20,10 @@ pub struct DesignArgs {
     /// Closed-loop trials per throw in the evidence.
     #[arg(long, default_value_t = DesignOptions::default().closed_loop_trials)]
     pub trials: usize,
-    /// How the throws are made: `pfl` (the PFL gain search, the default for now) or `optimized`
-    /// (minimum-time trajectory optimization from the PFL search's throw: ~2.5x faster, but its
-    /// 7 N·m throws do not yet survive the real-time graph's missed deadlines reliably).
-    #[arg(long, value_enum, default_value_t = ThrowsArg::Pfl)]
+    /// How the throws are made: `optimized` (minimum-time trajectory optimization with the PFL
+    /// search's throw as initial guess and fallback, the default) or `pfl` (the PFL gain search
+    /// only).
+    #[arg(long, value_enum, default_value_t = ThrowsArg::Optimized)]
     pub throws: ThrowsArg,
     /// Fraction of the torque limit the nominal throws may use.
     #[arg(long, default_value_t = DesignOptions::default().throw_torque_fraction)]
@@ -31,6 +31,14 @@ pub struct DesignArgs {
     /// Optional bound on the optimized nominal's torque rate [N·m/s].
     #[arg(long)]
     pub rate_limit: Option<f64>,
+    /// Optional bound on the joint speeds of the optimized nominals [rad/s] (default: none, as
+    /// fast as the torque bound allows).
+    #[arg(long)]
+    pub velocity_limit: Option<f64>,
+    /// A high-gain observer with `velocity_limit: auto` saturates its velocity estimate at this
+    /// factor times the fastest joint speed of the throws' nominals.
+    #[arg(long, default_value_t = DesignOptions::default().observer_velocity_margin)]
+    pub observer_velocity_margin: f64,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -54,6 +62,17 @@ pub fn run(a: DesignArgs) -> Result<bool> {
             ));
         }
     }
+    if let Some(v) = a.velocity_limit {
+        if !(v > 0.0 && v.is_finite()) {
+            return Err(anyhow!(
+                "--velocity-limit must be a positive speed [rad/s], got {v}"
+            ));
+        }
+    }
+    let m = a.observer_velocity_margin;
+    if !(m >= 1.0 && m.is_finite()) {
+        return Err(anyhow!("--observer-velocity-margin must be at least 1 (below, the estimate would saturate on the nominal throws themselves), got {m}"));
+    }
     let opts = DesignOptions {
         closed_loop_trials: a.trials,
         throws: match a.throws {
@@ -62,6 +81,8 @@ pub fn run(a: DesignArgs) -> Result<bool> {
         },
         throw_torque_fraction: a.torque_fraction,
         throw_rate_limit: a.rate_limit,
+        throw_velocity_limit: a.velocity_limit,
+        observer_velocity_margin: a.observer_velocity_margin,
         ..DesignOptions::default()
     };
     let t0 = Instant::now();
@@ -128,6 +149,9 @@ pub fn print_summary(d: &Design) {
         th.c_u, th.c_u_exit, th.c_r, th.c_r_exit, th.c_r_to_u, th.c_ur_to_r, th.c_ru_to_r);
     println!("proposed timers: T_r_to_u {:.2} s  T_ur_to_r {:.2} s  T_ru_to_r {:.2} s  T_reset {:.1} s  T_calib {:.1} s",
         tm.t_r_to_u, tm.t_ur_to_r, tm.t_ru_to_r, tm.t_reset, tm.t_calib);
+    if let Some(v) = d.observer_velocity_limit {
+        println!("observer velocity limit (velocity_limit: auto): {v:.1} rad/s");
+    }
     println!(
         "{:<11} {:>8} {:>7} {:>8} {:>10} {:>9} {:>9} {:>9} {:>10} {:>11}",
         "throw",

@@ -13,7 +13,7 @@ use pendubot_core::model::{Equilibrium, Params, ShoulderFriction, State};
 use pendubot_core::observers::ekf::jacobian;
 use pendubot_core::observers::{
     Ekf, EkfNoise, HgoStart, HighGain, HighGainGains, Luenberger, LuenbergerReduced, Observer,
-    ObserverConfig, SlidingMode, SlidingModeGains,
+    ObserverConfig, SlidingMode, SlidingModeGains, VelocityLimit,
 };
 use pendubot_core::plant::{RigConfig, SimulatedPlant};
 use pendubot_core::sim::{run, StopRule};
@@ -187,7 +187,9 @@ fn hgo_gains() -> HighGainGains {
             h_v,
             model_term,
             start,
-            velocity_limit,
+            // `auto` is the design's limit; these observer-level tests use 40 rad/s (above any
+            // velocity of their swings).
+            velocity_limit: velocity_limit.resolve(Some(40.0)),
             substeps,
         },
         _ => unreachable!(),
@@ -434,7 +436,7 @@ fn hgo_gains_must_be_positive() {
         h_v: [1.0, 1.0],
         model_term: true,
         start: HgoStart::Measured,
-        velocity_limit: None,
+        velocity_limit: VelocityLimit::Off,
         substeps: 1,
     };
     let e = bad.check().expect_err("h_p = 0 is not Hurwitz");
@@ -445,7 +447,7 @@ fn hgo_gains_must_be_positive() {
         h_v: [1.0, -1.0],
         model_term: true,
         start: HgoStart::Measured,
-        velocity_limit: None,
+        velocity_limit: VelocityLimit::Off,
         substeps: 1,
     };
     assert_eq!(bad.check().unwrap_err().path, "epsilon");
@@ -713,7 +715,7 @@ fn all_default_observers() -> Vec<ObserverConfig> {
             h_v: [1.0; 2],
             model_term: false,
             start: HgoStart::Measured,
-            velocity_limit: None,
+            velocity_limit: VelocityLimit::Off,
             substeps: 1,
         },
         ObserverConfig::sliding_mode(),
@@ -885,7 +887,7 @@ fn observer_kinds_parse_with_documented_defaults() {
             h_v: [1.0; 2],
             model_term: false,
             start: HgoStart::Zero,
-            velocity_limit: None,
+            velocity_limit: VelocityLimit::Off,
             substeps: 1,
         }
     );

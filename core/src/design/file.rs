@@ -216,6 +216,12 @@ pub struct Design {
     /// Proposed supervisor constants (thresholds and timers) with the evidence below.
     pub supervisor: SupervisorConfig,
     pub throws: DesignedThrows,
+    /// The velocity limit [rad/s] a high-gain observer configured with `velocity_limit: auto`
+    /// runs with: `observer_velocity_margin` times the fastest joint speed of the throws'
+    /// nominals (see [`super::DesignOptions::observer_velocity_margin`]). Absent in files written
+    /// before it existed (then `auto` means no limit).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub observer_velocity_limit: Option<f64>,
     pub evidence: Option<Evidence>,
 }
 
@@ -228,6 +234,8 @@ struct DesignFile {
     catch: Option<CatchLaws>,
     supervisor: Option<SupervisorConfig>,
     throws: Option<DesignedThrows>,
+    #[serde(default)]
+    observer_velocity_limit: Option<f64>,
     #[serde(default)]
     evidence: Option<Evidence>,
 }
@@ -245,6 +253,7 @@ impl TryFrom<DesignFile> for Design {
             catch: f.catch.ok_or_else(|| missing("catch"))?,
             supervisor: f.supervisor.ok_or_else(|| missing("supervisor"))?,
             throws: f.throws.ok_or_else(|| missing("throws"))?,
+            observer_velocity_limit: f.observer_velocity_limit,
             evidence: f.evidence,
         };
         d.validate()?;
@@ -379,6 +388,14 @@ impl Design {
                 ));
             }
         }
+        if let Some(v) = self.observer_velocity_limit {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid(
+                    "observer_velocity_limit".into(),
+                    format!("{v}: expected a limit > 0 [rad/s]"),
+                ));
+            }
+        }
         self.supervisor
             .check()
             .map_err(|e| DesignError::Invalid(e.under("supervisor")))
@@ -470,7 +487,9 @@ impl Design {
         let sup_cfg = c.supervisor.unwrap_or(self.supervisor);
         let supervisor =
             Supervisor::new(sup_cfg, scenario.ts, scenario.initial.q, scenario.initial.p);
-        let observer = c.observer.build(&params, scenario.ts);
+        let observer = c
+            .observer
+            .build_with(&params, scenario.ts, self.observer_velocity_limit);
         let mut stack = ControlStack::new(params, scenario.ts, limit, observer, supervisor, laws);
         if scenario.unified() {
             let schedule = scenario.setpoint_schedule()?;

@@ -47,9 +47,14 @@ pub struct DesignOptions {
     pub throw_rate_limit: Option<f64>,
     /// QP solver of the throw optimization's SQP.
     pub qp_solver: QpSolverKind,
-    /// Bound on the joint speeds of an optimized nominal [rad/s]; lowered to 75 % of the
-    /// observer's velocity saturation where it has one.
-    pub throw_velocity_limit: f64,
+    /// Optional bound on the joint speeds of an optimized nominal [rad/s] (default none: as
+    /// fast as the torque bound allows); lowered to 90 % of the observer's velocity saturation
+    /// where the configuration fixes one.
+    pub throw_velocity_limit: Option<f64>,
+    /// The velocity limit of a high-gain observer with `velocity_limit: auto` is this factor
+    /// times the fastest joint speed along the candidate throws' nominals (the closed loop
+    /// deviates from the nominal; the saturation is only there against peaking).
+    pub observer_velocity_margin: f64,
 }
 
 /// How `design` makes the throws.
@@ -57,10 +62,9 @@ pub struct DesignOptions {
 pub enum ThrowMethod {
     /// Minimum-time trajectory optimization from the PFL search's throw ([`ThrowOpt`]); the PFL
     /// throw is kept where the optimization finds nothing faster that passes its checks.
-    Optimized,
-    /// The PFL gain search only ([`ThrowSearch`]) — the default until the optimized throws hold
-    /// up in the real-time graph.
     #[default]
+    Optimized,
+    /// The PFL gain search only ([`ThrowSearch`]).
     Pfl,
 }
 
@@ -71,18 +75,18 @@ impl Default for DesignOptions {
             basin_samples: 48,
             closed_loop_trials: 40,
             seed: 2,
-            // The optimized throws are ~2.5x faster but, at 7 N·m, not yet robust to the real-time
-            // graph's missed deadlines (a 1 kHz real-time run's throws expired three times).
-            throws: ThrowMethod::Pfl,
+            throws: ThrowMethod::Optimized,
             throw_rate_limit: None,
             qp_solver: QpSolverKind::Riccati,
-            throw_velocity_limit: 36.0,
+            throw_velocity_limit: None,
+            observer_velocity_margin: 1.5,
         }
     }
 }
 
-/// Speed bounds of the optimized candidates, as fractions of the throw velocity limit.
-const VELOCITY_SCALES: [f64; 3] = [1.0, 0.75, 0.55];
+/// Speed bounds of the optimized candidates: the first unbounded (or the configured bound), the
+/// others as fractions of the first's peak speed.
+const VELOCITY_SCALES: [f64; 5] = [1.0, 0.75, 0.55, 0.4, 0.3];
 /// Shooting interval of the throw optimization [s].
 const THROW_INTERVAL_S: f64 = 0.01;
 
@@ -165,79 +169,69 @@ pub fn design(
         reason: format!("no PFL gains within {cap:.2} N·m"),
     })?;
 
-    // Candidates per throw, fastest first, the PFL throw last: optimized throws under
-    // decreasing speed bounds (a slower nominal is easier to track with a lagging estimate).
-    let velocity_limit = match c.observer.velocity_limit() {
-        Some(v) => opts.throw_velocity_limit.min(0.9 * v),
-        None => opts.throw_velocity_limit,
-    };
-    let candidates = |k: ThrowKind,
-                      c_target: f64,
-                      avoid: Vec<(Equilibrium, f64)>,
-                      pfl: ThrowCandidate,
-                      catch: &Lqr| {
-        let mut out: Vec<ThrowCandidate> = Vec::new();
-        if opts.throws == ThrowMethod::Optimized {
-            for scale in VELOCITY_SCALES {
-                let o = ThrowOpt {
-                    from: k.from(),
-                    to: k.to(),
-                    torque_cap: cap,
-                    rate_limit: opts.throw_rate_limit,
-                    velocity_limit: scale * velocity_limit,
-                    interval_s: THROW_INTERVAL_S,
-                    target_threshold: c_target,
-                    terminal_fraction: 0.5,
-                    avoid: avoid.clone(),
-                    solver: opts.qp_solver,
-                };
-                if let Some(t) = o.run(&params, ts, catch, &pfl) {
-                    let slower_than_last = out
-                        .last()
-                        .map_or(true, |l| t.landing_time_s > l.landing_time_s);
-                    if t.landing_time_s < pfl.landing_time_s && slower_than_last {
-                        out.push(t);
-                    }
-                }
-            }
+    // Candidates per throw, fastest first, the PFL throw last: the minimum-time throw (bounded in
+    // speed only if asked, or below a velocity saturation the observer's configuration fixes),
+    // then slower ones under decreasing speed bounds relative to its peak speed (a slower
+    // nominal is easier to track with a lagging estimate).
+    let velocity_limit = opts.throw_velocity_limit.unwrap_or(f64::INFINITY).min(
+        c.observer
+            .velocity_limit()
+            .map_or(f64::INFINITY, |v| 0.9 * v),
+    );
+    // One optimized throw under the speed bound `bound`; kept only if faster than the PFL
+    // throw it started from (never worse than today's) — or if that one does not reach the
+    // target set at all.
+    let optimize = |k: ThrowKind, pfl: &ThrowCandidate, bound: f64| -> Option<ThrowCandidate> {
+        if opts.throws != ThrowMethod::Optimized {
+            return None;
         }
-        out.push(pfl);
-        out
+        let (c_target, catch) = match k.to() {
+            Equilibrium::Upright => (thresholds.c_u, &up),
+            _ => (thresholds.c_r, &rest),
+        };
+        let o = ThrowOpt {
+            from: k.from(),
+            to: k.to(),
+            torque_cap: cap,
+            rate_limit: opts.throw_rate_limit,
+            velocity_limit: bound,
+            interval_s: THROW_INTERVAL_S,
+            target_threshold: c_target,
+            terminal_fraction: 0.5,
+            avoid: avoided(k, &thresholds),
+            solver: opts.qp_solver,
+        };
+        o.run(&params, ts, catch, pfl)
+            .filter(|t| pfl.min_w > c_target || t.landing_time_s < pfl.landing_time_s)
     };
     if opts.throws == ThrowMethod::Optimized {
         progress("throws (minimum-time trajectory optimization)");
     }
-    let up_c = candidates(
-        ThrowKind::Up,
-        thresholds.c_u,
-        vec![
-            (Equilibrium::UprightRest, thresholds.c_ur_to_r),
-            (Equilibrium::RestUpright, thresholds.c_ru_to_r),
-        ],
-        up_best,
-        &up,
-    );
-    let ur_c = candidates(
-        ThrowKind::DownFromUr,
-        thresholds.c_r,
-        vec![(Equilibrium::RestUpright, thresholds.c_ru_to_r)],
-        down_from_ur,
-        &rest,
-    );
-    let ru_c = candidates(
-        ThrowKind::DownFromRu,
-        thresholds.c_r,
-        vec![(Equilibrium::UprightRest, thresholds.c_ur_to_r)],
-        down_from_ru,
-        &rest,
-    );
+    let pfls = [up_best, down_from_ur, down_from_ru];
+    let fastest: Vec<Option<ThrowCandidate>> = ThrowKind::ALL
+        .iter()
+        .zip(&pfls)
+        .map(|(&k, pfl)| optimize(k, pfl, velocity_limit))
+        .collect();
+    let first = |i: usize| fastest[i].as_ref().unwrap_or(&pfls[i]);
+
+    // The observer's velocity saturation (`velocity_limit: auto`) from the throws: the fastest
+    // candidate of each throw and the PFL throws (the slower candidates tried below are bounded
+    // below the fastest's peak speed), so every closed-loop check runs with the final limit.
+    let peak = fastest
+        .iter()
+        .flatten()
+        .chain(&pfls)
+        .map(|cand| peak_speed(&params, &cand.schedule))
+        .fold(0.0f64, f64::max);
+    let observer_velocity_limit = Some(opts.observer_velocity_margin * peak);
 
     let seed_timers = Timers::default();
     let up_timer = |cand: &ThrowCandidate| seed_timers.t_r_to_u.max(cand.landing_time_s + 0.5);
     let supervisor = SupervisorConfig {
         thresholds,
         timers: Timers {
-            t_r_to_u: up_timer(&up_c[0]),
+            t_r_to_u: up_timer(first(0)),
             ..seed_timers
         },
     };
@@ -251,32 +245,58 @@ pub fn design(
         },
         supervisor,
         throws: DesignedThrows {
-            up: up_c[0].schedule.clone(),
-            down_from_ur: ur_c[0].schedule.clone(),
-            down_from_ru: ru_c[0].schedule.clone(),
+            up: first(0).schedule.clone(),
+            down_from_ur: first(1).schedule.clone(),
+            down_from_ru: first(2).schedule.clone(),
         },
+        observer_velocity_limit,
         evidence: None,
     };
 
     progress("closed-loop checks of the throws");
     // Trials run with doubled throw timers so slow-but-successful throws are seen; the proposed
     // timers then cover the slowest verified throw with 0.3 s to spare. Each throw keeps the
-    // fastest candidate that lands in every trial.
+    // first candidate, fastest first, that lands in every trial: the minimum-time throw, then
+    // (made only when needed) slower ones under decreasing speed bounds relative to its peak
+    // speed — a slower nominal is easier to track with a lagging estimate — and the PFL throw
+    // last. A candidate is dropped at its first failed trial; the PFL throw runs every trial.
     let mut rng = Rng::new(opts.seed ^ 0xC0FFEE);
     let trials = opts.closed_loop_trials;
     let mut chosen: Vec<(ThrowCandidate, ClosedLoopCheck)> = Vec::new();
-    for (k, cands) in [
-        (ThrowKind::Up, &up_c),
-        (ThrowKind::DownFromUr, &ur_c),
-        (ThrowKind::DownFromRu, &ru_c),
-    ] {
-        let mut best: Option<(ThrowCandidate, ClosedLoopCheck)> = None;
-        for cand in cands {
+    for (i, &k) in ThrowKind::ALL.iter().enumerate() {
+        let pfl = &pfls[i];
+        let mut tried: Option<ThrowCandidate> = None;
+        let mut picked: Option<(ThrowCandidate, ClosedLoopCheck)> = None;
+        for stage in 0..=VELOCITY_SCALES.len() {
+            let last = stage == VELOCITY_SCALES.len();
+            let cand = if last {
+                pfl.clone()
+            } else if stage == 0 {
+                match &fastest[i] {
+                    Some(f) => f.clone(),
+                    None => continue,
+                }
+            } else {
+                let Some(f) = &fastest[i] else { continue };
+                let bound =
+                    VELOCITY_SCALES[stage] * velocity_limit.min(peak_speed(&params, &f.schedule));
+                match optimize(k, pfl, bound) {
+                    // Only a slower throw than the last one tried is another candidate.
+                    Some(t)
+                        if tried
+                            .as_ref()
+                            .map_or(true, |l| t.landing_time_s > l.landing_time_s) =>
+                    {
+                        t
+                    }
+                    _ => continue,
+                }
+            };
             let mut probe = design.clone();
             match k {
                 ThrowKind::Up => {
                     probe.throws.up = cand.schedule.clone();
-                    probe.supervisor.timers.t_r_to_u = up_timer(cand);
+                    probe.supervisor.timers.t_r_to_u = up_timer(&cand);
                 }
                 ThrowKind::DownFromUr => probe.throws.down_from_ur = cand.schedule.clone(),
                 ThrowKind::DownFromRu => probe.throws.down_from_ru = cand.schedule.clone(),
@@ -284,17 +304,16 @@ pub fn design(
             probe.supervisor.timers.t_r_to_u *= 2.0;
             probe.supervisor.timers.t_ur_to_r *= 2.0;
             probe.supervisor.timers.t_ru_to_r *= 2.0;
-            let chk = closed_loop_check(&probe, plant, c, ts, trials, k, &mut rng)?;
-            let all = chk.landed == trials;
-            if best.as_ref().map_or(true, |(_, b)| chk.landed > b.landed) {
-                best = Some((cand.clone(), chk));
-            }
-            if all {
+            let chk = closed_loop_check(&probe, plant, c, ts, trials, k, !last, &mut rng)?;
+            if chk.landed == trials || last {
+                picked = Some((cand, chk));
                 break;
             }
+            tried = Some(cand);
         }
-        if let Some(b) = best {
-            chosen.push(b);
+        // The PFL throw is always a candidate, so one was picked.
+        if let Some(p) = picked {
+            chosen.push(p);
         }
     }
     let [(up_best, up_check), (down_from_ur, ur_check), (down_from_ru, ru_check)]: [(
@@ -368,6 +387,27 @@ pub fn design(
     Ok(design)
 }
 
+/// The fastest joint speed max |φ̇1|, |φ̇2| along a throw's nominal (replayed from its exact
+/// start, catch tail included) [rad/s].
+fn peak_speed(params: &Params, schedule: &crate::laws::throw::ThrowSchedule) -> f64 {
+    crate::laws::throw::nominal_trajectory(params, schedule)
+        .iter()
+        .fold(0.0f64, |a, x| a.max(x[1].abs()).max(x[3].abs()))
+}
+
+/// The sets a throw's nominal must never enter (it would make the supervisor abandon or
+/// re-route it).
+fn avoided(k: ThrowKind, th: &Thresholds) -> Vec<(Equilibrium, f64)> {
+    match k {
+        ThrowKind::Up => vec![
+            (Equilibrium::UprightRest, th.c_ur_to_r),
+            (Equilibrium::RestUpright, th.c_ru_to_r),
+        ],
+        ThrowKind::DownFromUr => vec![(Equilibrium::RestUpright, th.c_ru_to_r)],
+        ThrowKind::DownFromRu => vec![(Equilibrium::UprightRest, th.c_ur_to_r)],
+    }
+}
+
 /// A random state near `eq` with W_eq ≈ `level` (random direction, scaled onto the level set).
 pub(crate) fn state_on_level(params: &Params, eq: Equilibrium, level: f64, rng: &mut Rng) -> State {
     let e = eq.state();
@@ -410,6 +450,7 @@ fn closed_loop_check(
     ts: f64,
     trials: usize,
     which: ThrowKind,
+    stop_at_failure: bool,
     rng: &mut Rng,
 ) -> Result<ClosedLoopCheck, DesignError> {
     let params = plant.params();
@@ -501,6 +542,9 @@ fn closed_loop_check(
                     break;
                 }
             }
+        }
+        if stop_at_failure && landed <= i {
+            break;
         }
     }
     Ok(ClosedLoopCheck {

@@ -69,6 +69,10 @@ const RHO: f64 = 1e4;
 /// ℓ1 weight of the defects in the line search merit.
 const MU: f64 = 1e4;
 const MAX_SQP: usize = 60;
+/// λ of the energy-removal rollouts that seed a throw down the PFL search could not find.
+const REMOVAL_GAINS: [f64; 3] = [0.5, 1.0, 2.0];
+/// Longest energy-removal rollout [s].
+const ROLLOUT_S: f64 = 4.0;
 
 /// A trajectory on a uniform grid: states at `t = j·dt` and the torque held over each step.
 struct Source {
@@ -296,6 +300,56 @@ impl ThrowOpt {
         (wt <= self.terminal_fraction * self.target_threshold).then_some((torque, wt))
     }
 
+    /// Guesses for a throw down whose PFL nominal misses the rest set: the energy-removal law
+    /// `u = −λ φ̇1` (κ_e, at the torque cap) from the start nudged by ±0.01 rad on link 2, for
+    /// each λ in [`REMOVAL_GAINS`], replayed at Ts until it is inside the target set with margin
+    /// (at most [`ROLLOUT_S`]); the fastest first. Dynamically consistent, so the SQP starts
+    /// without defects and only has to shorten it.
+    fn rollouts(&self, p: &Params, ts: f64) -> Vec<(Source, State)> {
+        if self.to != Equilibrium::Rest {
+            return Vec::new();
+        }
+        let goal = self.terminal_fraction * self.target_threshold;
+        let mut out: Vec<(f64, Source, State)> = Vec::new();
+        for lambda in REMOVAL_GAINS {
+            for nudge in [0.01, -0.01] {
+                let mut x = self.from.state();
+                x[2] += nudge;
+                let (mut xs, mut us) = (vec![x], Vec::new());
+                for k in 0..(ROLLOUT_S / ts) as usize {
+                    let u = (-lambda * x[1]).clamp(-self.torque_cap, self.torque_cap);
+                    x = rk4_step(p, &x, u, [0.0; 2], ts);
+                    xs.push(x);
+                    us.push(u);
+                    if w(p, self.to, &x) < goal {
+                        let t = self.to.state();
+                        let e: State = [
+                            t[0] + TAU * ((x[0] - t[0]) / TAU).round(),
+                            0.0,
+                            t[2] + TAU * ((x[2] - t[2]) / TAU).round(),
+                            0.0,
+                        ];
+                        out.push((
+                            (k + 1) as f64 * ts,
+                            Source {
+                                dt: ts,
+                                x: xs,
+                                u: us,
+                            },
+                            e,
+                        ));
+                        break;
+                    }
+                    if !x.iter().all(|v| v.is_finite()) {
+                        break;
+                    }
+                }
+            }
+        }
+        out.sort_by(|a, b| a.0.total_cmp(&b.0));
+        out.into_iter().map(|(_, s, e)| (s, e)).collect()
+    }
+
     /// Minimum-time throw from the PFL candidate `pfl` (see the module documentation); `None`
     /// if no optimized trajectory passes the checks.
     pub fn run(
@@ -331,22 +385,31 @@ impl ThrowOpt {
         let pm = SMatrix::<f64, 4, 4>::from_fn(|i, j| catch.p[i][j]);
         let ph = pm / pm.amax().max(1e-12);
 
+        // Initial guesses: the PFL nominal; where it does not reach the target set, also the
+        // energy-removal rollouts of a throw down.
+        let mut sources = vec![(pfl_src, e)];
+        if pfl.min_w > self.target_threshold {
+            sources.extend(self.rollouts(p, ts));
+        }
         let n_pfl = land.div_ceil(m).max(2);
-        let mut best: Option<(usize, Solution, Vec<f64>, f64)> = None;
-        let try_n = |n: usize, best: &Option<(usize, Solution, Vec<f64>, f64)>| {
-            let mut guesses = vec![self.guess(&pfl_src, n, h)];
-            if let Some((nb, sb, _, _)) = best {
+        let mut best: Option<(usize, Solution, Vec<f64>, f64, State)> = None;
+        let try_n = |n: usize, best: &Option<(usize, Solution, Vec<f64>, f64, State)>| {
+            let mut guesses: Vec<(Solution, State)> = Vec::new();
+            if let Some((nb, sb, _, _, eb)) = best {
                 let src = Source {
                     dt: h,
                     x: sb.z.iter().map(|z| [z[0], z[1], z[2], z[3]]).collect(),
                     u: (0..*nb).map(|k| sb.z[k + 1][4]).collect(),
                 };
-                guesses.insert(0, self.guess(&src, n, h));
+                guesses.push((self.guess(&src, n, h), *eb));
             }
-            for g in guesses {
+            for (src, e) in &sources {
+                guesses.push((self.guess(src, n, h), *e));
+            }
+            for (g, e) in guesses {
                 let r = self.sqp(p, g, &e, &ph, h, ts, m);
                 if let Some((s, torque, wt)) = r {
-                    return Some((n, s, torque, wt));
+                    return Some((n, s, torque, wt, e));
                 }
             }
             None
@@ -380,7 +443,7 @@ impl ThrowOpt {
                 None => lo = mid,
             }
         }
-        let (_, _, mut torque, wt) = best?;
+        let (_, _, mut torque, wt, _) = best?;
         let landing_step = torque.len();
         // Catch tail on the nominal, as the PFL search records it.
         let mut x = self.from.state();

@@ -86,10 +86,12 @@ pub enum ObserverConfig {
         /// Start at the measured angles (`measured`, default) or at 0 (`zero`, shows peaking).
         #[serde(default)]
         start: HgoStart,
-        /// Saturation of the velocity estimate [rad/s] against peaking (default 40: above any
-        /// velocity of the P-1's swing-up, which peaks near 20 rad/s); `null` for none.
-        #[serde(default = "default_hgo_vlim")]
-        velocity_limit: Option<f64>,
+        /// Saturation of the velocity estimate [rad/s] against peaking: `auto` (default) — the
+        /// design's limit, its `observer_velocity_margin` times the fastest joint speed of its
+        /// throws' nominals (no limit where no design gives one); a number [rad/s]; `null` for
+        /// none.
+        #[serde(default)]
+        velocity_limit: VelocityLimit,
         /// Minimum RK4 sub-steps per sample (default 1; raised automatically for small ε).
         #[serde(default = "default_one")]
         substeps: u32,
@@ -206,7 +208,6 @@ serde_defaults! {
     default_hgo_epsilon: f64 = 0.01;
     default_hgo_hp: [f64; 2] = [2.0, 2.0];
     default_hgo_hv: [f64; 2] = [1.0, 1.0];
-    default_hgo_vlim: Option<f64> = Some(40.0);
     default_smo_gamma1: [f64; 2] = [20.0, 20.0];
     default_smo_gamma2: [f64; 2] = [100.0, 100.0];
     default_smo_lambda1: [f64; 2] = [10.0, 10.0];
@@ -219,6 +220,66 @@ serde_defaults! {
     default_ekf_q: [f64; 2] = [0.01, 0.01];
     default_ekf_counts: u32 = 5000;
     default_ekf_v0: f64 = 5.0;
+}
+
+/// The high-gain observer's saturation of its velocity estimate (`velocity_limit`): `auto`, a
+/// number [rad/s] or `null`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum VelocityLimit {
+    /// The limit the design derives from its throws (see [`ObserverConfig::HighGain`]); no limit
+    /// where none is given ([`VelocityLimit::resolve`]).
+    #[default]
+    Auto,
+    /// This limit [rad/s].
+    Fixed(f64),
+    /// No saturation.
+    Off,
+}
+
+impl VelocityLimit {
+    /// The limit in force, given the design's derived limit `auto` for [`VelocityLimit::Auto`].
+    pub fn resolve(self, auto: Option<f64>) -> Option<f64> {
+        match self {
+            Self::Auto => auto,
+            Self::Fixed(v) => Some(v),
+            Self::Off => None,
+        }
+    }
+}
+
+impl From<Option<f64>> for VelocityLimit {
+    fn from(v: Option<f64>) -> Self {
+        v.map_or(Self::Off, Self::Fixed)
+    }
+}
+
+impl Serialize for VelocityLimit {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Self::Auto => s.serialize_str("auto"),
+            Self::Fixed(v) => s.serialize_f64(*v),
+            Self::Off => s.serialize_none(),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for VelocityLimit {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Number(f64),
+            Word(String),
+        }
+        match Option::<Raw>::deserialize(d)? {
+            None => Ok(Self::Off),
+            Some(Raw::Number(v)) => Ok(Self::Fixed(v)),
+            Some(Raw::Word(w)) if w == "auto" => Ok(Self::Auto),
+            Some(Raw::Word(w)) => Err(serde::de::Error::custom(format!(
+                "`{w}`: expected a velocity limit [rad/s], `auto` or null"
+            ))),
+        }
+    }
 }
 
 /// The default is the model-based high-gain observer: on a recorded swing-up
@@ -271,12 +332,24 @@ fn substeps_ok(n: u32) -> CheckResult {
 }
 
 impl ObserverConfig {
-    /// The saturation of the velocity estimate, if the observer has one [rad/s].
+    /// The saturation of the velocity estimate fixed by the configuration, if the observer has
+    /// one [rad/s] (`auto` is the design's: not fixed here).
     pub fn velocity_limit(&self) -> Option<f64> {
         match self {
-            Self::HighGain { velocity_limit, .. } => *velocity_limit,
+            Self::HighGain { velocity_limit, .. } => velocity_limit.resolve(None),
             _ => None,
         }
+    }
+
+    /// Whether this observer takes the design's derived velocity limit (`velocity_limit: auto`).
+    pub fn takes_design_velocity_limit(&self) -> bool {
+        matches!(
+            self,
+            Self::HighGain {
+                velocity_limit: VelocityLimit::Auto,
+                ..
+            }
+        )
     }
 
     /// The EKF preset used for the LQG catch (LQR on the Kalman estimate): the `ekf` defaults.
@@ -342,7 +415,7 @@ impl ObserverConfig {
             h_v: default_hgo_hv(),
             model_term: true,
             start: HgoStart::Measured,
-            velocity_limit: default_hgo_vlim(),
+            velocity_limit: VelocityLimit::Auto,
             substeps: 1,
         }
     }
@@ -387,7 +460,7 @@ impl ObserverConfig {
                 // Error polynomial s² + h_p s + h_v is Hurwitz iff both are positive.
                 positive_pair("h_p", h_p, "h_p")?;
                 positive_pair("h_v", h_v, "h_v")?;
-                if let Some(l) = velocity_limit {
+                if let VelocityLimit::Fixed(l) = velocity_limit {
                     positive("velocity_limit", l, "a limit [rad/s]")?;
                 }
                 substeps_ok(substeps)?;
@@ -488,8 +561,20 @@ impl ObserverConfig {
     }
 
     /// Builds the observer for the plant `params` at sample time `ts` (the configuration must
-    /// have passed [`Self::check`]).
+    /// have passed [`Self::check`]); a `velocity_limit: auto` has no limit here (see
+    /// [`Self::build_with`]).
     pub fn build(&self, params: &Params, ts: f64) -> Box<dyn Observer> {
+        self.build_with(params, ts, None)
+    }
+
+    /// [`Self::build`] with the design's derived velocity limit `auto_velocity_limit` [rad/s]
+    /// for a high-gain observer configured with `velocity_limit: auto`.
+    pub fn build_with(
+        &self,
+        params: &Params,
+        ts: f64,
+        auto_velocity_limit: Option<f64>,
+    ) -> Box<dyn Observer> {
         match *self {
             Self::FiniteDifference { pole } => Box::new(FiniteDifference::new(pole, ts)),
             Self::HighGain {
@@ -508,7 +593,7 @@ impl ObserverConfig {
                     h_v,
                     model_term,
                     start,
-                    velocity_limit,
+                    velocity_limit: velocity_limit.resolve(auto_velocity_limit),
                     substeps,
                 },
                 ts,
