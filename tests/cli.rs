@@ -229,3 +229,96 @@ fn bench_mpc_reports_both_solvers_and_the_riccati_loop_allocates_nothing() {
     );
     assert!(solvers[1]["allocations_in_loop"].as_u64().unwrap() > 0);
 }
+
+/// `pendubot bench swingup`: its figures for the design's throws equal a hand computation on
+/// the trajectory the same scenario's `pendubot sim` writes (independent code: the CSV trace).
+#[test]
+fn bench_swingup_figures_match_a_hand_computation_on_the_recorded_run() {
+    let dir = scratch_dir("bench-swingup");
+    let (sim, out) = pendubot_json(&["sim", "--json", "-o", dir.to_str().unwrap()]);
+    assert!(out.status.success());
+    let (bench, out) = pendubot_json(&["bench", "swingup", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).expect("trajectory.csv");
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let (ct, c1, cd1, c2, cd2, cu) = (
+        col("t"),
+        col("phi1"),
+        col("dphi1"),
+        col("phi2"),
+        col("dphi2"),
+        col("u"),
+    );
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    // The P-1 is given by θ: l1 = θ3/θ5, l2 = θ2/θ5 (seed 002's identified θ).
+    let theta = [0.0271, 0.0091, 0.0072, 0.1817, 0.0640, 0.0034, 0.0014];
+    let (l1, l2) = (theta[2] / theta[4], theta[1] / theta[4]);
+    assert!((bench["tip"]["l1"].as_f64().unwrap() - l1).abs() < 1e-12);
+    assert!((bench["tip"]["l2"].as_f64().unwrap() - l2).abs() < 1e-12);
+    let ts = 0.0005;
+    let mut swing_up = None;
+    let (mut energy, mut torque, mut velocity, mut peak) = (0.0, 0.0, 0.0, 0.0f64);
+    for r in &rows {
+        let h = l1 * r[c1].cos() + l2 * (r[c1] + r[c2]).cos();
+        if h > 0.9 * (l1 + l2) {
+            swing_up.get_or_insert(r[ct]);
+        } else {
+            swing_up = None;
+        }
+        energy += (r[cu] * r[cd1]).abs() * ts;
+        torque += r[cu] * r[cu] * ts;
+        velocity += (r[cd1] * r[cd1] + r[cd2] * r[cd2]) * ts;
+        peak = peak.max(r[cu].abs());
+    }
+    let du: Vec<f64> = rows.windows(2).map(|w| w[1][cu] - w[0][cu]).collect();
+    let mean = du.iter().sum::<f64>() / du.len() as f64;
+    let std = (du.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / du.len() as f64).sqrt();
+    let ours = &bench["rows"][0];
+    let close = |key: &str, want: f64, rel: f64| {
+        let got = ours[key]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{key}: {ours}"));
+        assert!(
+            (got - want).abs() <= rel * want.abs() + 1e-9,
+            "{key}: bench {got} vs hand {want}"
+        );
+    };
+    // The CSV rounds (u to 1e-5, angles and velocities to 1e-6).
+    close("energy_j", energy, 1e-4);
+    close("torque_cost", torque, 1e-4);
+    close("velocity_cost", velocity, 1e-4);
+    close("smoothness", std, 1e-3);
+    close("max_abs_torque", peak, 1e-5);
+    let t_up = swing_up.expect("the tip ends above 90 % of its height");
+    // (within a sample: the rounded angles could move the last crossing by one)
+    let got = ours["swing_up_time_s"].as_f64().unwrap();
+    assert!(
+        (got - t_up).abs() <= ts + 1e-9,
+        "swing-up: bench {got} vs hand {t_up}"
+    );
+    assert!(t_up < 1.2, "swing-up time {t_up} s");
+    // The same run the sim made; the PFL row beside it is slower.
+    assert_eq!(ours["catch_time_s"], sim["catch_time_s"]);
+    assert_eq!(
+        ours["max_abs_torque"].as_f64(),
+        sim["max_abs_torque"].as_f64()
+    );
+    let pfl = &bench["rows"][1];
+    assert_eq!(pfl["throws"], "PFL search");
+    assert!(
+        pfl["swing_up_time_s"].as_f64().unwrap() > t_up,
+        "{pfl} vs {ours}"
+    );
+}

@@ -56,18 +56,30 @@ fn check_design(plant: &str, design_file: &str) -> serde_json::Value {
     assert_close(&fresh["throws"], &stored["throws"], "throws");
     assert_close(&fresh["supervisor"], &stored["supervisor"], "supervisor");
     assert_close(&fresh["plant"], &stored["plant"], "plant");
+    assert_close(
+        &fresh["observer_velocity_limit"],
+        &stored["observer_velocity_limit"],
+        "observer_velocity_limit",
+    );
     let ev = &fresh["evidence"];
+    let cap = 0.7 * fresh["plant"]["torque_limit"].as_f64().unwrap();
     for t in ev["throws"].as_array().unwrap() {
         let cl = &t["closed_loop"];
+        // Closed-loop landing from perturbed starts (random states in the throw's start set).
         assert_eq!(
             cl["landed"], cl["trials"],
             "{}: not every closed-loop trial landed: {t}",
             t["name"]
         );
-        assert!(
-            t["peak_torque"].as_f64().unwrap() <= fresh["plant"]["torque_limit"].as_f64().unwrap()
-        );
+        assert_eq!(cl["trials"], 40, "{t}");
+        // The torque bound (70 % of the limit) and the terminal set, with margin, of every
+        // throw's nominal.
+        assert!(t["peak_torque"].as_f64().unwrap() <= cap + 1e-9, "{t}");
+        assert!(t["margin"].as_f64().unwrap() > 0.0, "{t}");
     }
+    // The observer's derived velocity limit exceeds every nominal's speeds (it is the margin
+    // times the fastest of them).
+    assert!(fresh["observer_velocity_limit"].as_f64().unwrap() > 0.0);
     // The throw up must reach the catch set from the exact start with margin.
     let up = &ev["throws"][0];
     assert_eq!(up["name"], "alpha_r_u");
@@ -106,6 +118,86 @@ fn p1_design_is_reproduced_and_verified() {
         th["c_u"].as_f64().unwrap() <= basin
             && th["c_u_exit"].as_f64().unwrap() > th["c_u"].as_f64().unwrap()
     );
+}
+
+#[test]
+fn p1_optimized_throws_are_never_slower_than_the_pfl_search_and_fit_the_seeds_timer() {
+    let (pfl, out) = pendubot_json(&[
+        "design",
+        "launch-configs/plants/p1.yaml",
+        "--throws",
+        "pfl",
+        "--trials",
+        "0",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let opt = committed("launch-configs/designs/p1.design.yaml");
+    let landing = |d: &serde_json::Value, i: usize| {
+        d["evidence"]["throws"][i]["landing_time_s"]
+            .as_f64()
+            .unwrap()
+    };
+    for i in 0..3 {
+        assert!(
+            landing(&opt, i) <= landing(&pfl, i),
+            "throw {i}: optimized {} s vs PFL {} s",
+            landing(&opt, i),
+            landing(&pfl, i)
+        );
+    }
+    // The minimum-time throw up lands in well under the PFL throw's 2.57 s, and the proposed
+    // T_r->u is the seed's 1.5 s again.
+    assert!(
+        landing(&opt, 0) < 0.5 * landing(&pfl, 0),
+        "{}",
+        landing(&opt, 0)
+    );
+    assert_eq!(opt["supervisor"]["timers"]["t_r_to_u"].as_f64(), Some(1.5));
+}
+
+#[test]
+fn p1_is_caught_at_the_upright_within_1_2_s_from_rest() {
+    let (v, _) = pendubot_json(&["sim", "--json", "--no-output"]);
+    assert_eq!(v["caught"], true, "{v}");
+    let t = v["catch_time_s"].as_f64().unwrap();
+    assert!(t <= 1.2, "caught at {t} s");
+}
+
+#[test]
+fn third_arm_design_is_reproduced_and_verified() {
+    // Issue 13's third published pendubot (6 N·m): the PFL search finds no throw up or throw
+    // from A_ru that lands; the optimized throws land in every trial.
+    check_design(
+        "launch-configs/plants/third-arm.yaml",
+        "launch-configs/designs/third-arm.design.yaml",
+    );
+}
+
+#[test]
+fn a_plant_whose_throw_cannot_land_fails_the_design_naming_the_throw() {
+    // The third arm with a 0.3 N·m motor: nothing swings it up.
+    let dir = scratch_dir("weak-arm");
+    let text = std::fs::read_to_string(repo_root().join("launch-configs/plants/third-arm.yaml"))
+        .unwrap()
+        .replace("torque_limit: 6.0", "torque_limit: 0.3");
+    let plant = dir.join("weak-arm.yaml");
+    std::fs::write(&plant, text).unwrap();
+    let out_file = dir.join("weak-arm.design.yaml");
+    let out = pendubot(&[
+        "design",
+        plant.to_str().unwrap(),
+        "-o",
+        out_file.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success(), "the design succeeded");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no feasible throw alpha_"), "{err}");
+    assert!(!out_file.exists(), "a design was written anyway");
 }
 
 #[test]

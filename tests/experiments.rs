@@ -40,7 +40,7 @@ fn experiment_2_throw_down_from_a_ur_then_swing_up() {
     // The throw down lands at rest well within the seed's 1.5 s: the design's minimum-time
     // throw from A_ur reaches the rest catch set after about 0.3 s (the PFL throw took ~1 s).
     let t_rest = mode_jumps(&v)[1].3;
-    assert!((0.1..2.0).contains(&t_rest), "catch at rest at {t_rest} s");
+    assert!((0.1..1.0).contains(&t_rest), "catch at rest at {t_rest} s");
 }
 
 #[test]

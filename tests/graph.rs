@@ -128,6 +128,17 @@ fn lockstep_experiment_2_equals_offline_and_itself() {
     lockstep_equals_offline("seed002-exp2");
 }
 
+/// Issue 13's goal in the graph: the P-1 caught at the upright within 1.2 s from rest, the
+/// lockstep run equal to the offline one bit for bit.
+#[test]
+fn lockstep_swing_up_from_rest_is_caught_within_1_2_s_as_offline() {
+    let _g = serial();
+    lockstep_equals_offline("swing-up-from-rest");
+    let off = offline("swing-up-from-rest", &[]);
+    let t = off["catch_time_s"].as_f64().unwrap();
+    assert!(t <= 1.2, "caught at {t} s");
+}
+
 /// The NMPC catch (issue 8) on its own controller node: lockstep == offline, bit for bit.
 #[test]
 fn lockstep_with_the_mpc_controller_node_equals_offline_and_itself() {
