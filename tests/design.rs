@@ -180,11 +180,12 @@ fn third_arm_design_is_reproduced_and_verified() {
 
 #[test]
 fn a_plant_whose_throw_cannot_land_fails_the_design_naming_the_throw() {
-    // The third arm with a 0.3 N·m motor: nothing swings it up.
+    // The third arm with a 2 N·m motor: the catch holds it (the basin estimate passes) but no
+    // throw up is found within 70 % of it.
     let dir = scratch_dir("weak-arm");
     let text = std::fs::read_to_string(repo_root().join("launch-configs/plants/third-arm.yaml"))
         .unwrap()
-        .replace("torque_limit: 6.0", "torque_limit: 0.3");
+        .replace("torque_limit: 6.0", "torque_limit: 2.0");
     let plant = dir.join("weak-arm.yaml");
     std::fs::write(&plant, text).unwrap();
     let out_file = dir.join("weak-arm.design.yaml");
@@ -196,7 +197,7 @@ fn a_plant_whose_throw_cannot_land_fails_the_design_naming_the_throw() {
     ]);
     assert!(!out.status.success(), "the design succeeded");
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("no feasible throw alpha_"), "{err}");
+    assert!(err.contains("no feasible throw alpha_r_u"), "{err}");
     assert!(!out_file.exists(), "a design was written anyway");
 }
 

@@ -76,12 +76,14 @@ fn replay(
     sc: &Scenario,
     rec: &Recording,
     cfg: &ObserverConfig,
+    auto_velocity_limit: Option<f64>,
     noise: f64,
     seed: u64,
 ) -> ([f64; 2], [f64; 2], f64, Vec<[f64; 2]>) {
     let params = sc.plant.params();
     let res = sc.plant.hardware.resolution();
-    let mut obs = cfg.build(&params, rec.ts);
+    // (`velocity_limit: auto` takes the design's limit, as in the closed loop)
+    let mut obs = cfg.build_with(&params, rec.ts, auto_velocity_limit);
     let mut rng = Rng::new(seed);
     let skip = (0.2 / rec.ts) as usize;
     let (mut sq, mut mx, mut n) = ([0.0; 2], [0.0f64; 2], 0usize);
@@ -186,7 +188,14 @@ pub fn run(scenario: Option<PathBuf>, runs: usize, seed: u64, json: bool) -> Res
             None
         };
         for (i, &noise) in NOISE_LEVELS.iter().enumerate() {
-            let (rms, mx, ns, est) = replay(&sc, &rec, cfg, noise, seed + i as u64);
+            let (rms, mx, ns, est) = replay(
+                &sc,
+                &rec,
+                cfg,
+                design.observer_velocity_limit,
+                noise,
+                seed + i as u64,
+            );
             rows.push(Row {
                 observer: label.to_string(),
                 config: text.to_string(),

@@ -152,9 +152,13 @@ pub fn run(scenario: Option<PathBuf>, trials: usize, json: bool) -> Result<bool>
     }
     let tip = Tip::of(&sc.plant);
     let ours = loaded.design(None, true)?;
-    let named = loaded
-        .design_path()
-        .map_or_else(|| "computed".to_string(), |p| p.display().to_string());
+    let named = loaded.design_path().map_or_else(
+        || "computed".to_string(),
+        |p| {
+            p.file_name()
+                .map_or_else(|| p.display().to_string(), |f| f.to_string_lossy().into())
+        },
+    );
     if !json {
         eprintln!("bench swingup: designing the PFL-search throws for the same plant ...");
     }
@@ -185,7 +189,7 @@ pub fn run(scenario: Option<PathBuf>, trials: usize, json: bool) -> Result<bool>
         report.scenario, report.duration_s, report.ts, tip.l1, tip.l2, tip.source
     );
     println!(
-        "{:<44} {:>9} {:>9} {:>9} {:>10} {:>10} {:>10} {:>10} {:>7}",
+        "{:<32} {:>9} {:>9} {:>9} {:>10} {:>10} {:>10} {:>10} {:>7}",
         "throws",
         "landing s",
         "catch s",
@@ -200,7 +204,7 @@ pub fn run(scenario: Option<PathBuf>, trials: usize, json: bool) -> Result<bool>
     for r in &report.rows {
         let f = &r.figures;
         println!(
-            "{:<44} {:>9} {:>9} {:>9} {:>10.3} {:>10.3} {:>10.5} {:>10.1} {:>7.2}",
+            "{:<32} {:>9} {:>9} {:>9} {:>10.3} {:>10.3} {:>10.5} {:>10.1} {:>7.2}",
             r.throws,
             opt(r.throw_up_landing_s),
             opt(r.catch_time_s),

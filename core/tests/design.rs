@@ -319,3 +319,40 @@ fn a_scenario_with_another_observer_than_the_designs_evidence_gets_a_caveat() {
     // A caveat, not a refusal: comparing observers under one design stays possible.
     assert!(d.assemble(&sc).is_ok());
 }
+
+#[test]
+fn the_observer_velocity_limit_is_the_margin_times_the_fastest_throw_and_reaches_the_stack() {
+    use pendubot_core::laws::throw::nominal_trajectory;
+    use pendubot_core::observers::{ObserverConfig, VelocityLimit};
+    let d = design();
+    let sc = scenario();
+    let params = sc.plant.params();
+    let fastest = ThrowKind::ALL
+        .iter()
+        .flat_map(|&k| nominal_trajectory(&params, d.throws.get(k)))
+        .fold(0.0f64, |a, x| a.max(x[1].abs()).max(x[3].abs()));
+    let limit = d.observer_velocity_limit.expect("a derived limit");
+    // 1.5 × the fastest candidate (the stored throws are candidates; for the P-1 the fastest
+    // candidate is the stored throw up).
+    assert!(limit >= 1.5 * fastest - 1e-9, "{limit} vs {fastest}");
+    assert!((limit - 1.5 * fastest).abs() < 1e-6, "{limit} vs {fastest}");
+    // Above the old fixed 40 rad/s, which clipped the fast throw's estimate.
+    assert!(fastest > 40.0, "{fastest}");
+    // `auto` runs with it: the swing-up with the default observer equals the one with the
+    // limit fixed at the design's value, and differs from a fixed 40 rad/s.
+    let with = |v: VelocityLimit| {
+        let mut s = sc.clone();
+        if let ObserverConfig::HighGain { velocity_limit, .. } = &mut s.controller.observer {
+            *velocity_limit = v;
+        }
+        run(&s, d.assemble(&s).unwrap(), StopRule::FullDuration, |_| {})
+    };
+    let auto = with(VelocityLimit::Auto);
+    assert_eq!(auto, with(VelocityLimit::Fixed(limit)));
+    assert!(auto.caught && auto.catch_time_s.unwrap() <= 1.2, "{auto:?}");
+    let clipped = with(VelocityLimit::Fixed(40.0));
+    assert!(
+        clipped.catch_time_s.unwrap_or(f64::INFINITY) > auto.catch_time_s.unwrap(),
+        "{clipped:?}"
+    );
+}

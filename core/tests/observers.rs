@@ -974,3 +974,67 @@ fn swing_up_is_caught_with_the_sliding_mode_observer() {
     assert!(s.caught, "{s:?}");
     assert!(s.catch_time_s.unwrap() < 6.0, "{s:?}");
 }
+
+#[test]
+fn hgo_velocity_limit_is_auto_a_number_or_null() {
+    let parse = |s: &str| serde_yaml::from_str::<ObserverConfig>(s);
+    let vl = |c: ObserverConfig| match c {
+        ObserverConfig::HighGain { velocity_limit, .. } => velocity_limit,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(vl(parse("kind: high_gain").unwrap()), VelocityLimit::Auto);
+    assert_eq!(
+        vl(parse("kind: high_gain\nvelocity_limit: auto").unwrap()),
+        VelocityLimit::Auto
+    );
+    assert_eq!(
+        vl(parse("kind: high_gain\nvelocity_limit: 55.5").unwrap()),
+        VelocityLimit::Fixed(55.5)
+    );
+    assert_eq!(
+        vl(parse("kind: high_gain\nvelocity_limit: 55").unwrap()),
+        VelocityLimit::Fixed(55.0)
+    );
+    assert_eq!(
+        vl(parse("kind: high_gain\nvelocity_limit: null").unwrap()),
+        VelocityLimit::Off
+    );
+    let e = parse("kind: high_gain\nvelocity_limit: fast")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("auto"), "{e}");
+    let bad = parse("kind: high_gain\nvelocity_limit: -3").unwrap();
+    assert_eq!(bad.check().unwrap_err().path, "velocity_limit");
+    assert_eq!(VelocityLimit::Auto.resolve(Some(98.0)), Some(98.0));
+    assert_eq!(VelocityLimit::Auto.resolve(None), None);
+    assert_eq!(VelocityLimit::Fixed(40.0).resolve(Some(98.0)), Some(40.0));
+    assert_eq!(VelocityLimit::Off.resolve(Some(98.0)), None);
+    for v in [
+        VelocityLimit::Auto,
+        VelocityLimit::Fixed(55.5),
+        VelocityLimit::Off,
+    ] {
+        let c = match ObserverConfig::high_gain() {
+            ObserverConfig::HighGain {
+                epsilon,
+                h_p,
+                h_v,
+                model_term,
+                start,
+                substeps,
+                ..
+            } => ObserverConfig::HighGain {
+                epsilon,
+                h_p,
+                h_v,
+                model_term,
+                start,
+                velocity_limit: v,
+                substeps,
+            },
+            _ => unreachable!(),
+        };
+        let text = serde_yaml::to_string(&c).unwrap();
+        assert_eq!(parse(&text).unwrap(), c, "{text}");
+    }
+}
