@@ -234,3 +234,14 @@ fn default_observer_holds_the_upright_with_far_less_torque_than_the_seed_fd() {
     );
     assert!(fd_max > hgo_max, "FD max {fd_max}, default max {hgo_max}");
 }
+
+#[test]
+fn third_arm_swings_up_from_rest_with_its_own_design() {
+    // Issue 13's third published arm (6 N·m): the PFL search's throw up lands in 0/40 trials;
+    // the optimized one swings it up in about 1.1 s after the catch at rest.
+    let v = run("third-arm-swing-up");
+    assert_eq!(transitions(&v), vec![(0, -2, 2), (-2, 2, 3), (2, -3, 4)]);
+    let t = v["catch_time_s"].as_f64().unwrap();
+    assert!(t < 2.0, "caught at {t} s");
+    assert!(v["max_abs_torque"].as_f64().unwrap() <= 6.0 + 1e-12);
+}
