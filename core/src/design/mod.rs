@@ -267,29 +267,27 @@ pub fn design(
         let pfl = &pfls[i];
         let mut tried: Option<ThrowCandidate> = None;
         let mut picked: Option<(ThrowCandidate, ClosedLoopCheck)> = None;
-        for stage in 0..=VELOCITY_SCALES.len() {
-            let last = stage == VELOCITY_SCALES.len();
-            let cand = if last {
-                pfl.clone()
-            } else if stage == 0 {
-                match &fastest[i] {
-                    Some(f) => f.clone(),
-                    None => continue,
-                }
-            } else {
-                let Some(f) = &fastest[i] else { continue };
-                let bound =
-                    VELOCITY_SCALES[stage] * velocity_limit.min(peak_speed(&params, &f.schedule));
-                match optimize(k, pfl, bound) {
-                    // Only a slower throw than the last one tried is another candidate.
-                    Some(t)
-                        if tried
-                            .as_ref()
-                            .map_or(true, |l| t.landing_time_s > l.landing_time_s) =>
-                    {
-                        t
+        // The speed scales of the optimized candidates, then `None`: the PFL throw.
+        let stages = VELOCITY_SCALES.into_iter().map(Some).chain([None]);
+        for (stage, scale) in stages.enumerate() {
+            let last = scale.is_none();
+            let cand = match (scale, &fastest[i]) {
+                (None, _) => pfl.clone(),
+                (Some(_), None) => continue,
+                (Some(_), Some(f)) if stage == 0 => f.clone(),
+                (Some(scale), Some(f)) => {
+                    let bound = scale * velocity_limit.min(peak_speed(&params, &f.schedule));
+                    match optimize(k, pfl, bound) {
+                        // Only a slower throw than the last one tried is another candidate.
+                        Some(t)
+                            if tried
+                                .as_ref()
+                                .is_none_or(|l| t.landing_time_s > l.landing_time_s) =>
+                        {
+                            t
+                        }
+                        _ => continue,
                     }
-                    _ => continue,
                 }
             };
             let mut probe = design.clone();
@@ -443,6 +441,7 @@ pub(crate) fn state_on_level(params: &Params, eq: Equilibrium, level: f64, rng: 
 
 /// Runs the full closed loop from random states in the start set of a throw and counts the
 /// trials that complete it (throw up: reach q = −3 and hold 1 s; throws down: reach q = −2).
+#[allow(clippy::too_many_arguments)]
 fn closed_loop_check(
     design: &Design,
     plant: &PlantConfig,
