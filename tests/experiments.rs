@@ -40,7 +40,7 @@ fn experiment_2_throw_down_from_a_ur_then_swing_up() {
     // The throw down lands at rest well within the seed's 1.5 s: the design's minimum-time
     // throw from A_ur reaches the rest catch set after about 0.3 s (the PFL throw took ~1 s).
     let t_rest = mode_jumps(&v)[1].3;
-    assert!((0.1..2.0).contains(&t_rest), "catch at rest at {t_rest} s");
+    assert!((0.1..1.0).contains(&t_rest), "catch at rest at {t_rest} s");
 }
 
 #[test]
@@ -233,4 +233,15 @@ fn default_observer_holds_the_upright_with_far_less_torque_than_the_seed_fd() {
         "default {hgo_rms} vs FD {fd_rms} N·m RMS"
     );
     assert!(fd_max > hgo_max, "FD max {fd_max}, default max {hgo_max}");
+}
+
+#[test]
+fn third_arm_swings_up_from_rest_with_its_own_design() {
+    // Issue 13's third published arm (6 N·m): the PFL search's throw up lands in 0/40 trials;
+    // the optimized one swings it up in about 1.1 s after the catch at rest.
+    let v = run("third-arm-swing-up");
+    assert_eq!(transitions(&v), vec![(0, -2, 2), (-2, 2, 3), (2, -3, 4)]);
+    let t = v["catch_time_s"].as_f64().unwrap();
+    assert!(t < 2.0, "caught at {t} s");
+    assert!(v["max_abs_torque"].as_f64().unwrap() <= 6.0 + 1e-12);
 }

@@ -13,7 +13,7 @@ use pendubot_core::model::{Equilibrium, Params, ShoulderFriction, State};
 use pendubot_core::observers::ekf::jacobian;
 use pendubot_core::observers::{
     Ekf, EkfNoise, HgoStart, HighGain, HighGainGains, Luenberger, LuenbergerReduced, Observer,
-    ObserverConfig, SlidingMode, SlidingModeGains,
+    ObserverConfig, SlidingMode, SlidingModeGains, VelocityLimit,
 };
 use pendubot_core::plant::{RigConfig, SimulatedPlant};
 use pendubot_core::sim::{run, StopRule};
@@ -187,7 +187,9 @@ fn hgo_gains() -> HighGainGains {
             h_v,
             model_term,
             start,
-            velocity_limit,
+            // `auto` is the design's limit; these observer-level tests use 40 rad/s (above any
+            // velocity of their swings).
+            velocity_limit: velocity_limit.resolve(Some(40.0)),
             substeps,
         },
         _ => unreachable!(),
@@ -434,7 +436,7 @@ fn hgo_gains_must_be_positive() {
         h_v: [1.0, 1.0],
         model_term: true,
         start: HgoStart::Measured,
-        velocity_limit: None,
+        velocity_limit: VelocityLimit::Off,
         substeps: 1,
     };
     let e = bad.check().expect_err("h_p = 0 is not Hurwitz");
@@ -445,7 +447,7 @@ fn hgo_gains_must_be_positive() {
         h_v: [1.0, -1.0],
         model_term: true,
         start: HgoStart::Measured,
-        velocity_limit: None,
+        velocity_limit: VelocityLimit::Off,
         substeps: 1,
     };
     assert_eq!(bad.check().unwrap_err().path, "epsilon");
@@ -713,7 +715,7 @@ fn all_default_observers() -> Vec<ObserverConfig> {
             h_v: [1.0; 2],
             model_term: false,
             start: HgoStart::Measured,
-            velocity_limit: None,
+            velocity_limit: VelocityLimit::Off,
             substeps: 1,
         },
         ObserverConfig::sliding_mode(),
@@ -885,7 +887,7 @@ fn observer_kinds_parse_with_documented_defaults() {
             h_v: [1.0; 2],
             model_term: false,
             start: HgoStart::Zero,
-            velocity_limit: None,
+            velocity_limit: VelocityLimit::Off,
             substeps: 1,
         }
     );
@@ -971,4 +973,68 @@ fn swing_up_is_caught_with_the_sliding_mode_observer() {
     let s = swing_up_with(ObserverConfig::sliding_mode());
     assert!(s.caught, "{s:?}");
     assert!(s.catch_time_s.unwrap() < 6.0, "{s:?}");
+}
+
+#[test]
+fn hgo_velocity_limit_is_auto_a_number_or_null() {
+    let parse = |s: &str| serde_yaml::from_str::<ObserverConfig>(s);
+    let vl = |c: ObserverConfig| match c {
+        ObserverConfig::HighGain { velocity_limit, .. } => velocity_limit,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(vl(parse("kind: high_gain").unwrap()), VelocityLimit::Auto);
+    assert_eq!(
+        vl(parse("kind: high_gain\nvelocity_limit: auto").unwrap()),
+        VelocityLimit::Auto
+    );
+    assert_eq!(
+        vl(parse("kind: high_gain\nvelocity_limit: 55.5").unwrap()),
+        VelocityLimit::Fixed(55.5)
+    );
+    assert_eq!(
+        vl(parse("kind: high_gain\nvelocity_limit: 55").unwrap()),
+        VelocityLimit::Fixed(55.0)
+    );
+    assert_eq!(
+        vl(parse("kind: high_gain\nvelocity_limit: null").unwrap()),
+        VelocityLimit::Off
+    );
+    let e = parse("kind: high_gain\nvelocity_limit: fast")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("auto"), "{e}");
+    let bad = parse("kind: high_gain\nvelocity_limit: -3").unwrap();
+    assert_eq!(bad.check().unwrap_err().path, "velocity_limit");
+    assert_eq!(VelocityLimit::Auto.resolve(Some(98.0)), Some(98.0));
+    assert_eq!(VelocityLimit::Auto.resolve(None), None);
+    assert_eq!(VelocityLimit::Fixed(40.0).resolve(Some(98.0)), Some(40.0));
+    assert_eq!(VelocityLimit::Off.resolve(Some(98.0)), None);
+    for v in [
+        VelocityLimit::Auto,
+        VelocityLimit::Fixed(55.5),
+        VelocityLimit::Off,
+    ] {
+        let c = match ObserverConfig::high_gain() {
+            ObserverConfig::HighGain {
+                epsilon,
+                h_p,
+                h_v,
+                model_term,
+                start,
+                substeps,
+                ..
+            } => ObserverConfig::HighGain {
+                epsilon,
+                h_p,
+                h_v,
+                model_term,
+                start,
+                velocity_limit: v,
+                substeps,
+            },
+            _ => unreachable!(),
+        };
+        let text = serde_yaml::to_string(&c).unwrap();
+        assert_eq!(parse(&text).unwrap(), c, "{text}");
+    }
 }
