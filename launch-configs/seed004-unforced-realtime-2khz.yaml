@@ -2,13 +2,15 @@
 # every Ts_mpc = 10 ms on the mpc_controller node's worker thread while every loop sample is
 # answered at once from the newest plan plus its first-stage feedback (a solve longer than a
 # loop sample never holds up a command). The plant reports each setpoint (reached, held), the
-# loop latency and missed deadlines at exit.
+# loop latency and missed deadlines at exit. Layout single: every node in one process, no DDS on
+# the loop (every topic is still on DDS), the layout that holds 2 kHz on this machine.
 name: seed004-unforced-realtime-2khz
 description: NMPC alone (seed 004) on its own controller node, real time at 2 kHz.
 namespace: /pendubot
 localhost_only: true
 clock: realtime
 rate_hz: 2000
+layout: single
 scenario: scenarios/seed004-unforced.yaml
 nodes:
   plant: { kind: plant }

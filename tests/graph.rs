@@ -347,10 +347,9 @@ fn lockstep_seed004_forced_reaches_every_setpoint_at_6_and_10_nm_and_equals_offl
 /// Real time at 2 kHz (launch-configs/seed004-unforced-realtime-2khz.yaml): the MPC solves on the
 /// mpc_controller node's worker thread and every loop sample is answered from the newest plan
 /// (plans flow, nothing non-finite reaches the driver, the plant judges every setpoint). With
-/// `strict`, every setpoint must also be reached and held: it was in a run at load average ~9 on
-/// this 2-core machine, but another run at that load applied the watchdog's safe torque on 17 %
-/// of the samples (missed deadlines of every node, not solves: the κ_u graphs failed alike) and
-/// reached none, so the default suite checks only what load cannot break.
+/// `strict`, every setpoint must also be reached and held. (In the 5-process layout a run at load
+/// average ~9 applied the safe torque on 17 % of the samples and reached none: DDS misses, not
+/// solves; the launch config now runs the `single` layout.)
 fn realtime_2khz_unified(strict: bool) {
     let cfg = repo_root()
         .join("launch-configs/seed004-unforced-realtime-2khz.yaml")
@@ -389,17 +388,10 @@ fn realtime_2khz_unified(strict: bool) {
     assert!(log.contains("loop latency"), "no latency report:\n{log}");
 }
 
+/// In the `single` layout (no DDS on the loop) the 2 kHz unified run reaches and holds every
+/// setpoint with 0 missed deadlines even on a loaded 2-core machine.
 #[test]
-fn realtime_2khz_unified_mode_runs_the_mpc_on_a_worker_thread() {
-    let _g = serial();
-    realtime_2khz_unified(false);
-}
-
-/// `tools/netns-run cargo test --release -p pendubot --test graph realtime_2khz -- --ignored`
-/// (on a machine that is not loaded by other work).
-#[test]
-#[ignore]
-fn realtime_2khz_unified_mode_reaches_and_holds_every_setpoint() {
+fn realtime_2khz_unified_mode_with_the_mpc_on_a_worker_thread_reaches_and_holds_every_setpoint() {
     let _g = serial();
     realtime_2khz_unified(true);
 }
