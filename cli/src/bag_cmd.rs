@@ -38,6 +38,13 @@ pub enum What {
         /// Stop after this many seconds.
         #[arg(long)]
         duration: Option<f64>,
+        /// Create this (empty) file once the required topics are subscribed and matched
+        /// (`pendubot launch` passes it so the plant starts at sample 0 only then).
+        #[arg(long)]
+        ready_file: Option<PathBuf>,
+        /// With --ready-file: the topics required before ready (default: the named topics).
+        #[arg(long = "wait-for")]
+        wait_for: Vec<String>,
     },
     /// Duration, message counts, topics with types and QoS.
     Info { bag: PathBuf },
@@ -77,6 +84,8 @@ pub fn run(a: BagArgs) -> Result<bool> {
             all,
             output,
             duration,
+            ready_file,
+            wait_for,
         } => {
             if topics.is_empty() && !all {
                 bail!("name the topics to record, or pass --all");
@@ -91,9 +100,20 @@ pub fn run(a: BagArgs) -> Result<bool> {
                 });
             }
             let wanted = if *all { vec![] } else { topics.clone() };
-            let r = pendubot_nodes::bagging::record(&net, &wanted, output, &stop, &mut |l| {
-                tracing::info!("{l}")
-            })?;
+            let ready = ready_file
+                .as_ref()
+                .map(|f| pendubot_nodes::bagging::Readiness {
+                    file: f.clone(),
+                    topics: wait_for.clone(),
+                });
+            let r = pendubot_nodes::bagging::record_ready(
+                &net,
+                &wanted,
+                output,
+                ready.as_ref(),
+                &stop,
+                &mut |l| tracing::info!("{l}"),
+            )?;
             println!(
                 "bag record: {} messages in {} ({} dropped before recording)",
                 r.messages,

@@ -53,6 +53,10 @@ enum Command {
     Launch {
         /// Launch config (YAML). Default: launch-configs/default.yaml.
         config: Option<PathBuf>,
+        /// Record a bag into this directory (overrides `record.path` of the config, keeps its
+        /// `record.topics`; all topics otherwise); the plant starts once the recorder matched.
+        #[arg(long)]
+        record: Option<PathBuf>,
     },
     /// Inject a disturbance into the running graph's plant (acknowledged with the time it
     /// takes effect; exit 0 applied, 1 rejected, 2 no answer or bad arguments).
@@ -113,9 +117,10 @@ fn main() -> ExitCode {
         Command::Design(a) => design_cmd::run(a),
         Command::Sim(a) => sim_cmd::run(a),
         Command::Bench(a) => bench::run(a),
-        Command::Launch { config } => {
-            launch(config.unwrap_or_else(|| PathBuf::from("launch-configs/default.yaml")))
-        }
+        Command::Launch { config, record } => launch(
+            config.unwrap_or_else(|| PathBuf::from("launch-configs/default.yaml")),
+            record,
+        ),
         Command::Node { name, config } => pendubot_nodes::run_node(&config, &name),
         Command::Container { name, config } => pendubot_nodes::run_container(&config, &name),
         Command::Inject(a) => inject_cmd::run(a),
@@ -137,9 +142,12 @@ fn main() -> ExitCode {
     }
 }
 
-fn launch(config: PathBuf) -> Result<bool> {
+fn launch(config: PathBuf, record: Option<PathBuf>) -> Result<bool> {
     let exe = std::env::current_exe()?;
-    let outcome = pendubot_nodes::launch::launch(&config, &exe)?;
+    let outcome =
+        pendubot_nodes::launch::launch_recording(&config, &exe, record.as_deref(), &mut |line| {
+            println!("{line}")
+        })?;
     for (name, why) in &outcome.failures {
         tracing::error!("launch: node {name} failed: {why}");
     }

@@ -54,6 +54,40 @@ pub fn record(
     stop: &AtomicBool,
     log: &mut dyn FnMut(&str),
 ) -> Result<RecordReport> {
+    record_ready(net, wanted, out, None, stop, log)
+}
+
+/// After its subscriptions are created, a reader needs the writers to learn of it (SEDP) before
+/// it is matched; on one host that takes milliseconds; this margin covers a loaded machine.
+pub const MATCH_SETTLE: Duration = Duration::from_millis(600);
+
+/// Where and when a recorder reports ready (`bag record --ready-file FILE --wait-for TOPIC`).
+#[derive(Debug, Clone)]
+pub struct Readiness {
+    /// Created (empty) once ready.
+    pub file: std::path::PathBuf,
+    /// Topics that must be subscribed first; empty: the explicitly wanted ones.
+    pub topics: Vec<String>,
+}
+
+/// As [`record`]; with `ready`, the file is created once every required topic has a
+/// subscription and [`MATCH_SETTLE`] has passed since the last one was created.
+pub fn record_ready(
+    net: &Network,
+    wanted: &[String],
+    out: &Path,
+    ready: Option<&Readiness>,
+    stop: &AtomicBool,
+    log: &mut dyn FnMut(&str),
+) -> Result<RecordReport> {
+    let required: Vec<String> = match ready {
+        Some(r) if !r.topics.is_empty() => r.topics.clone(),
+        Some(_) => wanted.to_vec(),
+        None => vec![],
+    };
+    let mut last_required_at: Option<Instant> = None;
+    let mut announced = ready.is_none();
+    let mut waiting_logged = Instant::now();
     let ctx = dds::context(net)?;
     let mut node = dds::tool_node(&ctx, "bag_record")?;
     let mut writer = BagWriter::create(out, WriterOptions::default())
@@ -100,6 +134,9 @@ pub fn record(
                     continue;
                 };
                 let mut sub = ty.subscribe(&mut node, &t.name, &matching_qos(&t, 5000))?;
+                if required.contains(&t.name) {
+                    last_required_at = Some(Instant::now());
+                }
                 sub.register(&reactor, recs.len())?;
                 let qos = offered(&t);
                 let id = writer.add_topic_with_hash(
@@ -148,6 +185,31 @@ pub fn record(
         }
         if stopping {
             break;
+        }
+        if !announced {
+            let missing: Vec<&str> = required
+                .iter()
+                .filter(|t| !recs.iter().any(|r| &r.name == *t))
+                .map(String::as_str)
+                .collect();
+            let settled = last_required_at.is_none_or(|t| t.elapsed() >= MATCH_SETTLE);
+            if missing.is_empty() && settled {
+                if let Some(r) = ready {
+                    std::fs::write(&r.file, b"")
+                        .with_context(|| format!("cannot create {}", r.file.display()))?;
+                    log(&format!(
+                        "bag record: subscribed to {} required topics: ready",
+                        required.len()
+                    ));
+                }
+                announced = true;
+            } else if !missing.is_empty() && waiting_logged.elapsed() >= Duration::from_secs(5) {
+                waiting_logged = Instant::now();
+                log(&format!(
+                    "bag record: waiting for the topics {}",
+                    missing.join(", ")
+                ));
+            }
         }
         writer.flush_due(now_ns().max(0) as u64)?;
         reactor.wait(Instant::now() + Duration::from_millis(20));

@@ -240,6 +240,43 @@ pub struct LaunchConfig {
     /// Also start the Foxglove WebSocket bridge (`pendubot foxglove`) with these settings.
     #[serde(default)]
     pub foxglove: Option<FoxgloveParams>,
+    /// Record a bag during the launch (`pendubot bag record` started first, stopped last); the
+    /// plant waits for the recorder's subscriptions before sample 0.
+    #[serde(default)]
+    pub record: Option<RecordParams>,
+}
+
+/// The bag of a launch (`record:` key; `pendubot launch --record BAG` sets or overrides `path`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordParams {
+    /// Bag directory to create (relative to the launch file); must not exist or be empty.
+    pub path: String,
+    /// Topics to record (full names, e.g. /pendubot/joint_states); empty or absent: all.
+    #[serde(default)]
+    pub topics: Vec<String>,
+}
+
+impl RecordParams {
+    /// Checks the values; messages start with the key path under `prefix`.
+    pub fn validate(&self, prefix: &str) -> Result<()> {
+        if self.path.trim().is_empty() {
+            bail!("{prefix}.path: expected a bag directory");
+        }
+        for (i, t) in self.topics.iter().enumerate() {
+            let ok = t.starts_with('/')
+                && t.len() > 1
+                && !t.ends_with('/')
+                && !t.contains("//")
+                && t[1..]
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '/');
+            if !ok {
+                bail!("{prefix}.topics[{i}]: {t:?}: expected a full topic name, e.g. /pendubot/joint_states");
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The Foxglove bridge of a launch (`foxglove:` key; `pendubot foxglove` defaults).
@@ -354,6 +391,11 @@ impl LoadedLaunch {
             .map(|d| self.resolve(d))
     }
 
+    /// The bag directory of `record:` (relative to the launch file).
+    pub fn record_path(&self) -> Option<PathBuf> {
+        self.config.record.as_ref().map(|r| self.resolve(&r.path))
+    }
+
     pub fn design_path(&self) -> Option<PathBuf> {
         self.config.design.as_deref().map(|d| self.resolve(d))
     }
@@ -438,6 +480,9 @@ impl LaunchConfig {
         }
         if let Some(f) = &self.foxglove {
             f.validate("foxglove")?;
+        }
+        if let Some(r) = &self.record {
+            r.validate("record")?;
         }
         for (name, spec) in &self.nodes {
             let ok_name = name.chars().next().is_some_and(|c| c.is_ascii_alphabetic())
@@ -724,6 +769,25 @@ mod tests {
             })
         );
         assert_eq!(parse(BASE).unwrap().foxglove, None);
+        assert!(err("record: { path: '' }\n").starts_with("record.path"));
+        assert!(err("record: { path: b, topics: [joint_states] }\n")
+            .starts_with("record.topics[0]: \"joint_states\""));
+        assert!(
+            serde_yaml::from_str::<LaunchConfig>(&format!(
+                "{BASE}record: {{ path: b, topic: [] }}\n"
+            ))
+            .is_err(),
+            "unknown record keys rejected"
+        );
+        let r = parse(&format!("{BASE}record: {{ path: bags/run }}\n")).unwrap();
+        assert_eq!(
+            r.record,
+            Some(RecordParams {
+                path: "bags/run".into(),
+                topics: vec![],
+            })
+        );
+        assert_eq!(parse(BASE).unwrap().record, None);
         let two_owners = "nodes:\n  plant: {kind: plant}\n  observer: {kind: observer}\n  supervisor: {kind: supervisor}\n  a: {kind: controller, laws: [kappa_u, kappa_r, kappa_e, alpha_ur_r, alpha_ru_r, alpha_r_u, kappa_0]}\n  b: {kind: controller, laws: [kappa_u]}\n";
         assert!(err(two_owners)
             .contains("law kappa_u must be computed by exactly one controller, found 2 (a, b)"));

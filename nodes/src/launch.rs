@@ -41,14 +41,59 @@ struct Running {
     restarts: u32,
 }
 
-fn spawn(exe: &Path, config: &Path, p: &ProcessSpec, tx: &mpsc::Sender<String>) -> Result<Child> {
+/// The environment variable naming the file the launch's recorder creates once its
+/// subscriptions have matched; the plant waits for it before sample 0 (see
+/// [`wait_for_recorder`]).
+pub const RECORD_READY_ENV: &str = "PENDUBOT_RECORD_READY";
+
+fn spawn(
+    exe: &Path,
+    config: &Path,
+    p: &ProcessSpec,
+    ready: Option<&Path>,
+    tx: &mpsc::Sender<String>,
+) -> Result<Child> {
     let what = if p.container { "container" } else { "node" };
     let args = [
         OsStr::new(what),
         OsStr::new(&p.name),
         OsStr::new("--config"),
     ];
-    spawn_with(exe, &args, config, &p.name, tx)
+    let env: Vec<(&str, &OsStr)> = ready
+        .map(|r| (RECORD_READY_ENV, r.as_os_str()))
+        .into_iter()
+        .collect();
+    spawn_env(exe, &args, config, &p.name, &env, tx)
+}
+
+/// Before sample 0: when the launch records (the launcher set [`RECORD_READY_ENV`]), waits until
+/// the recorder reports its subscriptions matched, at most `timeout`; an error names the file.
+/// Returns false when `stop` was raised while waiting.
+pub fn wait_for_recorder(timeout: Duration, stop: &std::sync::atomic::AtomicBool) -> Result<bool> {
+    let Some(file) = std::env::var_os(RECORD_READY_ENV) else {
+        return Ok(true);
+    };
+    let file = PathBuf::from(file);
+    let t0 = Instant::now();
+    while !file.exists() {
+        if stop.load(Ordering::Relaxed) {
+            return Ok(false);
+        }
+        if t0.elapsed() > timeout {
+            anyhow::bail!(
+                "the launch records a bag, but the recorder did not report its subscriptions matched \
+                 within {:.1} s (plant.startup_timeout_s; no {}): see the [record] log lines",
+                timeout.as_secs_f64(),
+                file.display()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    tracing::info!(
+        "the recorder's subscriptions matched after {:.2} s: starting at sample 0",
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(true)
 }
 
 /// `exe ARGS CONFIG` with the log level, its output prefixed with `name`.
@@ -59,9 +104,22 @@ fn spawn_with(
     name: &str,
     tx: &mpsc::Sender<String>,
 ) -> Result<Child> {
+    spawn_env(exe, args, config, name, &[], tx)
+}
+
+/// As [`spawn_with`], with extra environment variables.
+fn spawn_env(
+    exe: &Path,
+    args: &[&OsStr],
+    config: &Path,
+    name: &str,
+    env: &[(&str, &OsStr)],
+    tx: &mpsc::Sender<String>,
+) -> Result<Child> {
     let mut cmd = Command::new(exe);
     cmd.args(args)
         .arg(config)
+        .envs(env.iter().copied())
         .args(crate::logging::child_args())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -121,6 +179,18 @@ pub fn launch(config: &Path, exe: &Path) -> Result<LaunchOutcome> {
 
 /// As [`launch`], handing every log line to `sink`.
 pub fn launch_with(config: &Path, exe: &Path, sink: &mut dyn FnMut(&str)) -> Result<LaunchOutcome> {
+    launch_recording(config, exe, None, sink)
+}
+
+/// As [`launch_with`]; `record` (`pendubot launch --record BAG`) records into that bag
+/// directory, overriding `record.path` of the config (its `record.topics` are kept; all topics
+/// without a `record:` key).
+pub fn launch_recording(
+    config: &Path,
+    exe: &Path,
+    record: Option<&Path>,
+    sink: &mut dyn FnMut(&str),
+) -> Result<LaunchOutcome> {
     let loaded = LoadedLaunch::load(config)?;
     // Validate the whole setup once here, so a bad scenario fails before anything starts.
     crate::graph::Setup::load(config)?;
@@ -130,6 +200,65 @@ pub fn launch_with(config: &Path, exe: &Path, sink: &mut dyn FnMut(&str)) -> Res
         .canonicalize()
         .unwrap_or_else(|_| config.to_path_buf());
     let (tx, rx) = mpsc::channel::<String>();
+    // The recorder (`record:` key or --record) before everything else: not a node of the graph,
+    // stopped last so it has every sample; the plant waits for its ready file before sample 0.
+    let bag: Option<PathBuf> = record
+        .map(Path::to_path_buf)
+        .or_else(|| loaded.record_path());
+    let mut recorder: Option<(Child, PathBuf)> = None;
+    if let Some(bag) = &bag {
+        if bag.exists()
+            && std::fs::read_dir(bag)
+                .map(|mut d| d.next().is_some())
+                .unwrap_or(true)
+        {
+            anyhow::bail!(
+                "record: the bag directory {} exists and is not empty",
+                bag.display()
+            );
+        }
+        let ready = std::env::temp_dir().join(format!(
+            "pendubot-record-ready-{}-{}",
+            std::process::id(),
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.subsec_nanos())
+        ));
+        let _ = std::fs::remove_file(&ready);
+        let ns = cfg.namespace.trim_end_matches('/');
+        let mut args: Vec<std::ffi::OsString> = vec!["bag".into(), "record".into()];
+        let topics = cfg
+            .record
+            .as_ref()
+            .map(|r| r.topics.clone())
+            .unwrap_or_default();
+        if topics.is_empty() {
+            args.push("--all".into());
+            // Ready once the loop topics are matched (the other topics are picked up as found).
+            for t in [
+                "joint_states",
+                "state_estimate",
+                "supervisor/status",
+                "torque_command",
+            ] {
+                args.push("--wait-for".into());
+                args.push(format!("{ns}/{t}").into());
+            }
+        } else {
+            args.extend(topics.iter().map(Into::into));
+        }
+        args.extend([
+            "-o".into(),
+            bag.as_os_str().to_owned(),
+            "--ready-file".into(),
+            ready.as_os_str().to_owned(),
+            "--config".into(),
+        ]);
+        let args: Vec<&OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+        sink(&format!("launch: recording into {}", bag.display()));
+        recorder = Some((spawn_with(exe, &args, &config, "record", &tx)?, ready));
+    }
+    let ready = recorder.as_ref().map(|(_, r)| r.clone());
     // The Foxglove bridge (`foxglove:` key) first, so it sees the graph come up. It is not a
     // node of the graph: its failure is reported, but never stops the run.
     let mut bridge = match &cfg.foxglove {
@@ -156,7 +285,7 @@ pub fn launch_with(config: &Path, exe: &Path, sink: &mut dyn FnMut(&str)) -> Res
         running.push(Running {
             name: p.name.clone(),
             plant: has_plant(&p),
-            child: spawn(exe, &config, &p, &tx)?,
+            child: spawn(exe, &config, &p, ready.as_deref(), &tx)?,
             spec: p,
             restarts: 0,
         });
@@ -186,6 +315,16 @@ pub fn launch_with(config: &Path, exe: &Path, sink: &mut dyn FnMut(&str)) -> Res
             outcome.interrupted = true;
             sink("launch: signal received, stopping all nodes");
             break;
+        }
+        if let Some((r, _)) = recorder.as_mut() {
+            if let Ok(Some(status)) = r.try_wait() {
+                // Without its recorder the run is not what was asked for: stop.
+                let why = describe(status);
+                sink(&format!("launch: the recorder exited ({why}): stopping"));
+                outcome.failures.push(("record".into(), why));
+                recorder = None;
+                break 'supervise;
+            }
         }
         if let Some(b) = bridge.as_mut() {
             if let Ok(Some(status)) = b.try_wait() {
@@ -233,7 +372,7 @@ pub fn launch_with(config: &Path, exe: &Path, sink: &mut dyn FnMut(&str)) -> Res
                     "launch: {what} {} failed ({why}); restart {}/{}",
                     r.name, r.restarts, spec.max_restarts
                 ));
-                r.child = spawn(exe, &config, spec, &tx)?;
+                r.child = spawn(exe, &config, spec, ready.as_deref(), &tx)?;
                 i += 1;
                 continue;
             }
@@ -280,6 +419,38 @@ pub fn launch_with(config: &Path, exe: &Path, sink: &mut dyn FnMut(&str)) -> Res
         &mut outcome,
         sink,
     );
+    if let Some((child, ready)) = recorder {
+        // Last, once the graph has stopped: everything published is in its queues; SIGTERM
+        // finalizes the bag.
+        let mut last = vec![Running {
+            name: "record".into(),
+            spec: ProcessSpec {
+                name: "record".into(),
+                container: false,
+                nodes: Vec::new(),
+                restart: RestartPolicy::Never,
+                max_restarts: 0,
+                realtime_priority: None,
+                cpu_affinity: None,
+                lock_memory: false,
+            },
+            plant: false,
+            child,
+            restarts: 0,
+        }];
+        std::thread::sleep(Duration::from_millis(100));
+        shutdown(
+            &mut last,
+            Duration::from_secs_f64(cfg.shutdown_timeout_s.max(10.0)),
+            &rx,
+            &mut outcome,
+            sink,
+        );
+        let _ = std::fs::remove_file(ready);
+        if let Some(bag) = &bag {
+            sink(&format!("launch: bag written to {}", bag.display()));
+        }
+    }
     Ok(outcome)
 }
 

@@ -370,6 +370,12 @@ pub fn run(
             "all interfaces"
         }
     );
+    // A recording launch: sample 0 only once the recorder's subscriptions matched.
+    if !crate::launch::wait_for_recorder(Duration::from_secs_f64(p.startup_timeout_s), stop)
+        .map_err(|e| e.context(format!("node {name}")))?
+    {
+        return Ok(false);
+    }
     if p.startup_delay_s > 0.0 {
         std::thread::sleep(Duration::from_secs_f64(p.startup_delay_s));
     }
