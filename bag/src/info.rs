@@ -26,11 +26,196 @@ pub struct BagInfo {
     pub custom_data: BTreeMap<String, String>,
     pub source: MetadataSource,
     pub complete: bool,
+    /// The samples held by each loop topic (joint_states, state_estimate, supervisor/status,
+    /// torque_command) found in the bag.
+    pub samples: Vec<SampleSpan>,
+}
+
+/// Which samples k of a loop topic a bag holds (from the `sample` field, or the stamp k·Ts).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SampleSpan {
+    pub topic: String,
+    /// First and last sample index in the bag.
+    pub first: u64,
+    pub last: u64,
+    /// Distinct samples held.
+    pub distinct: u64,
+    /// Messages that repeat a sample already held.
+    pub repeated: u64,
+    /// Samples missing between `first` and `last`, and in how many runs.
+    pub missing_inside: u64,
+    pub gaps: u64,
+}
+
+impl SampleSpan {
+    /// Samples missing before the first one held (a recorder that joined late).
+    pub fn missing_start(&self) -> u64 {
+        self.first
+    }
+}
+
+impl fmt::Display for SampleSpan {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{}: samples {}..{} ({} held)",
+            self.topic, self.first, self.last, self.distinct
+        )?;
+        let mut notes = Vec::new();
+        if self.first > 0 {
+            notes.push(format!(
+                "{} missing at the start (the recorder joined late)",
+                self.first
+            ));
+        }
+        if self.missing_inside > 0 {
+            notes.push(format!(
+                "{} missing in {} gap{}",
+                self.missing_inside,
+                self.gaps,
+                if self.gaps == 1 { "" } else { "s" }
+            ));
+        }
+        if self.repeated > 0 {
+            notes.push(format!("{} repeated", self.repeated));
+        }
+        if notes.is_empty() {
+            write!(f, ", none missing")
+        } else {
+            write!(f, ": {}", notes.join(", "))
+        }
+    }
+}
+
+/// The loop topics `bag info` checks for completeness, by name suffix and type.
+const LOOP_TOPICS: [(&str, &str); 4] = [
+    ("/joint_states", "sensor_msgs/msg/JointState"),
+    ("/state_estimate", "pendubot_msgs/msg/StateEstimate"),
+    ("/supervisor/status", "pendubot_msgs/msg/SupervisorStatus"),
+    ("/torque_command", "pendubot_msgs/msg/TorqueCommand"),
+];
+
+fn stamp_ns(t: &pendubot_msgs::builtin_interfaces::Time) -> i64 {
+    i64::from(t.sec) * 1_000_000_000 + i64::from(t.nanosec)
+}
+
+/// Scans the loop topics of `reader`: the samples each holds. JointState carries only its
+/// stamp k·Ts; Ts comes from a message with a sample field (stamp / sample), else from the
+/// smallest step between stamps. Undecodable messages are left out.
+pub fn sample_spans(reader: &BagReader) -> Result<Vec<SampleSpan>> {
+    use pendubot_msgs::pendubot_msgs::{StateEstimate, SupervisorStatus, TorqueCommand};
+    use pendubot_msgs::sensor_msgs::JointState;
+    let kind = |name: &str, ty: &str| {
+        LOOP_TOPICS
+            .iter()
+            .position(|(suffix, t)| name.ends_with(suffix) && ty == *t)
+    };
+    let mut topic_kind: BTreeMap<String, usize> = BTreeMap::new();
+    for t in reader.topics() {
+        if let Some(k) = kind(&t.name, &t.type_name) {
+            topic_kind.insert(t.name.clone(), k);
+        }
+    }
+    if topic_kind.is_empty() {
+        return Ok(Vec::new());
+    }
+    // Per topic: sample indices (Ok) or stamps still to convert (Err).
+    let mut samples: BTreeMap<String, Vec<u64>> = BTreeMap::new();
+    let mut stamps: BTreeMap<String, Vec<i64>> = BTreeMap::new();
+    let mut ts_ns: Option<i64> = None;
+    for m in reader.messages() {
+        let m = m?;
+        let Some(&k) = topic_kind.get(&*m.topic) else {
+            continue;
+        };
+        let with_sample = |stamp: i64, sample: u64, ts: &mut Option<i64>| {
+            if sample > 0 && ts.is_none() && stamp > 0 {
+                *ts = Some((stamp as f64 / sample as f64).round() as i64);
+            }
+            sample
+        };
+        let sample = match k {
+            0 => {
+                if let Ok(js) = m.decode::<JointState>() {
+                    stamps
+                        .entry(m.topic.to_string())
+                        .or_default()
+                        .push(stamp_ns(&js.header.stamp));
+                }
+                continue;
+            }
+            1 => m
+                .decode::<StateEstimate>()
+                .ok()
+                .map(|x| with_sample(stamp_ns(&x.header.stamp), x.sample, &mut ts_ns)),
+            2 => m
+                .decode::<SupervisorStatus>()
+                .ok()
+                .map(|x| with_sample(stamp_ns(&x.header.stamp), x.sample, &mut ts_ns)),
+            _ => m
+                .decode::<TorqueCommand>()
+                .ok()
+                .map(|x| with_sample(stamp_ns(&x.header.stamp), x.sample, &mut ts_ns)),
+        };
+        if let Some(s) = sample {
+            samples.entry(m.topic.to_string()).or_default().push(s);
+        }
+    }
+    for (topic, mut st) in stamps {
+        st.sort_unstable();
+        let ts = ts_ns
+            .or_else(|| st.windows(2).map(|w| w[1] - w[0]).filter(|&d| d > 0).min())
+            .filter(|&t| t > 0);
+        let Some(ts) = ts else {
+            // One stamp only: sample 0 if it is at t = 0.
+            if st.iter().all(|&s| s == 0) {
+                samples.insert(topic, vec![0; st.len()]);
+            }
+            continue;
+        };
+        samples.insert(
+            topic,
+            st.iter()
+                .map(|&s| ((s.max(0) + ts / 2) / ts) as u64)
+                .collect(),
+        );
+    }
+    let mut out = Vec::new();
+    for (topic, mut s) in samples {
+        if s.is_empty() {
+            continue;
+        }
+        let total = s.len() as u64;
+        s.sort_unstable();
+        s.dedup();
+        let (first, last) = (s[0], s[s.len() - 1]);
+        let mut gaps = 0;
+        let mut missing_inside = 0;
+        for w in s.windows(2) {
+            if w[1] > w[0] + 1 {
+                gaps += 1;
+                missing_inside += w[1] - w[0] - 1;
+            }
+        }
+        out.push(SampleSpan {
+            topic,
+            first,
+            last,
+            distinct: s.len() as u64,
+            repeated: total - s.len() as u64,
+            missing_inside,
+            gaps,
+        });
+    }
+    Ok(out)
 }
 
 /// Info of the bag in `dir` (see [`BagReader::open`]).
 pub fn info(dir: &Path) -> Result<BagInfo> {
-    Ok(BagReader::open(dir)?.info())
+    let reader = BagReader::open(dir)?;
+    let mut info = reader.info();
+    info.samples = sample_spans(&reader)?;
+    Ok(info)
 }
 
 /// rosbag2's `format_file_size`.
@@ -148,6 +333,15 @@ impl fmt::Display for BagInfo {
             write!(f, " ({})", per_topic.join(", "))?;
         }
         writeln!(f)?;
+        if !self.samples.is_empty() {
+            write!(f, "Loop samples:      ")?;
+            for (i, s) in self.samples.iter().enumerate() {
+                if i > 0 {
+                    write!(f, "{INDENT}")?;
+                }
+                writeln!(f, "{s}")?;
+            }
+        }
         writeln!(
             f,
             "Metadata:          version {} ({})",
@@ -170,7 +364,7 @@ impl fmt::Display for BagInfo {
 }
 
 impl BagReader {
-    /// The `bag info` view.
+    /// The `bag info` view from the metadata ([`info`] adds the loop samples, a scan).
     pub fn info(&self) -> BagInfo {
         let m = &self.metadata();
         BagInfo {
@@ -189,6 +383,7 @@ impl BagReader {
             custom_data: m.custom_data.clone(),
             source: self.source(),
             complete: self.is_complete(),
+            samples: Vec::new(),
         }
     }
 }

@@ -22,7 +22,7 @@ mod reader;
 mod repair;
 mod writer;
 
-pub use info::{info, BagInfo};
+pub use info::{info, sample_spans, BagInfo, SampleSpan};
 pub use metadata::{BagMetadata, FileInformation, TopicMetadata, METADATA_VERSION};
 pub use qos::{offered_qos_yaml, parse_offered_qos, Qos};
 pub use reader::{BagMessage, BagReader, Messages, MetadataSource, TopicInfo};
