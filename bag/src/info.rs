@@ -332,6 +332,19 @@ impl fmt::Display for BagInfo {
         if !per_topic.is_empty() {
             write!(f, " ({})", per_topic.join(", "))?;
         }
+        // Drops count only what was lost after a writer matched: a late recorder is not "0".
+        if let Some(late) = self
+            .samples
+            .iter()
+            .map(|s| s.first)
+            .max()
+            .filter(|&m| m > 0)
+        {
+            write!(
+                f,
+                "; but up to {late} loop samples before the recorder joined are missing"
+            )?;
+        }
         writeln!(f)?;
         if !self.samples.is_empty() {
             write!(f, "Loop samples:      ")?;
