@@ -59,10 +59,11 @@ fn spawn(
         OsStr::new(&p.name),
         OsStr::new("--config"),
     ];
-    let env: Vec<(&str, &OsStr)> = ready
-        .map(|r| (RECORD_READY_ENV, r.as_os_str()))
-        .into_iter()
-        .collect();
+    // Set only by a recording launch: one inherited from the launcher's environment is cleared.
+    let env: Vec<(&str, &OsStr)> = vec![(
+        RECORD_READY_ENV,
+        ready.map_or(OsStr::new(""), Path::as_os_str),
+    )];
     spawn_env(exe, &args, config, &p.name, &env, tx)
 }
 
@@ -70,7 +71,7 @@ fn spawn(
 /// the recorder reports its subscriptions matched, at most `timeout`; an error names the file.
 /// Returns false when `stop` was raised while waiting.
 pub fn wait_for_recorder(timeout: Duration, stop: &std::sync::atomic::AtomicBool) -> Result<bool> {
-    let Some(file) = std::env::var_os(RECORD_READY_ENV) else {
+    let Some(file) = std::env::var_os(RECORD_READY_ENV).filter(|f| !f.is_empty()) else {
         return Ok(true);
     };
     let file = PathBuf::from(file);
