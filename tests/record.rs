@@ -127,26 +127,47 @@ fn lockstep_launch_record_holds_samples_from_zero() {
         "--record overrides record.path"
     );
     let n = 2000; // 1 s at Ts = 0.5 ms
+                  // A lockstep sample whose command is late is re-published (retry_interval_s): the bag holds
+                  // every publication, so such a sample is there twice — the plant says how many.
+    let republished: u64 = log
+        .split_once("re-publications ")
+        .and_then(|(_, r)| r.split(',').next())
+        .and_then(|r| r.trim().parse().ok())
+        .unwrap_or_else(|| panic!("the plant reports its re-publications\n{ctx}"));
     let ours = joint_state_samples(&bag);
+    assert_eq!(ours.len() as u64, n as u64 + republished, "{ctx}");
+    let mut distinct = ours.clone();
+    distinct.dedup();
     assert_eq!(
-        ours,
+        distinct,
         (0..n).collect::<Vec<i64>>(),
-        "joint_states holds samples 0..N-1 exactly, in order\n{ctx}"
+        "joint_states holds samples 0..N-1 exactly, in order, no gap\n{ctx}"
     );
     // Every loop topic, as `bag info` computes it.
     let spans = sample_spans(&BagReader::open(&bag).unwrap()).unwrap();
     assert_eq!(spans.len(), 4, "{spans:?}");
     for s in &spans {
         assert_eq!(
-            (s.first, s.last, s.distinct, s.missing_inside, s.repeated),
-            (0, n as u64 - 1, n as u64, 0, 0),
+            (s.first, s.last, s.distinct, s.missing_inside),
+            (0, n as u64 - 1, n as u64, 0),
             "{s:?}"
         );
     }
+    let js = spans
+        .iter()
+        .find(|s| s.topic == "/pendubot/joint_states")
+        .unwrap();
+    assert_eq!(js.repeated, republished, "{js:?}");
     assert!(
-        info.contains("/pendubot/joint_states: samples 0..1999 (2000 held), none missing"),
+        info.contains("/pendubot/joint_states: samples 0..1999 (2000 held)"),
         "{ctx}"
     );
+    if republished == 0 {
+        assert!(
+            info.contains("/pendubot/joint_states: samples 0..1999 (2000 held), none missing"),
+            "{ctx}"
+        );
+    }
     assert!(!info.contains("recorder joined"), "{ctx}");
     // Only the configured topics.
     let reader = BagReader::open(&bag).unwrap();
@@ -154,7 +175,7 @@ fn lockstep_launch_record_holds_samples_from_zero() {
     if let Some(py) = python_joint_state_samples(&bag) {
         assert_eq!(py, ours, "the independent reader sees the same samples");
         println!(
-            "python reader (rosbags): {} joint_states, samples 0..{}",
+            "python reader (rosbags): {} joint_states ({republished} re-published), samples 0..{}",
             py.len(),
             n - 1
         );
