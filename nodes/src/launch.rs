@@ -46,6 +46,29 @@ struct Running {
 /// [`wait_for_recorder`]).
 pub const RECORD_READY_ENV: &str = "PENDUBOT_RECORD_READY";
 
+impl Running {
+    /// A helper process of the launch (the Foxglove bridge, the bag recorder): not a process of
+    /// the graph, never restarted, its end never ends the launch.
+    fn helper(name: &str, child: Child) -> Self {
+        Self {
+            name: name.into(),
+            spec: ProcessSpec {
+                name: name.into(),
+                container: false,
+                nodes: Vec::new(),
+                restart: RestartPolicy::Never,
+                max_restarts: 0,
+                realtime_priority: None,
+                cpu_affinity: None,
+                lock_memory: false,
+            },
+            plant: false,
+            child,
+            restarts: 0,
+        }
+    }
+}
+
 fn spawn(
     exe: &Path,
     config: &Path,
@@ -393,22 +416,7 @@ pub fn launch_recording(
     }
     if let Some(child) = bridge {
         // Not a process of the graph: never restarted, its end never ends the launch.
-        running.push(Running {
-            name: "foxglove".into(),
-            spec: ProcessSpec {
-                name: "foxglove".into(),
-                container: false,
-                nodes: Vec::new(),
-                restart: RestartPolicy::Never,
-                max_restarts: 0,
-                realtime_priority: None,
-                cpu_affinity: None,
-                lock_memory: false,
-            },
-            plant: false,
-            child,
-            restarts: 0,
-        });
+        running.push(Running::helper("foxglove", child));
     }
     if let Some(why) = bridge_failure {
         outcome.failures.push(("foxglove".into(), why));
@@ -423,22 +431,7 @@ pub fn launch_recording(
     if let Some((child, ready)) = recorder {
         // Last, once the graph has stopped: everything published is in its queues; SIGTERM
         // finalizes the bag.
-        let mut last = vec![Running {
-            name: "record".into(),
-            spec: ProcessSpec {
-                name: "record".into(),
-                container: false,
-                nodes: Vec::new(),
-                restart: RestartPolicy::Never,
-                max_restarts: 0,
-                realtime_priority: None,
-                cpu_affinity: None,
-                lock_memory: false,
-            },
-            plant: false,
-            child,
-            restarts: 0,
-        }];
+        let mut last = vec![Running::helper("record", child)];
         std::thread::sleep(Duration::from_millis(100));
         shutdown(
             &mut last,
