@@ -91,3 +91,20 @@ pub fn scratch_dir(tag: &str) -> PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// A seed-004 scenario's text at another torque limit, its design path made absolute (the
+/// copy is written elsewhere).
+pub fn with_torque_limit(scenario: &str, limit: f64) -> String {
+    let design = repo_root()
+        .join("launch-configs/designs/p1.design.yaml")
+        .canonicalize()
+        .unwrap();
+    let text = scenario
+        .replace("torque_limit: 10.0", &format!("torque_limit: {limit}"))
+        .replace(
+            "design: ../designs/p1.design.yaml",
+            &format!("design: {}", design.display()),
+        );
+    assert!(text.contains(&format!("torque_limit: {limit}")));
+    text
+}

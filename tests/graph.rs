@@ -250,17 +250,7 @@ fn lockstep_unified_equals_offline(name: &str, limit: f64) {
         .expect("scenario in the launch config");
     let text =
         std::fs::read_to_string(repo_root().join("launch-configs").join(scenario_rel)).unwrap();
-    let design = repo_root()
-        .join("launch-configs/designs/p1.design.yaml")
-        .canonicalize()
-        .unwrap();
-    let text = text
-        .replace("torque_limit: 10.0", &format!("torque_limit: {limit}"))
-        .replace(
-            "design: ../designs/p1.design.yaml",
-            &format!("design: {}", design.display()),
-        );
-    assert!(text.contains(&format!("torque_limit: {limit}")));
+    let text = with_torque_limit(&text, limit);
     let tag = format!("ls-{name}-{limit}");
     let scenario = scratch_dir(&tag).join("scenario.yaml");
     std::fs::write(&scenario, text).unwrap();

@@ -8,17 +8,7 @@ use common::*;
 fn run_with_limit(name: &str, limit: f64) -> serde_json::Value {
     let src = repo_root().join(format!("launch-configs/scenarios/{name}.yaml"));
     let text = std::fs::read_to_string(&src).unwrap();
-    let design = repo_root()
-        .join("launch-configs/designs/p1.design.yaml")
-        .canonicalize()
-        .unwrap();
-    let text = text
-        .replace("torque_limit: 10.0", &format!("torque_limit: {limit}"))
-        .replace(
-            "design: ../designs/p1.design.yaml",
-            &format!("design: {}", design.display()),
-        );
-    assert!(text.contains(&format!("torque_limit: {limit}")));
+    let text = with_torque_limit(&text, limit);
     let dir = std::env::temp_dir().join(format!(
         "pendubot-unified-{name}-{limit}-{}",
         std::process::id()
