@@ -21,6 +21,10 @@ pub struct BagArgs {
     /// DDS domain (default: the launch config's, else $ROS_DOMAIN_ID, else 0).
     #[arg(long, global = true)]
     pub domain: Option<u16>,
+    /// DDS Security enclave to join with (secured graphs; default: <namespace>/tools, see
+    /// docs/security.md).
+    #[arg(long, global = true)]
+    pub enclave: Option<String>,
 }
 
 #[derive(Subcommand)]
@@ -61,12 +65,19 @@ pub enum What {
 }
 
 fn network(a: &BagArgs) -> Result<Network> {
-    let (domain, local) = match LoadedLaunch::load(&a.config) {
-        Ok(l) => (a.domain.or(l.config.domain_id), l.config.localhost_only),
-        Err(_) if a.config == Path::new("launch-configs/default.yaml") => (a.domain, None),
+    let launch = match LoadedLaunch::load(&a.config) {
+        Ok(l) => Some(l),
+        Err(_) if a.config == Path::new("launch-configs/default.yaml") => None,
         Err(e) => return Err(e),
     };
-    Network::resolve(domain, local)
+    let (domain, local) = match &launch {
+        Some(l) => (a.domain.or(l.config.domain_id), l.config.localhost_only),
+        None => (a.domain, None),
+    };
+    let mut net = Network::resolve(domain, local)?;
+    net.security =
+        pendubot_nodes::security::for_tool(launch.as_ref(), a.enclave.as_deref(), "tools")?;
+    Ok(net)
 }
 
 pub fn run(a: BagArgs) -> Result<bool> {

@@ -214,6 +214,7 @@ pub fn run(a: BenchArgs) -> Result<bool> {
             let net = pendubot_nodes::dds::Network {
                 domain_id: crate::bench_loop::BENCH_DOMAIN,
                 localhost_only: true,
+                security: None,
             };
             pendubot_nodes::pingpong::pong(&net, &stop)?;
             Ok(true)

@@ -304,6 +304,7 @@ fn rustdds_pingpong(exe: &Path, rate: f64, seconds: f64) -> Result<Yardstick> {
     let net = Network {
         domain_id: BENCH_DOMAIN,
         localhost_only: true,
+        security: None,
     };
     let count = (rate * seconds) as u64;
     let r = pendubot_nodes::pingpong::ping(&net, rate, count, &stop);

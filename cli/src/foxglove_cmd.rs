@@ -213,7 +213,9 @@ pub fn run(a: FoxgloveArgs) -> Result<bool> {
     );
 
     // ---- DDS side -------------------------------------------------------------------------
-    let dctx = dds::context(&setup.network)?;
+    let mut net = setup.network.clone();
+    net.security = pendubot_nodes::security::for_tool(Some(&setup.launch), None, "tools")?;
+    let dctx = dds::context(&net)?;
     let mut node = dds::node(&dctx, &ns, "foxglove_bridge")?;
     let geometry = ArmGeometry::of(&setup.scenario.plant);
     let urdf_text = urdf::urdf(

@@ -22,6 +22,10 @@ pub struct InjectArgs {
     /// How long to wait for the plant's acknowledgement [s].
     #[arg(long, global = true, default_value_t = 5.0)]
     pub timeout: f64,
+    /// DDS Security enclave to join with (secured graphs; default: <namespace>/operator, see
+    /// docs/security.md).
+    #[arg(long, global = true)]
+    pub enclave: Option<String>,
 }
 
 #[derive(Subcommand)]
@@ -97,7 +101,9 @@ pub fn run(a: InjectArgs) -> Result<bool> {
     }
     let launch = LoadedLaunch::load(&a.config)?;
     let c = &launch.config;
-    let net = Network::resolve(c.domain_id, c.localhost_only)?;
+    let mut net = Network::resolve(c.domain_id, c.localhost_only)?;
+    net.security =
+        pendubot_nodes::security::for_tool(Some(&launch), a.enclave.as_deref(), "operator")?;
     let id = (std::process::id()
         ^ (std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)

@@ -12,6 +12,7 @@ mod inject_cmd;
 mod monte_carlo;
 mod plot;
 mod plot_cmd;
+mod security_cmd;
 mod setpoint_cmd;
 mod sim_cmd;
 mod sim_output;
@@ -100,6 +101,9 @@ enum Command {
     Urdf(urdf::UrdfArgs),
     /// Benchmarks.
     Bench(bench::BenchArgs),
+    /// DDS Security keystores (SROS2 layout): create-keystore, create-enclave,
+    /// create-permission, generate-artifacts (docs/security.md).
+    Security(security_cmd::SecurityArgs),
 }
 
 fn main() -> ExitCode {
@@ -131,6 +135,7 @@ fn main() -> ExitCode {
         Command::Bag(a) => bag_cmd::run(a),
         Command::Foxglove(a) => foxglove_cmd::run(a),
         Command::Urdf(a) => urdf::run(a),
+        Command::Security(a) => security_cmd::run(a),
     };
     match result {
         Ok(true) => ExitCode::SUCCESS,

@@ -55,7 +55,8 @@ pub fn run(a: SetpointArgs) -> Result<bool> {
         .resolve(&scenario.scenario.plant.params())
         .map_err(|e| anyhow!("setpoint: {e}"))?;
     let c = &launch.config;
-    let net = Network::resolve(c.domain_id, c.localhost_only)?;
+    let mut net = Network::resolve(c.domain_id, c.localhost_only)?;
+    net.security = pendubot_nodes::security::for_tool(Some(&launch), None, "operator")?;
     let ctx = dds::context(&net)?;
     let ns = c.namespace.clone();
     let mut node = dds::node(&ctx, &ns, &format!("setpoint_{}", std::process::id()))?;

@@ -18,6 +18,10 @@ pub struct TopicArgs {
     /// Launch config whose domain and localhost-only setting to use.
     #[arg(long, global = true, default_value = "launch-configs/default.yaml")]
     pub config: PathBuf,
+    /// DDS Security enclave to join with (secured graphs; default: <namespace>/tools, see
+    /// docs/security.md).
+    #[arg(long, global = true)]
+    pub enclave: Option<String>,
     /// Discovery time before answering [s].
     #[arg(long, global = true, default_value_t = 1.5)]
     pub wait: f64,
@@ -61,12 +65,18 @@ pub enum What {
 }
 
 pub fn run(a: TopicArgs) -> Result<bool> {
-    let (domain, local) = match LoadedLaunch::load(&a.config) {
-        Ok(l) => (a.domain.or(l.config.domain_id), l.config.localhost_only),
-        Err(_) if a.config == PathBuf::from("launch-configs/default.yaml") => (a.domain, None),
+    let launch = match LoadedLaunch::load(&a.config) {
+        Ok(l) => Some(l),
+        Err(_) if a.config == PathBuf::from("launch-configs/default.yaml") => None,
         Err(e) => return Err(e),
     };
-    let net = Network::resolve(domain, local)?;
+    let (domain, local) = match &launch {
+        Some(l) => (a.domain.or(l.config.domain_id), l.config.localhost_only),
+        None => (a.domain, None),
+    };
+    let mut net = Network::resolve(domain, local)?;
+    net.security =
+        pendubot_nodes::security::for_tool(launch.as_ref(), a.enclave.as_deref(), "tools")?;
     let wait = Duration::from_secs_f64(a.wait.max(0.0));
     let stop = pendubot_nodes::stop_flag()?;
     match a.what {

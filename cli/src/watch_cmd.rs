@@ -24,6 +24,10 @@ pub struct WatchArgs {
     /// Stop after this many seconds (default: until Ctrl-C).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// DDS Security enclave to join with (secured graphs; default: <namespace>/tools, see
+    /// docs/security.md).
+    #[arg(long)]
+    pub enclave: Option<String>,
 }
 
 /// Sample counter over the last second.
@@ -80,7 +84,10 @@ pub fn run(a: WatchArgs) -> Result<bool> {
         .supervisor
         .unwrap_or(setup.design.supervisor)
         .thresholds;
-    let ctx = dds::context(&setup.network)?;
+    let mut net = setup.network.clone();
+    net.security =
+        pendubot_nodes::security::for_tool(Some(&setup.launch), a.enclave.as_deref(), "tools")?;
+    let ctx = dds::context(&net)?;
     let mut node = dds::node(&ctx, &ns, &format!("watch_{}", std::process::id()))?;
     let mut status_sub = dds::subscription::<SupervisorStatus>(&mut node, &ns, topics::STATUS)?;
     let mut jump_sub = dds::subscription::<Jump>(&mut node, &ns, topics::JUMPS)?;

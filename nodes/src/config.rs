@@ -244,6 +244,28 @@ pub struct LaunchConfig {
     /// plant waits for the recorder's subscriptions before sample 0.
     #[serde(default)]
     pub record: Option<RecordParams>,
+    /// DDS Security (SROS2 keystore, docs/security.md): every process joins with its own
+    /// enclave `<keystore>/enclaves/<namespace>/<process>`. Absent: `ROS_SECURITY_ENABLE`,
+    /// `ROS_SECURITY_KEYSTORE`, `ROS_SECURITY_STRATEGY`.
+    #[serde(default)]
+    pub security: Option<SecurityParams>,
+}
+
+/// The `security:` key of a launch config.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SecurityParams {
+    /// Keystore directory (relative to the launch file), as made by `pendubot security
+    /// create-keystore` / `generate-artifacts`.
+    pub keystore: String,
+    /// A node whose enclave is missing or invalid refuses to start (SROS2's `Enforce`);
+    /// false: it warns and joins without security (`Permissive`).
+    #[serde(default = "yes")]
+    pub enforce: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// The bag of a launch (`record:` key; `pendubot launch --record BAG` sets or overrides `path`).
@@ -396,6 +418,11 @@ impl LoadedLaunch {
         self.config.record.as_ref().map(|r| self.resolve(&r.path))
     }
 
+    /// The keystore of `security:` (relative to the launch file).
+    pub fn keystore_path(&self) -> Option<PathBuf> {
+        self.config.security.as_ref().map(|s| self.resolve(&s.keystore))
+    }
+
     pub fn design_path(&self) -> Option<PathBuf> {
         self.config.design.as_deref().map(|d| self.resolve(d))
     }
@@ -483,6 +510,11 @@ impl LaunchConfig {
         }
         if let Some(r) = &self.record {
             r.validate("record")?;
+        }
+        if let Some(s) = &self.security {
+            if s.keystore.trim().is_empty() {
+                bail!("security.keystore: expected a keystore directory (pendubot security create-keystore DIR)");
+            }
         }
         for (name, spec) in &self.nodes {
             let ok_name = name.chars().next().is_some_and(|c| c.is_ascii_alphabetic())

@@ -20,6 +20,8 @@ use std::time::{Duration, Instant};
 pub struct Network {
     pub domain_id: u16,
     pub localhost_only: bool,
+    /// DDS Security: the enclave this participant joins with (None: unsecured).
+    pub security: Option<crate::security::Secure>,
 }
 
 impl Network {
@@ -53,6 +55,7 @@ impl Network {
         Ok(Self {
             domain_id,
             localhost_only: localhost_only.unwrap_or(env_local),
+            security: None,
         })
     }
 }
@@ -65,12 +68,44 @@ pub fn context(net: &Network) -> Result<Context> {
         // discovery runs over loopback unicast.
         b = b.with_only_networks([Ipv4Addr::LOCALHOST]);
     }
-    let dp = b.same_host_loopback(true).build().with_context(|| {
-        format!(
-            "cannot create the DDS participant on domain {}",
-            net.domain_id
-        )
+    let mut secured = None;
+    if let Some(s) = &net.security {
+        // Our own checks first: RustDDS's errors do not say which file is wrong, and it does not
+        // check certificate expiry.
+        match crate::security::check_enclave(s) {
+            Ok(()) => {
+                b = crate::security::participant_builder(b, s)?;
+                secured = Some(s);
+            }
+            Err(e) if s.enforce => {
+                return Err(e.context(format!(
+                    "DDS Security is enforced: refusing to start without valid credentials (enclave {})",
+                    s.enclave
+                )))
+            }
+            Err(e) => tracing::warn!(
+                "DDS Security is permissive: joining WITHOUT security: {e:#}"
+            ),
+        }
+    }
+    let dp = b.same_host_loopback(true).build().map_err(|e| {
+        let what = match secured {
+            Some(s) => format!(
+                "cannot create the secured DDS participant on domain {} with enclave {} ({})",
+                net.domain_id,
+                s.enclave,
+                s.dir.display()
+            ),
+            None => format!(
+                "cannot create the DDS participant on domain {}",
+                net.domain_id
+            ),
+        };
+        anyhow!("{what}: {e}")
     })?;
+    if let Some(s) = secured {
+        tracing::info!("DDS Security on: enclave {} ({})", s.enclave, s.dir.display());
+    }
     Context::from_domain_participant(dp).context("cannot create the ROS 2 context")
 }
 
@@ -329,7 +364,8 @@ mod tests {
             Network::resolve(None, None).unwrap(),
             Network {
                 domain_id: 0,
-                localhost_only: false
+                localhost_only: false,
+                security: None
             }
         );
         set("ROS_DOMAIN_ID", Some("17"));

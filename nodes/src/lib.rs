@@ -24,9 +24,11 @@ pub mod pingpong;
 mod plant_node;
 pub mod rt;
 pub mod runner;
+pub mod security;
 pub mod stats;
 pub mod topic_tools;
 pub mod types;
+pub mod writer_filter;
 
 use anyhow::{Context, Result};
 use std::path::Path;

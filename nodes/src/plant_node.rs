@@ -19,6 +19,7 @@ use crate::logging::RateLimit;
 use crate::runner::{wall_nanos, Endpoints, Host, Sample};
 use crate::stats::{LatSnap, Latency};
 use crate::warn_limited;
+use crate::writer_filter::FilterSnap;
 use anyhow::Result;
 use pendubot_core::laws::Law;
 use pendubot_core::mpc::SetpointTracker;
@@ -169,13 +170,18 @@ pub struct PlantSnap {
     ts: f64,
     layout: &'static str,
     last: bool,
+    /// DDS commands refused by writer (foreign participants), and unreadable loop samples.
+    filter: FilterSnap,
+    read_errors: u64,
 }
 
 impl PlantSnap {
-    fn of(r: &Report, s: &Safety, t: f64, ts: f64, layout: &'static str, last: bool) -> Self {
+    fn of(r: &Report, s: &Safety, t: f64, host: &Host, ts: f64, last: bool) -> Self {
         let c = &s.counters;
         let open = r.gaps.open();
         Self {
+            filter: host.filter_snap(),
+            read_errors: host.read_errors,
             gap_open_ticks: open.map_or(0, |g| g.ticks),
             gap_from_tick: open.map_or(0, |g| g.from_tick),
             longest_gap_ticks: r.gaps.longest_so_far().map_or(0, |g| g.ticks),
@@ -195,7 +201,7 @@ impl PlantSnap {
             published: r.published,
             disturbances: r.disturbances,
             driver_errors: r.driver_errors,
-            layout,
+            layout: host.layout,
             last,
         }
     }
@@ -222,6 +228,13 @@ impl PlantSnap {
         }
         if self.driver_errors > 0 {
             line += &format!(", driver errors {}", self.driver_errors);
+        }
+        let f = &self.filter;
+        if f.foreign_writers > 0 || f.early_commands > 0 || self.read_errors > 0 {
+            line += &format!(
+                ", foreign writers {} (their commands dropped, never applied: {}), commands dropped before their writer was identified {}, unreadable samples {}",
+                f.foreign_writers, f.foreign_commands, f.early_commands, self.read_errors
+            );
         }
         line
     }
@@ -265,6 +278,11 @@ impl PlantSnap {
                 format!("{:.0}", self.longest_gap_ticks as f64 * self.ts * 1e3),
             ),
             kv("long_command_gaps", self.long_gaps.to_string()),
+            kv("foreign_writers", self.filter.foreign_writers.to_string()),
+            kv("foreign_commands_dropped", self.filter.foreign_commands.to_string()),
+            kv("early_commands_dropped", self.filter.early_commands.to_string()),
+            kv("trusted_command_writers", self.filter.trusted_writers.to_string()),
+            kv("unreadable_samples", self.read_errors.to_string()),
             kv("final", self.last.to_string()),
         ]);
         // A long stretch without commands (a stopped or dead upstream node) is an error now.
@@ -277,7 +295,12 @@ impl PlantSnap {
         });
         let level = if stale_now.is_some() {
             DiagnosticStatus::ERROR
-        } else if self.timeouts > 0 || self.missed > 0 || self.driver_errors > 0 {
+        } else if self.timeouts > 0
+            || self.missed > 0
+            || self.driver_errors > 0
+            || self.filter.foreign_writers > 0
+            || self.read_errors > 0
+        {
             DiagnosticStatus::WARN
         } else {
             DiagnosticStatus::OK
@@ -391,7 +414,12 @@ pub fn run(
         mut report,
         ..
     } = pl;
-    let snap = PlantSnap::of(&report, &safety, driver.time(), sc.ts, host.layout, true);
+    let snap = PlantSnap::of(&report, &safety, driver.time(), host, sc.ts, true);
+    if let Some(f) = &host.filter {
+        for (w, n) in f.foreign_list() {
+            warn!("foreign torque_command writer {w}: {n} commands dropped, none applied");
+        }
+    }
     if setup.lockstep() {
         info!("{}", snap.summary(true));
     } else {
@@ -429,7 +457,7 @@ pub fn run(
     }
     host.plant_diagnostics(snap, true);
     if let Some(path) = setup.launch.report_path() {
-        let json = report_json(setup, host.layout, &report, &safety, finished);
+        let json = report_json(setup, host, &report, &safety, finished);
         if let Err(e) = std::fs::write(&path, json) {
             error!("cannot write the report {}: {e}", path.display());
         }
@@ -438,7 +466,9 @@ pub fn run(
 }
 
 /// The run's statistics as JSON (for `pendubot bench loop`).
-fn report_json(setup: &Setup, layout: &str, r: &Report, s: &Safety, finished: bool) -> String {
+fn report_json(setup: &Setup, host: &Host, r: &Report, s: &Safety, finished: bool) -> String {
+    let layout = host.layout;
+    let (filter, read_errors) = (host.filter_snap(), host.read_errors);
     let l = &r.latency;
     let c = &s.counters;
     let num = |v: f64| {
@@ -458,7 +488,7 @@ fn report_json(setup: &Setup, layout: &str, r: &Report, s: &Safety, finished: bo
         "null".into()
     };
     format!(
-        "{{\"clock\": \"{}\", \"layout\": \"{layout}\", \"ts\": {}, \"samples\": {}, \"finished\": {finished}, \"latency_samples\": {}, \"latency_p50_us\": {}, \"latency_p99_us\": {}, \"latency_p999_us\": {}, \"latency_max_us\": {}, \"latency_mean_us\": {}, \"missed_deadlines\": {}, \"late_ticks\": {}, \"timeouts\": {}, \"republications\": {}, \"safe_torque_samples\": {}, \"non_finite_rejected\": {}, \"saturated\": {}, \"driver_errors\": {}, \"loop_path_allocations\": {allocs}, \"allocation_counted_samples\": {}, \"longest_command_gap_ms\": {gap_ms:.1}, \"long_command_gaps\": {}}}\n",
+        "{{\"clock\": \"{}\", \"layout\": \"{layout}\", \"ts\": {}, \"samples\": {}, \"finished\": {finished}, \"latency_samples\": {}, \"latency_p50_us\": {}, \"latency_p99_us\": {}, \"latency_p999_us\": {}, \"latency_max_us\": {}, \"latency_mean_us\": {}, \"missed_deadlines\": {}, \"late_ticks\": {}, \"timeouts\": {}, \"republications\": {}, \"safe_torque_samples\": {}, \"non_finite_rejected\": {}, \"saturated\": {}, \"driver_errors\": {}, \"loop_path_allocations\": {allocs}, \"allocation_counted_samples\": {}, \"longest_command_gap_ms\": {gap_ms:.1}, \"long_command_gaps\": {}, \"foreign_writers\": {}, \"foreign_commands_dropped\": {}, \"unreadable_samples\": {}}}\n",
         if setup.lockstep() { "lockstep" } else { "realtime" },
         setup.clock.ts,
         r.steps,
@@ -477,7 +507,10 @@ fn report_json(setup: &Setup, layout: &str, r: &Report, s: &Safety, finished: bo
         c.saturated,
         r.driver_errors,
         r.counted_samples,
-        r.gaps.long_gaps
+        r.gaps.long_gaps,
+        filter.foreign_writers,
+        filter.foreign_commands,
+        read_errors
     )
 }
 
@@ -691,7 +724,7 @@ fn diagnostics_1hz(
     last: &mut Instant,
 ) {
     if last.elapsed() >= Duration::from_secs(1) {
-        let snap = PlantSnap::of(report, safety, driver.time(), ts, host.layout, false);
+        let snap = PlantSnap::of(report, safety, driver.time(), host, ts, false);
         host.plant_diagnostics(snap, false);
         host.diagnostics(false);
         *last = Instant::now();

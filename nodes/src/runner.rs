@@ -21,6 +21,7 @@ use crate::graph::{SampleClock, Setup};
 use crate::logging;
 use crate::stats::{LatSnap, Latency};
 use crate::warn_limited;
+use crate::writer_filter::{FilterSnap, WriterFilter};
 use anyhow::{anyhow, Result};
 use pendubot_core::laws::Law;
 use pendubot_core::model::State;
@@ -594,23 +595,32 @@ fn timing(info: &ros2_client::MessageInfo) -> (Option<u64>, i64) {
 }
 
 impl DdsIn {
-    /// The next sample (outer None: none queued; inner None: one that is skipped).
-    fn take(&self, c: &Convert) -> Option<Taken> {
-        fn next<M: pendubot_msgs::RosMessage + 'static>(
-            sub: &Subscription<M>,
-            what: &str,
-        ) -> Option<(M, ros2_client::MessageInfo)> {
-            match sub.take() {
-                Ok(v) => v,
-                Err(e) => {
-                    warn_limited!("reading {what}: {e:?}");
-                    None
+    /// The next sample (outer None: none queued; inner None: one that is skipped). Commands
+    /// pass `filter` (their writer must be a controller node of the launch); samples that cannot
+    /// be read (malformed CDR) are counted in `errors`.
+    fn take(
+        &self,
+        c: &Convert,
+        filter: Option<&mut WriterFilter>,
+        errors: &mut u64,
+    ) -> Option<Taken> {
+        let mut next_err = |what: &str, e: &dyn std::fmt::Debug| {
+            *errors += 1;
+            warn_limited!("reading {what}: {e:?}");
+            Some(None)
+        };
+        macro_rules! next {
+            ($sub:expr, $what:expr) => {
+                match $sub.take() {
+                    Ok(Some(v)) => v,
+                    Ok(None) => return None,
+                    Err(e) => return next_err($what, &e),
                 }
-            }
+            };
         }
         match self {
             Self::Joints(sub) => {
-                let (js, info) = next(sub, "joint_states")?;
+                let (js, info) = next!(sub, "joint_states");
                 let k = c.clock.sample_of(js.header.stamp);
                 let (hop, rx) = timing(&info);
                 if js.position.len() < 2 {
@@ -629,7 +639,7 @@ impl DdsIn {
                 Some(Some((s, hop, rx)))
             }
             Self::Estimate(sub) => {
-                let (e, info) = next(sub, "state_estimate")?;
+                let (e, info) = next!(sub, "state_estimate");
                 let (hop, rx) = timing(&info);
                 Some(Some((
                     Sample::Estimate {
@@ -641,7 +651,7 @@ impl DdsIn {
                 )))
             }
             Self::Status(sub) => {
-                let (st, info) = next(sub, "supervisor/status")?;
+                let (st, info) = next!(sub, "supervisor/status");
                 let (hop, rx) = timing(&info);
                 match convert::decision(&st, &c.clock) {
                     Ok(d) => Some(Some((
@@ -660,10 +670,16 @@ impl DdsIn {
                 }
             }
             Self::Command(sub) => {
-                let (cmd, info) = next(sub, "torque_command")?;
+                let (cmd, info) = next!(sub, "torque_command");
                 // Commands of this process's own controllers were handed over in-process.
                 if c.names.contains(&cmd.source) {
                     return Some(None);
+                }
+                // Only the writers of the launch's controller nodes drive the motor.
+                if let Some(f) = filter {
+                    if !f.admit(info.publisher_gid().to_bytes16()) {
+                        return Some(None);
+                    }
                 }
                 let (hop, rx) = timing(&info);
                 Some(Some((
@@ -727,6 +743,10 @@ pub struct Host {
     has_plant: bool,
     /// A node of another process computes commands (the plant may wait for them).
     pub remote_commands: bool,
+    /// The plant's filter of DDS commands by writer (a plant with remote controllers).
+    pub filter: Option<WriterFilter>,
+    /// Loop-topic samples that could not be read (malformed CDR, wrong type under our name).
+    pub read_errors: u64,
     setpoints: Option<(usize, Subscription<Setpoint>)>,
     pub mirror_dropped: u64,
     last_diag: Instant,
@@ -808,6 +828,8 @@ impl Host {
         let reactor = Reactor::new()?;
         // Subscriptions: loop topics read here and produced in another process.
         let mut inputs = Vec::new();
+        let mut filter = None;
+        let ctx = ep.ctx.clone();
         for t in Topic::ALL {
             let reads = local(&|k| t.consumed_by(k));
             if !reads || !remote(&|k| k == t.producer()) {
@@ -830,6 +852,13 @@ impl Host {
                 }
                 Topic::Status => DdsIn::Status(subscribe(node, &ns, topics::STATUS, r, token)?),
                 Topic::Command => {
+                    let controllers = cfg
+                        .nodes
+                        .iter()
+                        .filter(|(_, s)| s.kind == NodeKind::Controller)
+                        .map(|(n, _)| n.clone())
+                        .collect();
+                    filter = Some(WriterFilter::new(&ctx, node, &ns, controllers)?);
                     DdsIn::Command(subscribe(node, &ns, topics::TORQUE_COMMAND, r, token)?)
                 }
             };
@@ -942,6 +971,8 @@ impl Host {
             inbox_dropped: 0,
             has_plant,
             remote_commands: has_plant && remote(&|k| k == NodeKind::Controller),
+            filter,
+            read_errors: 0,
             setpoints,
             mirror_dropped: 0,
             last_diag: Instant::now(),
@@ -1062,7 +1093,9 @@ impl Host {
     /// Takes everything that arrived over DDS and runs the local nodes on it.
     pub fn pump(&mut self) {
         for i in 0..self.inputs.len() {
-            while let Some(got) = self.inputs[i].take(&self.conv) {
+            while let Some(got) =
+                self.inputs[i].take(&self.conv, self.filter.as_mut(), &mut self.read_errors)
+            {
                 if let Some((s, hop, rx)) = got {
                     self.deliver(s, hop, rx, None);
                 }
@@ -1078,6 +1111,11 @@ impl Host {
                 self.retry(i);
             }
         }
+    }
+
+    /// The writer filter's counts (zeros without DDS commands).
+    pub fn filter_snap(&self) -> FilterSnap {
+        self.filter.as_ref().map(|f| f.snap()).unwrap_or_default()
     }
 
     /// When the loop should look again at the latest (pending lockstep inputs: 1 ms).
@@ -1399,7 +1437,9 @@ pub fn run_process(setup: &Setup, proc: &ProcessSpec, stop: &AtomicBool) -> Resu
     // Before the DDS participant exists, so that its threads inherit the settings.
     crate::rt::apply(proc);
     let ns = setup.namespace().to_string();
-    let ctx = dds::context(&setup.network)?;
+    let mut net = setup.network.clone();
+    net.security = crate::security::for_process(&setup.launch, &proc.name)?;
+    let ctx = dds::context(&net).map_err(|e| e.context(format!("process {}", proc.name)))?;
     let mut ep = Endpoints {
         nodes: proc
             .nodes

@@ -1,0 +1,192 @@
+//! Defence in depth at the plant (secured or not): a torque command received over DDS is
+//! accepted only from a DDS writer of a controller node named in the launch config, matched by
+//! discovery data. `ros_discovery_info` (rmw_dds_common) says which ROS node of which
+//! participant owns which writer GID; each sample's writer GUID comes with the sample. A
+//! command from any other writer — a foreign participant on our topic name, whatever its
+//! `source` field says — is counted and never reaches the safety layer.
+//!
+//! What it does not stop, said plainly: in an unsecured graph, discovery data can be forged too
+//! (a participant announcing itself as `/pendubot/catch_controller`, or spoofing a GUID prefix).
+//! The announcement must come from the participant owning the writer (the writer GID's prefix
+//! is the announcing participant's), which stops a naive forger, not a determined one; DDS
+//! Security (docs/security.md) is what authenticates participants.
+
+use anyhow::{anyhow, Result};
+use ros2_client::{Context, MessageTypeName, Node, Subscription};
+use serde::{Deserialize, Serialize};
+
+/// `rmw_dds_common/msg/Gid` (Jazzy: 16 bytes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GidMsg {
+    pub data: [u8; 16],
+}
+
+/// `rmw_dds_common/msg/NodeEntitiesInfo`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct NodeEntitiesInfoMsg {
+    pub node_namespace: String,
+    pub node_name: String,
+    pub reader_gid_seq: Vec<GidMsg>,
+    pub writer_gid_seq: Vec<GidMsg>,
+}
+
+/// `rmw_dds_common/msg/ParticipantEntitiesInfo`, the sample of `ros_discovery_info`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ParticipantEntitiesInfoMsg {
+    pub gid: GidMsg,
+    pub node_entities_info_seq: Vec<NodeEntitiesInfoMsg>,
+}
+
+/// Distinct foreign writers remembered (more are counted, not listed).
+const MAX_LISTED: usize = 32;
+
+/// The plant's filter of DDS torque commands by writer.
+pub struct WriterFilter {
+    namespace: String,
+    controllers: Vec<String>,
+    discovery: Subscription<ParticipantEntitiesInfoMsg>,
+    /// Per participant: the writer GIDs of our controller nodes it announced.
+    announced: Vec<([u8; 16], Vec<[u8; 16]>)>,
+    trusted: Vec<[u8; 16]>,
+    /// Writers whose commands were dropped, with the count dropped from each.
+    rejected: Vec<([u8; 16], u64)>,
+    rejected_overflow: u64,
+}
+
+/// What the filter says on /diagnostics and at exit.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FilterSnap {
+    /// Writers never identified as ours, and the commands dropped from them.
+    pub foreign_writers: u64,
+    pub foreign_commands: u64,
+    /// Commands of our own controllers dropped before their discovery data arrived.
+    pub early_commands: u64,
+    /// Writers of our controller nodes identified so far.
+    pub trusted_writers: u64,
+}
+
+impl WriterFilter {
+    /// Subscribes to `ros_discovery_info` with `node`; `controllers` are the controller nodes
+    /// of the launch config (in `namespace`).
+    pub fn new(ctx: &Context, node: &mut Node, namespace: &str, controllers: Vec<String>) -> Result<Self> {
+        let qos = ros2_client::QosProfile::subscription_default()
+            .reliability_reliable(ros2_client::qos::WhenFull::Wait(std::time::Duration::ZERO))
+            .durability(ros2_client::qos::Durability::TransientLocal)
+            .history(ros2_client::qos::History::KeepLast { depth: 64 });
+        let topic = ctx
+            .create_topic(
+                "ros_discovery_info".to_string(),
+                MessageTypeName::new("rmw_dds_common", "ParticipantEntitiesInfo"),
+                &qos,
+            )
+            .map_err(|e| anyhow!("cannot create the topic ros_discovery_info: {e:?}"))?;
+        let discovery = node
+            .create_subscription(&topic, Some(qos))
+            .map_err(|e| anyhow!("cannot subscribe to ros_discovery_info: {e:?}"))?;
+        Ok(Self {
+            namespace: namespace.trim_end_matches('/').to_string(),
+            controllers,
+            discovery,
+            announced: Vec::new(),
+            trusted: Vec::new(),
+            rejected: Vec::new(),
+            rejected_overflow: 0,
+        })
+    }
+
+    /// Reads the discovery data that arrived; returns whether the trusted set changed.
+    pub fn refresh(&mut self) -> bool {
+        let mut changed = false;
+        loop {
+            let info = match self.discovery.take() {
+                Ok(Some((m, _))) => m,
+                Ok(None) => break,
+                Err(e) => {
+                    crate::warn_limited!("reading ros_discovery_info: {e:?}");
+                    break;
+                }
+            };
+            let p = info.gid.data;
+            let ours: Vec<[u8; 16]> = info
+                .node_entities_info_seq
+                .iter()
+                .filter(|n| {
+                    n.node_namespace.trim_end_matches('/') == self.namespace
+                        && self.controllers.iter().any(|c| *c == n.node_name)
+                })
+                .flat_map(|n| n.writer_gid_seq.iter().map(|g| g.data))
+                // Only writers of the announcing participant itself.
+                .filter(|w| w[..12] == p[..12])
+                .collect();
+            match self.announced.iter_mut().find(|(g, _)| *g == p) {
+                Some((_, w)) => *w = ours,
+                None => self.announced.push((p, ours)),
+            }
+            changed = true;
+        }
+        if changed {
+            self.trusted = self
+                .announced
+                .iter()
+                .flat_map(|(_, w)| w.iter().copied())
+                .collect();
+        }
+        changed
+    }
+
+    /// Whether a command of `writer` may reach the driver; a refused one is counted.
+    pub fn admit(&mut self, writer: [u8; 16]) -> bool {
+        if self.trusted.contains(&writer) {
+            return true;
+        }
+        if self.refresh() && self.trusted.contains(&writer) {
+            return true;
+        }
+        match self.rejected.iter().position(|(w, _)| *w == writer) {
+            Some(i) => self.rejected[i].1 += 1,
+            None if self.rejected.len() < MAX_LISTED => {
+                crate::warn_limited!(
+                    "torque_command from a writer that is not a controller node of the launch config ({}): dropped, never applied",
+                    hex(&writer)
+                );
+                self.rejected.push((writer, 1));
+            }
+            None => self.rejected_overflow += 1,
+        }
+        false
+    }
+
+    pub fn snap(&self) -> FilterSnap {
+        let (mut fw, mut fc, mut early) = (0, self.rejected_overflow, 0);
+        for (w, n) in &self.rejected {
+            if self.trusted.contains(w) {
+                early += n;
+            } else {
+                fw += 1;
+                fc += n;
+            }
+        }
+        if self.rejected_overflow > 0 {
+            fw += 1;
+        }
+        FilterSnap {
+            foreign_writers: fw,
+            foreign_commands: fc,
+            early_commands: early,
+            trusted_writers: self.trusted.len() as u64,
+        }
+    }
+
+    /// The foreign writers (GUIDs in hex) with the commands dropped from each.
+    pub fn foreign_list(&self) -> Vec<(String, u64)> {
+        self.rejected
+            .iter()
+            .filter(|(w, _)| !self.trusted.contains(w))
+            .map(|(w, n)| (hex(w), *n))
+            .collect()
+    }
+}
+
+fn hex(b: &[u8; 16]) -> String {
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
