@@ -12,7 +12,7 @@ MODE
   listen     subscribe to joint_states and supervisor/status only (does the participant see data?)
 
 Prints one JSON line at the end: {"sent": N, "status_seen": N, "joint_states_seen": N,
-"matched_readers": N}. Domain from ROS_DOMAIN_ID (default 0); loopback-only unicast discovery.
+"matched_readers": N (the most matched at any time)}. Domain from ROS_DOMAIN_ID (default 0); loopback-only unicast discovery.
 """
 
 import json
@@ -123,13 +123,17 @@ def main():
 
     class StatusListener(Listener):
         def on_data_available(self, reader):
+            if reader is None:
+                return
             for s in reader.take(N=64):
-                status_seen[0] += 1
-                status_seen[1] = max(status_seen[1], int(s.sample))
+                if hasattr(s, "sample"):  # not an InvalidSample (a dispose)
+                    status_seen[0] += 1
+                    status_seen[1] = max(status_seen[1], int(s.sample))
 
     class JsListener(Listener):
         def on_data_available(self, reader):
-            js_seen[0] += len(reader.take(N=64))
+            if reader is not None:
+                js_seen[0] += sum(1 for s in reader.take(N=64) if hasattr(s, "header"))
 
     st_topic = Topic(dp, f"rt{ns}/supervisor/status", StatusHead)
     st_reader = DataReader(dp, st_topic, qos=qos, listener=StatusListener())
@@ -150,7 +154,11 @@ def main():
     sent = 0
     end = time.monotonic() + seconds
     i = 0
+    matched = 0
+    probe = writer if writer is not None else (wt if mode == "malformed" else None)
     while time.monotonic() < end:
+        if probe is not None and i % 200 == 0:
+            matched = max(matched, len(probe.get_matched_subscriptions()))
         k = max(status_seen[1], 0) + 1
         if mode == "attack":
             v = i % 7
@@ -173,11 +181,6 @@ def main():
             sent += 1
         i += 1
         time.sleep(0.0005)
-    matched = 0
-    if writer is not None:
-        matched = len(writer.get_matched_subscriptions())
-    elif mode == "malformed":
-        matched = len(wt.get_matched_subscriptions())
     print(
         json.dumps(
             {

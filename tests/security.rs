@@ -1,0 +1,254 @@
+//! DDS Security (issue 11): keystores made by `pendubot security`, start-up refusals (enforce),
+//! least-privilege permissions, and a secured graph.
+//!
+//! The secured graph runs in the `single` layout (one participant): with RustDDS 0.15.1 two or
+//! more secured participants on one host do not complete their handshakes and key exchange
+//! (docs/security.md says so plainly), so the distributed secured graph is not tested here.
+//! An unauthenticated Cyclone DDS participant ($PENDUBOT_PYTHON with cyclonedds, else SKIPPED)
+//! sees none of the secured graph's data and its commands reach nothing.
+//!
+//! `tools/netns-run cargo test --release -p pendubot --test security`.
+
+mod common;
+
+use common::*;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn netns(args: &[&str]) -> (String, Output) {
+    let out = Command::new(repo_root().join("tools/netns-run"))
+        .arg(env!("CARGO_BIN_EXE_pendubot"))
+        .args(args)
+        .current_dir(repo_root())
+        .output()
+        .expect("netns-run runs");
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    (text, out)
+}
+
+fn pendubot_ok(args: &[&str]) -> String {
+    let out = pendubot(args);
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "pendubot {args:?} failed:\n{text}");
+    text
+}
+
+/// A keystore for a secured `single`-layout lockstep launch in a scratch dir (`extra` appended
+/// to the config), and the config path.
+fn secured(tag: &str, extra: &str, enforce: bool) -> (PathBuf, PathBuf) {
+    let dir = scratch_dir(&format!("sec-{tag}"));
+    let root = repo_root().canonicalize().unwrap();
+    let ks = dir.join("keystore");
+    let cfg = dir.join("launch.yaml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nlayout: single\nscenario: {}/launch-configs/scenarios/swing-up-from-rest.yaml\nsecurity: {{ keystore: keystore, enforce: {enforce} }}\n{extra}",
+            root.display()
+        ),
+    )
+    .unwrap();
+    pendubot_ok(&[
+        "security",
+        "generate-artifacts",
+        ks.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+    ]);
+    (ks, cfg)
+}
+
+fn enclave(ks: &Path, name: &str) -> PathBuf {
+    ks.join("enclaves").join(name.trim_start_matches('/'))
+}
+
+#[test]
+fn generate_artifacts_lays_out_an_sros2_keystore_with_least_privilege_permissions() {
+    let dir = scratch_dir("sec-layout");
+    let ks = dir.join("ks");
+    let out = pendubot_ok(&[
+        "security",
+        "generate-artifacts",
+        ks.to_str().unwrap(),
+        "--config",
+        "launch-configs/default.yaml",
+    ]);
+    for f in ["public/ca.cert.pem", "public/identity_ca.cert.pem", "public/permissions_ca.cert.pem", "private/ca.key.pem", "enclaves/governance.xml", "enclaves/governance.p7s"] {
+        assert!(ks.join(f).is_file(), "{f} missing");
+    }
+    for e in ["plant", "observer", "supervisor", "catch_controller", "swing_controller", "tools", "operator"] {
+        let d = enclave(&ks, &format!("/pendubot/{e}"));
+        for f in ["identity_ca.cert.pem", "cert.pem", "key.pem", "permissions_ca.cert.pem", "governance.p7s", "permissions.p7s", "permissions.xml"] {
+            assert!(d.join(f).is_file(), "{e}/{f} missing");
+        }
+        let check = pendubot_ok(&["security", "check", ks.to_str().unwrap(), &format!("/pendubot/{e}")]);
+        assert!(check.contains("valid"), "{check}");
+    }
+    let perms = |e: &str| std::fs::read_to_string(enclave(&ks, e).join("permissions.xml")).unwrap();
+    let publishes = |e: &str, t: &str| {
+        let p = perms(e);
+        let publish = p.split("<publish>").nth(1).unwrap().split("</publish>").next().unwrap().to_string();
+        publish.contains(&format!("<topic>{t}</topic>"))
+    };
+    let subscribes = |e: &str, t: &str| {
+        let p = perms(e);
+        p.split("<subscribe>").nth(1).unwrap().split("</subscribe>").next().unwrap().contains(&format!("<topic>{t}</topic>"))
+    };
+    let cmd = "rt/pendubot/torque_command";
+    // torque_command: published only by the controllers, read only by the driver (and the
+    // tools, which may read everything).
+    assert!(publishes("/pendubot/catch_controller", cmd) && publishes("/pendubot/swing_controller", cmd));
+    for e in ["/pendubot/plant", "/pendubot/observer", "/pendubot/supervisor", "/pendubot/tools", "/pendubot/operator"] {
+        assert!(!publishes(e, cmd), "{e} may publish torque_command");
+    }
+    assert!(subscribes("/pendubot/plant", cmd));
+    for e in ["/pendubot/observer", "/pendubot/supervisor", "/pendubot/catch_controller"] {
+        assert!(!subscribes(e, cmd), "{e} may read torque_command");
+    }
+    // Disturbance requests only from the operator's enclave.
+    let dist = "rt/pendubot/plant/disturbance";
+    assert!(publishes("/pendubot/operator", dist));
+    for e in ["/pendubot/tools", "/pendubot/plant", "/pendubot/catch_controller"] {
+        assert!(!publishes(e, dist), "{e}");
+    }
+    assert!(subscribes("/pendubot/tools", "*"));
+    assert!(perms("/pendubot/plant").contains("<default>DENY</default>"));
+    let gov = std::fs::read_to_string(ks.join("enclaves/governance.xml")).unwrap();
+    assert!(gov.contains("<allow_unauthenticated_participants>false"));
+    assert!(gov.contains("<data_protection_kind>ENCRYPT"));
+    assert!(out.contains("/pendubot/plant: publish"), "{out}");
+    // Signed instead of encrypted.
+    pendubot_ok(&["security", "set-governance", ks.to_str().unwrap(), "--protection", "sign"]);
+    let gov = std::fs::read_to_string(ks.join("enclaves/governance.xml")).unwrap();
+    assert!(gov.contains("<data_protection_kind>SIGN"));
+    pendubot_ok(&["security", "check", ks.to_str().unwrap(), "/pendubot/plant"]);
+}
+
+/// Enforce: tampered, foreign, expired or missing credentials stop the node before it joins,
+/// with an error that names the file and the reason.
+#[test]
+fn bad_credentials_are_refused_at_start_up_with_a_clear_error() {
+    let refused = |cfg: &Path, want: &str| {
+        let (log, out) = netns(&["container", "graph", "--config", cfg.to_str().unwrap()]);
+        assert_eq!(out.status.code(), Some(2), "started with bad credentials:\n{log}");
+        assert!(log.contains("refusing to start without valid credentials"), "{log}");
+        assert!(log.contains(want), "expected {want:?} in:\n{log}");
+    };
+    // Tampered permissions: a topic added to the signed document.
+    let (ks, cfg) = secured("tamper", "", true);
+    let p7s = enclave(&ks, "/pendubot/graph").join("permissions.p7s");
+    let text = std::fs::read_to_string(&p7s).unwrap();
+    let forged = text.replacen("<topic>rt/rosout</topic>", "<topic>*</topic>", 1);
+    assert_ne!(text, forged);
+    std::fs::write(&p7s, forged).unwrap();
+    refused(&cfg, "permissions.p7s is not signed by permissions_ca.cert.pem");
+    // An identity from another keystore.
+    let (ks, cfg) = secured("foreign-cert", "", true);
+    let (other, _) = secured("foreign-cert-other", "", true);
+    std::fs::copy(
+        enclave(&other, "/pendubot/graph").join("cert.pem"),
+        enclave(&ks, "/pendubot/graph").join("cert.pem"),
+    )
+    .unwrap();
+    refused(&cfg, "cert.pem is not signed by identity_ca.cert.pem");
+    // Expired certificate and expired permissions (valid for 0 days).
+    let (ks, cfg) = secured("expired", "", true);
+    let ksp = ks.to_str().unwrap();
+    pendubot_ok(&["security", "create-enclave", ksp, "/pendubot/graph", "--days", "0"]);
+    let policy = scratch_dir("sec-policy").join("p.yaml");
+    std::fs::write(&policy, "publish: ['*']\nsubscribe: ['*']\n").unwrap();
+    pendubot_ok(&["security", "create-permission", ksp, "/pendubot/graph", policy.to_str().unwrap()]);
+    std::thread::sleep(std::time::Duration::from_millis(1100));
+    refused(&cfg, "expired on");
+    pendubot_ok(&["security", "create-enclave", ksp, "/pendubot/graph"]);
+    pendubot_ok(&["security", "create-permission", ksp, "/pendubot/graph", policy.to_str().unwrap(), "--days", "0"]);
+    std::thread::sleep(std::time::Duration::from_millis(1100));
+    refused(&cfg, "the permissions expired on");
+    // No enclave for the process.
+    let (ks, cfg) = secured("missing", "", true);
+    std::fs::remove_dir_all(enclave(&ks, "/pendubot/graph")).unwrap();
+    refused(&cfg, "missing identity_ca.cert.pem");
+    // Permissive: the same warns and joins without security.
+    let (ks, cfg) = secured("permissive", "duration: 0.5\n", false);
+    std::fs::remove_dir_all(enclave(&ks, "/pendubot/graph")).unwrap();
+    let (log, out) = netns(&["launch", cfg.to_str().unwrap()]);
+    assert!(out.status.success(), "{log}");
+    assert!(log.contains("DDS Security is permissive: joining WITHOUT security"), "{log}");
+}
+
+/// Access control: an enclave whose permissions do not allow torque_command cannot publish it,
+/// so the node cannot start (it would drive the motor).
+#[test]
+fn a_node_without_permission_for_torque_command_cannot_drive_the_motor() {
+    let (ks, cfg) = secured("noperm", "", true);
+    let policy = scratch_dir("sec-noperm-policy").join("p.yaml");
+    // Everything the graph needs except publishing torque_command.
+    let text = std::fs::read_to_string(enclave(&ks, "/pendubot/graph").join("permissions.xml")).unwrap();
+    let topics = |sect: &str| -> Vec<String> {
+        text.split(&format!("<{sect}>")).nth(1).unwrap().split(&format!("</{sect}>")).next().unwrap()
+            .split("<topic>").skip(1).map(|t| t.split("</topic>").next().unwrap().to_string()).collect()
+    };
+    let publish: Vec<String> = topics("publish").into_iter().filter(|t| t != "rt/pendubot/torque_command").collect();
+    assert_eq!(publish.len() + 1, topics("publish").len());
+    std::fs::write(&policy, serde_yaml::to_string(&serde_json::json!({"publish": publish, "subscribe": topics("subscribe")})).unwrap()).unwrap();
+    pendubot_ok(&["security", "create-permission", ks.to_str().unwrap(), "/pendubot/graph", policy.to_str().unwrap()]);
+    let (log, out) = netns(&["launch", cfg.to_str().unwrap()]);
+    assert!(!out.status.success(), "ran without permission for torque_command:\n{log}");
+    assert!(log.contains("torque_command"), "{log}");
+    assert!(!log.contains("plant: final true state"), "{log}");
+}
+
+/// The secured lockstep graph (single layout) equals the offline run; an unauthenticated
+/// Cyclone DDS participant on the domain sees none of its data, and its NaN/huge/forged
+/// commands match no reader.
+#[test]
+fn secured_lockstep_graph_equals_offline_and_an_unauthenticated_participant_sees_nothing() {
+    let (_ks, cfg) = secured("graph", "", true);
+    let py = std::env::var("PENDUBOT_PYTHON").ok().filter(|p| {
+        Command::new(p).args(["-c", "import cyclonedds.domain"]).status().is_ok_and(|s| s.success())
+    });
+    let dir = cfg.parent().unwrap().to_path_buf();
+    let log_path = dir.join("launch.log");
+    let mut script = format!(
+        "{} launch {} > {} 2>&1 &\nL=$!\nsleep 1.5\n",
+        env!("CARGO_BIN_EXE_pendubot"),
+        cfg.display(),
+        log_path.display()
+    );
+    if let Some(py) = &py {
+        for m in ["attack", "listen"] {
+            script += &format!(
+                "{py} {} {m} 6 > {} 2>&1 &\n",
+                repo_root().canonicalize().unwrap().join("tests/foreign_writer.py").display(),
+                dir.join(format!("peer-{m}.json")).display()
+            );
+        }
+    } else {
+        println!("SKIPPED the unauthenticated participant: PENDUBOT_PYTHON with cyclonedds is not set up (run tools/test)");
+    }
+    script += "wait $L\nrc=$?\nwait\nexit $rc\n";
+    let out = Command::new(repo_root().join("tools/netns-run"))
+        .args(["bash", "-c", &script])
+        .current_dir(repo_root())
+        .output()
+        .unwrap();
+    let log = std::fs::read_to_string(&log_path).unwrap_or_default();
+    assert!(out.status.success(), "secured launch failed:\n{log}");
+    assert!(log.contains("DDS Security on: enclave /pendubot/graph"), "{log}");
+    let off = pendubot_json(&["sim", "launch-configs/scenarios/swing-up-from-rest.yaml", "--json", "--no-output"]).0;
+    assert_eq!(logged_jumps(&log), offline_jumps(&off), "{log}");
+    let final_line = log.lines().find(|l| l.contains("plant: final true state")).unwrap_or_else(|| panic!("{log}"));
+    let foff: Vec<String> = off["final_state"].as_array().unwrap().iter().map(|v| format!("{}", v.as_f64().unwrap())).collect();
+    assert!(final_line.contains(&format!("[{}]", foff.join(", "))), "{final_line} vs {foff:?}");
+    if py.is_some() {
+        for m in ["attack", "listen"] {
+            let text = std::fs::read_to_string(dir.join(format!("peer-{m}.json"))).unwrap();
+            let v: serde_json::Value = text.lines().rev().find_map(|l| serde_json::from_str(l).ok()).unwrap_or_else(|| panic!("{text}"));
+            assert_eq!(v["status_seen"], 0, "the unauthenticated participant read status: {v}");
+            assert_eq!(v["joint_states_seen"], 0, "the unauthenticated participant read joint_states: {v}");
+            assert_eq!(v["matched_readers"], 0, "{v}");
+        }
+    }
+}
