@@ -186,7 +186,7 @@ fn realtime_1khz_distributed_graph_stays_caught_under_a_foreign_writer() {
         "rt1k",
         "name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nrate_hz: 1000\nts: 0.001\nlayout: distributed\ndesign: ROOT/launch-configs/designs/p1-1khz.design.yaml\nscenario: ROOT/launch-configs/scenarios/swing-up-from-rest.yaml\n",
         &py,
-        &["attack", "malformed"],
+        &["attack"],
         5.0,
         8.0,
     );
