@@ -130,6 +130,38 @@ pub enum BenchWhat {
         #[arg(long)]
         json: bool,
     },
+    /// The pendubot robustness protocol of the RealAIGym double-pendulum benchmark
+    /// ("robustness v2"): model, velocity noise, torque noise, torque response, delay and
+    /// perturbation criteria, 21 levels each, swing-up from rest in 10 s; scores per criterion
+    /// and overall, for the measured-velocity feed and for the plant file's observer.
+    Robustness {
+        /// Plant file (default: the benchmark's pendubot, launch-configs/plants/realaigym-pendubot.yaml).
+        #[arg(long)]
+        plant: Option<PathBuf>,
+        /// Control sample time [s] (default: the plant file's; a design is computed when the
+        /// plant file's design is for another Ts).
+        #[arg(long)]
+        ts: Option<f64>,
+        /// Reduced protocol: 5 levels per criterion, 3 repetitions, 6 perturbation profiles.
+        #[arg(long)]
+        quick: bool,
+        /// Criteria to run (default all): model, velocity_noise, torque_noise, torque_response,
+        /// delay, perturbation.
+        #[arg(long, value_delimiter = ',')]
+        criteria: Vec<String>,
+        /// Feeds: measured (positions and velocities measured, like the benchmark) and/or
+        /// observer (the plant file's observer from the angles only).
+        #[arg(long, value_delimiter = ',', default_values_t = vec!["measured".to_string(), "observer".to_string()])]
+        feeds: Vec<String>,
+        /// Campaign seed (every run's seed derives from it).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Write the success-against-level plot here (SVG).
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// One side of the RustDDS ping-pong yardstick (used by `bench loop`).
     #[command(hide = true)]
     Pong,
@@ -191,6 +223,16 @@ pub fn run(a: BenchArgs) -> Result<bool> {
             allow_network,
             json,
         ),
+        BenchWhat::Robustness {
+            plant,
+            ts,
+            quick,
+            criteria,
+            feeds,
+            seed,
+            plot,
+            json,
+        } => crate::bench_robustness::run(plant, ts, quick, criteria, feeds, seed, plot, json),
         BenchWhat::Observers {
             scenario,
             runs,

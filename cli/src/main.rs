@@ -5,6 +5,7 @@ mod bench;
 mod bench_loop;
 mod bench_mpc;
 mod bench_observers;
+mod bench_robustness;
 mod bench_swingup;
 mod design_cmd;
 mod foxglove_cmd;

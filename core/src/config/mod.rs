@@ -9,7 +9,8 @@ use crate::laws::throw::ThrowMode;
 use crate::model::{Link, Params, ShoulderFriction, State};
 use crate::mpc::{NmpcConfig, Setpoint, Target};
 use crate::observers::ObserverConfig;
-use crate::plant::{Disturbance, RigConfig};
+use crate::plant::effects::LinkSplit;
+use crate::plant::{Actuator, Disturbance, Mismatch, RandomPulses, RigConfig, Sensing};
 use crate::supervisor::{Mode, Path, SupervisorConfig};
 use serde::{Deserialize, Serialize};
 
@@ -99,6 +100,15 @@ pub struct PlantConfig {
     pub model: ModelSpec,
     pub shoulder_friction: ShoulderFriction,
     pub hardware: RigConfig,
+    /// Plant-only deviations from the model (the design and the observer keep `model`).
+    #[serde(skip_serializing_if = "Mismatch::is_none")]
+    pub mismatch: Mismatch,
+    /// Actuation delay, torque noise and torque response of the simulated motor.
+    #[serde(skip_serializing_if = "Actuator::is_none")]
+    pub actuator: Actuator,
+    /// Measurement delay, measured velocities and velocity noise of the simulated sensors.
+    #[serde(skip_serializing_if = "Sensing::is_none")]
+    pub sensing: Sensing,
 }
 
 impl PlantConfig {
@@ -114,6 +124,30 @@ impl PlantConfig {
         };
         p.shoulder_friction = self.shoulder_friction;
         p
+    }
+
+    /// What the physical factors of `plant.mismatch` need (None for a θ plant).
+    pub fn link_split(&self) -> Option<LinkSplit> {
+        match self.model {
+            ModelSpec::Physical { link1, link2, .. } => Some(LinkSplit {
+                m1r1: link1.mass * link1.com,
+                i1_joint: link1.inertia + link1.mass * link1.com * link1.com,
+                m2: link2.mass,
+                l1: link1.length,
+            }),
+            _ => None,
+        }
+    }
+
+    /// The parameters the simulated plant integrates: [`PlantConfig::params`] with
+    /// `plant.mismatch` applied (the same value when there is none).
+    pub fn true_params(&self) -> Params {
+        let p = self.params();
+        if self.mismatch.is_none() {
+            p
+        } else {
+            self.mismatch.apply(&p, self.link_split().as_ref())
+        }
     }
 
     pub fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
@@ -165,7 +199,24 @@ impl PlantConfig {
             .map_err(|e| e.under(&format!("{prefix}.model.{model_path}")))?;
         self.hardware
             .check()
-            .map_err(|e| e.under(&format!("{prefix}.hardware")))
+            .map_err(|e| e.under(&format!("{prefix}.hardware")))?;
+        self.mismatch
+            .check(self.link_split().as_ref())
+            .map_err(|e| e.under(&format!("{prefix}.mismatch")))?;
+        if !self.mismatch.is_none() {
+            self.true_params().check().map_err(|e| {
+                err(
+                    format!("{prefix}.mismatch"),
+                    format!("the perturbed plant is not physical: {e}"),
+                )
+            })?;
+        }
+        self.actuator
+            .check()
+            .map_err(|e| e.under(&format!("{prefix}.actuator")))?;
+        self.sensing
+            .check()
+            .map_err(|e| e.under(&format!("{prefix}.sensing")))
     }
 }
 
@@ -304,6 +355,9 @@ pub struct Scenario {
     /// supervisor) and tracks these equilibria in turn (times increasing from 0).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub setpoints: Vec<Setpoint>,
+    /// Random Gaussian torque pulses on both joints, drawn from `seed` (simulated plant only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub random_pulses: Option<RandomPulses>,
 }
 
 pub fn default_ts() -> f64 {
@@ -327,6 +381,10 @@ impl Scenario {
                 .map_err(|e| e.under(&format!("disturbances[{i}]")))?;
         }
         self.setpoint_schedule()?;
+        if let Some(r) = &self.random_pulses {
+            r.check(self.duration)
+                .map_err(|e| e.under("random_pulses"))?;
+        }
         Ok(())
     }
 

@@ -504,6 +504,7 @@ fn closed_loop_check(
             },
             disturbances: vec![],
             setpoints: vec![],
+            random_pulses: None,
         };
         let mut throw_start = None;
         let mut done_at = None;

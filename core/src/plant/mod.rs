@@ -9,6 +9,10 @@ use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
 
+pub mod effects;
+pub use effects::{Actuator, GaussPulse, Mismatch, RandomPulses, Sensing};
+use effects::{delay_samples, ExtraTerms, Ring};
+
 /// Which joint a disturbance acts on (1 = shoulder, 2 = elbow).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(try_from = "u8", into = "u8")]
@@ -190,6 +194,26 @@ pub struct SimulatedPlant {
     encoder_offset: [f64; 2],
     noise_std: f64,
     rng: Rng,
+    /// Plant-only effects ([`effects`]); None: the nominal plant (the original code path).
+    effects: Option<Box<Effects>>,
+}
+
+/// The state of the plant-only effects of a [`SimulatedPlant`].
+#[derive(Debug, Clone)]
+struct Effects {
+    extra: Option<ExtraTerms>,
+    actuator: Actuator,
+    /// Commands waiting for the actuation delay (None without one).
+    commands: Option<Ring<f64>>,
+    actuation_delay: usize,
+    tau_prev: f64,
+    torque_rng: Rng,
+    sensing: Sensing,
+    /// True states of the last samples (None without a measurement delay).
+    history: Option<Ring<State>>,
+    measurement_delay: usize,
+    velocity_rng: Rng,
+    pulses: Vec<GaussPulse>,
 }
 
 impl SimulatedPlant {
@@ -214,7 +238,80 @@ impl SimulatedPlant {
             encoder_offset: [0.0; 2],
             noise_std: rig.noise_std,
             rng: Rng::new(seed),
+            effects: None,
         }
+    }
+
+    /// Adds the plant-only effects: `true_params` replaces the model the plant integrates (see
+    /// [`Mismatch::apply`]), with the extra terms of `mismatch`, the actuator, the sensing and
+    /// Gaussian pulses. Nothing changes when all are "none".
+    pub fn with_effects(
+        mut self,
+        true_params: Params,
+        mismatch: &Mismatch,
+        actuator: Actuator,
+        sensing: Sensing,
+        pulses: Vec<GaussPulse>,
+        seed: u64,
+    ) -> Self {
+        let nothing = true_params == self.params
+            && mismatch.is_none()
+            && actuator.is_none()
+            && sensing.is_none()
+            && pulses.is_empty();
+        if nothing {
+            return self;
+        }
+        self.params = true_params;
+        let actuation_delay = delay_samples(actuator.delay, self.ts);
+        let measurement_delay = delay_samples(sensing.delay, self.ts);
+        self.effects = Some(Box::new(Effects {
+            extra: ExtraTerms::of(mismatch),
+            actuator,
+            commands: (actuation_delay > 0).then(|| Ring::new(actuation_delay, 0.0)),
+            actuation_delay,
+            tau_prev: 0.0,
+            torque_rng: Rng::new(seed ^ 0x7041_u64.rotate_left(40)),
+            sensing,
+            history: (measurement_delay > 0).then(|| Ring::new(measurement_delay, self.x)),
+            measurement_delay,
+            velocity_rng: Rng::new(seed ^ 0x7E10_u64.rotate_left(48)),
+            pulses,
+        }));
+        self
+    }
+
+    /// The true state the sensors report at this sample (delayed by `plant.sensing.delay`).
+    fn sensed_state(&self) -> State {
+        match self.effects.as_deref() {
+            Some(Effects {
+                history: Some(h),
+                measurement_delay,
+                ..
+            }) => h.back(*measurement_delay),
+            _ => self.x,
+        }
+    }
+
+    /// Measured joint velocities (`[φ̇1, φ̇2]`, delayed, with `plant.sensing.velocity_noise_std`
+    /// when the rig measures velocities) for a pass-through velocity feed.
+    pub fn measure_velocities(&mut self) -> [f64; 2] {
+        let x = self.sensed_state();
+        let mut v = [x[1], x[3]];
+        if let Some(e) = self.effects.as_deref_mut() {
+            let s = e.sensing.velocity_noise_std;
+            if s > 0.0 && e.sensing.measured_velocity {
+                for vj in v.iter_mut() {
+                    *vj += s * e.velocity_rng.normal();
+                }
+            }
+        }
+        v
+    }
+
+    /// The Gaussian pulses acting on this plant.
+    pub fn pulses(&self) -> &[GaussPulse] {
+        self.effects.as_deref().map_or(&[], |e| e.pulses.as_slice())
     }
     /// True state.
     pub fn state(&self) -> State {
@@ -235,7 +332,8 @@ impl SimulatedPlant {
         // Disturbances due now act on this sample's reading too (encoder faults, noise level).
         self.apply_due_disturbances();
         let res = self.rig.resolution();
-        let mut y = [self.x[0], self.x[2]];
+        let xs = self.sensed_state();
+        let mut y = [xs[0], xs[2]];
         for (j, yj) in y.iter_mut().enumerate() {
             if res > 0.0 {
                 *yj = (*yj / res).floor() * res;
@@ -307,8 +405,35 @@ impl SimulatedPlant {
         for &(_, j, torque) in &self.active_pulses {
             tau_d[j] += torque;
         }
-        let applied = if u.is_finite() { self.saturate(u) } else { 0.0 };
-        self.x = rk4_step(&self.params, &self.x, applied, tau_d, self.ts);
+        let mut applied = if u.is_finite() { self.saturate(u) } else { 0.0 };
+        if let Some(e) = self.effects.as_deref_mut() {
+            let cmd = match e.commands.as_mut() {
+                Some(q) => {
+                    q.push(applied);
+                    q.back(e.actuation_delay)
+                }
+                None => applied,
+            };
+            let mut tau = e.tau_prev + e.actuator.response * (cmd - e.tau_prev);
+            if e.actuator.torque_noise_std > 0.0 {
+                tau += e.actuator.torque_noise_std * e.torque_rng.normal();
+            }
+            let limit = self.rig.torque_limit;
+            applied = tau.clamp(-limit, limit);
+            e.tau_prev = applied;
+            for p in &e.pulses {
+                tau_d[p.joint.index()] += p.at(t);
+            }
+            self.x = match &e.extra {
+                Some(extra) => extra.rk4_step(&self.params, &self.x, applied, tau_d, self.ts),
+                None => rk4_step(&self.params, &self.x, applied, tau_d, self.ts),
+            };
+            if let Some(h) = e.history.as_mut() {
+                h.push(self.x);
+            }
+        } else {
+            self.x = rk4_step(&self.params, &self.x, applied, tau_d, self.ts);
+        }
         self.step += 1;
         applied
     }

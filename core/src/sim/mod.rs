@@ -3,6 +3,8 @@
 //! The controller stack comes assembled (`Design::assemble`), so the simulation knows nothing
 //! of designs: the same stack the nodes run.
 
+pub mod feed;
+
 use crate::config::Scenario;
 use crate::laws::Law;
 use crate::model::{Energies, Equilibrium, Params, State};
@@ -10,7 +12,10 @@ use crate::mpc::SetpointTracker;
 use crate::plant::SimulatedPlant;
 use crate::stages::ControlStack;
 use crate::supervisor::{Jump, Mode};
+use crate::stages::EstimatorStage;
+use feed::{MeasuredVelocity, NoisyEstimate, VelocityCell};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// One recorded sample of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -93,11 +98,18 @@ pub struct Run {
     pub max_abs_torque: f64,
     catch_since: Option<f64>,
     setpoints: Option<(SetpointTracker, Vec<String>)>,
+    /// Measured velocities for a pass-through feed (`plant.sensing.measured_velocity`).
+    velocity_cell: Option<Arc<VelocityCell>>,
 }
 
 /// The simulated plant of a scenario in closed loop with `stack` (assembled for the scenario).
-pub fn build(scenario: &Scenario, stack: ControlStack) -> Run {
+pub fn build(scenario: &Scenario, mut stack: ControlStack) -> Run {
     let params = scenario.plant.params();
+    let pc = &scenario.plant;
+    let pulses = scenario
+        .random_pulses
+        .map(|r| r.draw(scenario.duration, scenario.seed))
+        .unwrap_or_default();
     let plant = SimulatedPlant::new(
         params,
         scenario.plant.hardware,
@@ -105,8 +117,36 @@ pub fn build(scenario: &Scenario, stack: ControlStack) -> Run {
         scenario.initial.state,
         scenario.disturbances.clone(),
         scenario.seed,
+    )
+    .with_effects(
+        pc.true_params(),
+        &pc.mismatch,
+        pc.actuator,
+        pc.sensing,
+        pulses,
+        scenario.seed,
     );
+    let ts = scenario.ts;
+    let velocity_cell = if pc.sensing.measured_velocity {
+        let cell = Arc::new(VelocityCell::default());
+        stack.estimator = EstimatorStage::new(Box::new(MeasuredVelocity::new(cell.clone())), ts);
+        Some(cell)
+    } else {
+        if pc.sensing.velocity_noise_std > 0.0 {
+            let placeholder = MeasuredVelocity::new(Arc::default());
+            let inner =
+                std::mem::replace(&mut stack.estimator, EstimatorStage::new(Box::new(placeholder), ts));
+            let noisy = NoisyEstimate::new(
+                inner,
+                pc.sensing.velocity_noise_std,
+                scenario.seed ^ 0x7E10_u64.rotate_left(48),
+            );
+            stack.estimator = EstimatorStage::new(Box::new(noisy), ts);
+        }
+        None
+    };
     Run {
+        velocity_cell,
         plant,
         stack,
         jumps: Vec::with_capacity(64),
@@ -133,6 +173,9 @@ impl Run {
     pub fn step(&mut self) -> Sample {
         let t = self.plant.time();
         let y = self.plant.measure();
+        if let Some(cell) = &self.velocity_cell {
+            cell.set(self.plant.measure_velocities());
+        }
         let x = self.plant.state();
         if let Some((tracker, _)) = self.setpoints.as_mut() {
             if let Some(target) = tracker.change_at(t) {

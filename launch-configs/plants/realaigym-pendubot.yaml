@@ -1,0 +1,25 @@
+# The pendubot of the RealAIGym double-pendulum benchmark ("robustness v2" leaderboard):
+# double_pendulum design C.1, model 1.0 (data/system_identification/identified_parameters/
+# design_C.1/model_1.0), with the leaderboard's settings: no friction, motor inertia 0, a 6 N·m
+# motor on the shoulder, the elbow passive, Ts = 2 ms (500 Hz).
+# Link inertias there are about the joints (I1 = 0.031887, I2 = 0.050870 kg·m²); here they are
+# given about the centres of mass (inertia = I − m r²), so theta is the same.
+# The benchmark measures exact positions (no encoder quantization): counts_per_rev 0.
+name: realaigym-pendubot
+description: RealAIGym double_pendulum pendubot (design C.1, model 1.0), 6 N·m shoulder motor, 500 Hz.
+ts: 0.002
+plant:
+  model:
+    kind: physical
+    link1: { mass: 0.5234602302310271, length: 0.2, com: 0.2, inertia: 0.01094879038227203, friction: 0.0 }
+    link2: { mass: 0.6255677234174437, length: 0.3, com: 0.25569305436052964, inertia: 0.009970894693799519, friction: 0.0 }
+  hardware:
+    counts_per_rev: 0
+    noise_std: 0.0
+    torque_limit: 6.0
+controller:
+  observer: { kind: high_gain }
+  catch_weights: { q: [13.0, 5.0, 5.0, 3.0], r: 1.0 }
+  energy_removal_gain: 0.2
+  throw_mode: tracking
+  design: ../designs/realaigym-pendubot.design.yaml
