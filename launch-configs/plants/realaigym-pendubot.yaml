@@ -19,7 +19,15 @@ plant:
     torque_limit: 6.0
 controller:
   observer: { kind: high_gain }
-  catch_weights: { q: [13.0, 5.0, 5.0, 3.0], r: 1.0 }
+  # Robustified for the benchmark (`pendubot bench robustness`, docs/reliability.md): a softer
+  # upright catch (r = 30: smaller gains tolerate more delay and velocity noise), softer
+  # tracking of the throws (they meet a wrong model), and a wider catch region than the design's
+  # proposal (c_u 0.015 / c_u_exit 0.1), which the saturated LQR holds in these trials.
+  catch_weights: { q: [13.0, 5.0, 5.0, 3.0], r: 30.0 }
   energy_removal_gain: 0.2
   throw_mode: tracking
+  tracking_weights: { q: [100.0, 1.0, 100.0, 1.0], r: 1.0 }
+  supervisor:
+    thresholds: { c_u: 0.04, c_u_exit: 0.5, c_r: 0.2, c_r_exit: 2.0, c_r_to_u: 0.01, c_ur_to_r: 0.1, c_ru_to_r: 0.1 }
+    timers: { t_r_to_u: 1.97, t_ur_to_r: 2.0, t_ru_to_r: 2.0, t_reset: 8.0, t_calib: 7.0 }
   design: ../designs/realaigym-pendubot.design.yaml
