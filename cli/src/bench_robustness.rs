@@ -675,3 +675,84 @@ pub fn run(
     }
     Ok(true)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_protocol_has_the_benchmark_levels() {
+        let p = Protocol::FULL;
+        let model = changes("model", false, &p);
+        assert_eq!(model.len(), 210);
+        let names: Vec<&str> = model.iter().step_by(21).map(|c| c.parameter).collect();
+        assert_eq!(
+            names,
+            ["Ir", "m1r1", "I1", "b1", "cf1", "m2r2", "m2", "I2", "b2", "cf2"]
+        );
+        assert_eq!(model[20].level, 1e-4);
+        assert_eq!(model[21].level, 0.75);
+        assert_eq!(model[31].level, 1.0);
+        let theta: Vec<&str> = changes("model", true, &p)
+            .iter()
+            .step_by(21)
+            .map(|c| c.parameter)
+            .collect();
+        assert_eq!(
+            theta,
+            ["Ir", "theta1", "theta2", "b1", "cf1", "theta3", "theta4", "theta5", "b2", "cf2"]
+        );
+        let last = |c: &'static str| changes(c, false, &p).last().map(|c| c.level);
+        assert_eq!(last("velocity_noise"), Some(0.5));
+        assert_eq!(last("torque_noise"), Some(1.1));
+        assert_eq!(last("torque_response"), Some(2.0));
+        assert_eq!(last("delay"), Some(0.04));
+        assert_eq!(changes("perturbation", false, &p).len(), 50);
+        assert_eq!(repetitions("velocity_noise", &p), 10);
+        assert_eq!(repetitions("delay", &p), 1);
+    }
+
+    fn result(parameter: &'static str, level: f64, success: bool) -> RunResult {
+        RunResult {
+            feed: Feed::Measured,
+            change: Change {
+                criterion: "torque_noise",
+                parameter,
+                level,
+            },
+            rep: 0,
+            seed: 0,
+            success,
+            final_state: [0.0; 4],
+        }
+    }
+
+    #[test]
+    fn noise_levels_pass_above_half_and_others_count_runs() {
+        // Level 0: 3/3, level 1: 2/4 (not > 50 %), level 2: 3/4.
+        let runs: Vec<RunResult> = [
+            (0.0, [true, true, true].as_slice()),
+            (1.0, [true, false, true, false].as_slice()),
+            (2.0, [true, true, false, true].as_slice()),
+        ]
+        .iter()
+        .flat_map(|(l, s)| s.iter().map(move |ok| result("torque_noise", *l, *ok)))
+        .collect();
+        let refs: Vec<&RunResult> = runs.iter().collect();
+        let s = score("torque_noise", &refs);
+        assert_eq!(s.score, 2.0 / 3.0);
+        assert_eq!(s.rows[0].success_rate, vec![1.0, 0.5, 0.75]);
+        // The same runs as single-run levels: 8 of 11 succeed.
+        let d = score("delay", &refs);
+        assert_eq!(d.score, 8.0 / 11.0);
+    }
+
+    #[test]
+    fn success_is_the_benchmark_box_around_the_upright() {
+        assert!(success(&[0.3, 0.9, TAU - 0.3, -0.9]));
+        assert!(success(&[TAU + 0.1, 0.0, -TAU, 0.0]));
+        assert!(!success(&[0.36, 0.0, 0.0, 0.0]));
+        assert!(!success(&[0.0, 0.0, 0.0, 1.01]));
+        assert!(!success(&[PI, 0.0, 0.0, 0.0]));
+    }
+}

@@ -1,0 +1,117 @@
+//! `pendubot bench robustness` (the RealAIGym pendubot robustness protocol v2) in its reduced
+//! form (`--quick`: 5 levels per criterion, 3 repetitions, 6 perturbation profiles) on the
+//! benchmark's pendubot at 500 Hz. The full protocol is the documented command
+//! `pendubot bench robustness` (docs/reliability.md).
+
+mod common;
+use common::*;
+use serde_json::Value;
+
+fn scores(v: &Value) -> Vec<(String, Vec<(String, f64)>, f64)> {
+    v["feeds"]
+        .as_array()
+        .expect("feeds")
+        .iter()
+        .map(|f| {
+            (
+                f["feed"].as_str().unwrap().to_string(),
+                f["criteria"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|c| {
+                        (
+                            c["criterion"].as_str().unwrap().to_string(),
+                            c["score"].as_f64().unwrap(),
+                        )
+                    })
+                    .collect(),
+                f["overall"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn reduced_protocol_on_the_benchmark_pendubot() {
+    let args = ["bench", "robustness", "--quick", "--seed", "7", "--json"];
+    let (v, out) = pendubot_json(&args);
+    assert!(out.status.success());
+    assert_eq!(v["ts"], 0.002);
+    assert_eq!(v["plant"], "realaigym-pendubot");
+    // Per feed: model 10 × 5, noise 2 × 5 × 3, response 5, delay 5, perturbation 6.
+    assert_eq!(v["runs"], 2 * (50 + 30 + 5 + 5 + 6));
+    let s = scores(&v);
+    assert_eq!(s.len(), 2);
+    for (feed, criteria, overall) in &s {
+        let names: Vec<&str> = criteria.iter().map(|c| c.0.as_str()).collect();
+        assert_eq!(
+            names,
+            ["model", "velocity_noise", "torque_noise", "torque_response", "delay", "perturbation"]
+        );
+        let mean = criteria.iter().map(|c| c.1).sum::<f64>() / 6.0;
+        assert!((overall - mean).abs() < 1e-12, "{feed}: overall {overall} != mean {mean}");
+    }
+    let failures = v["failures"].as_array().unwrap();
+    for f in v["feeds"].as_array().unwrap() {
+        let feed = f["feed"].as_str().unwrap();
+        for c in f["criteria"].as_array().unwrap() {
+            let crit = c["criterion"].as_str().unwrap();
+            let mut runs = 0usize;
+            let mut ok = 0.0;
+            for row in c["rows"].as_array().unwrap() {
+                let levels = row["levels"].as_array().unwrap();
+                let rates = row["success_rate"].as_array().unwrap();
+                assert_eq!(levels.len(), rates.len());
+                for (l, r) in levels.iter().zip(rates) {
+                    let (l, r) = (l.as_f64().unwrap(), r.as_f64().unwrap());
+                    let reps = if crit.ends_with("noise") { 3 } else { 1 };
+                    runs += reps;
+                    ok += r * reps as f64;
+                    // The unperturbed plant swings up and holds with either feed.
+                    let nominal = match row["parameter"].as_str().unwrap() {
+                        "Ir" | "b1" | "b2" | "cf1" | "cf2" | "delay" | "velocity_noise"
+                        | "torque_noise" => l == 0.0,
+                        "perturbation" | "torque_response" => false,
+                        _ => l == 1.0,
+                    };
+                    if nominal {
+                        assert_eq!(r, 1.0, "{feed} {crit} {}: nominal level failed", row["parameter"]);
+                    }
+                }
+            }
+            assert_eq!(runs as u64, c["runs"].as_u64().unwrap(), "{feed} {crit}");
+            // Every failed run is listed for replay.
+            let listed = failures
+                .iter()
+                .filter(|r| r["feed"] == feed && r["change"]["criterion"] == crit)
+                .count();
+            assert_eq!(listed as f64, runs as f64 - ok, "{feed} {crit}");
+        }
+    }
+    // Measured on this branch (docs/reliability.md): these floors fail if the controller or
+    // the protocol regress.
+    let measured = &s[0];
+    assert_eq!(measured.0, "measured");
+    let get = |name: &str| measured.1.iter().find(|c| c.0 == name).unwrap().1;
+    assert_eq!(get("torque_noise"), 1.0);
+    assert_eq!(get("torque_response"), 1.0);
+    assert!(get("model") >= 0.6, "model {}", get("model"));
+    assert!(measured.2 >= 0.6, "overall {}", measured.2);
+    // Seeded: the same command gives the same scores and the same failed runs.
+    let (again, _) = pendubot_json(&args);
+    assert_eq!(scores(&again), s);
+    assert_eq!(again["failures"], v["failures"]);
+}
+
+#[test]
+fn bad_arguments_are_named() {
+    let out = pendubot(&["bench", "robustness", "--criteria", "wind"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--criteria: wind"), "{err}");
+    let out = pendubot(&["bench", "robustness", "--ts", "1.0", "--quick"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--ts"), "{err}");
+}
