@@ -303,6 +303,17 @@ fn driver_for(setup: &Setup) -> Box<dyn Driver> {
             sc.initial.state,
             sc.disturbances.clone(),
             sc.seed,
+        )
+        // The plant-only effects (docs/configuration.md); the velocity feed is offline only.
+        .with_effects(
+            sc.plant.true_params(),
+            &sc.plant.mismatch,
+            sc.plant.actuator,
+            sc.plant.sensing,
+            sc.random_pulses
+                .map(|r| r.draw(sc.duration, sc.seed))
+                .unwrap_or_default(),
+            sc.seed,
         ),
     })
 }
