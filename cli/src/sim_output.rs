@@ -215,6 +215,7 @@ fn write_bag(dir: &Path, summary: &RunSummary, samples: &[Sample], ts: f64) -> R
             torque: s.u,
             source: "sim".into(),
             law: s.law.name().into(),
+            horizon: Vec::new(),
         };
         w.write_msg(cmd, log, log, &c)?;
     }

@@ -81,6 +81,9 @@ pub struct TorqueCommand {
     pub source: String,
     /// Law that computed it.
     pub law: String,
+    /// Real time: predicted torques of the next samples (sample + 1, ...); NaN ends it; empty
+    /// when the sender has none.
+    pub horizon: Vec<f64>,
 }
 
 impl TorqueCommand {
@@ -92,6 +95,7 @@ impl TorqueCommand {
             torque: f64::NAN,
             source,
             law: String::new(),
+            horizon: Vec::new(),
         }
     }
 

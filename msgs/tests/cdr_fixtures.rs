@@ -399,6 +399,7 @@ fn torque_command() {
         torque: -1.5,
         source: "ctl".into(),
         law: "kappa_u".into(),
+        horizon: vec![0.25, -1.0],
     };
     check(
         &cmd,
@@ -412,6 +413,8 @@ fn torque_command() {
             b"ctl\0",                        // @36 -> ends @40 (already 4-aligned)
             &[0x08, 0x00, 0x00, 0x00],       // @40 law length = 7 + NUL
             b"kappa_u\0",                    // @44 -> ends @52
+            &[0x02, 0x00, 0x00, 0x00],       // @52 horizon count = 2
+            &[F_025, F_M1].concat(),         // @56 (8-aligned, no pad) horizon float64[]: 0.25, -1.0 -> ends @72
         ],
     );
 
@@ -612,6 +615,7 @@ fn round_trips() {
         torque: 10.0,
         source: "lqr".into(),
         law: "kappa_r".into(),
+        horizon: vec![9.5, f64::MAX, -0.0],
     });
     rt(DisturbanceRequest {
         header: h.clone(),

@@ -148,6 +148,10 @@ pub struct PlantParams {
     pub watchdog_periods: u32,
     /// Torque applied when there is no valid fresh command [N·m].
     pub safe_torque: f64,
+    /// Real time: for a sample whose command is missing or late, the driver applies the newest
+    /// command's predicted torque for it (`TorqueCommand.horizon`), up to this many samples
+    /// after that command (0..=32; 0: ZOH within `watchdog_periods` only, as before).
+    pub horizon_periods: u32,
     /// Publish the simulated true state on `plant/true_state`.
     pub publish_true_state: bool,
     /// Lockstep: wait this long for the graph to answer the first sample before the run starts
@@ -171,6 +175,7 @@ impl Default for PlantParams {
             retry_interval_s: 0.05,
             watchdog_periods: 2,
             safe_torque: 0.0,
+            horizon_periods: 32,
             publish_true_state: true,
             startup_timeout_s: 20.0,
             report_file: None,
@@ -459,6 +464,13 @@ impl LaunchConfig {
             bail!(
                 "plant.deadline_slack: {}: expected a fraction of the period in 0..=0.9",
                 p.deadline_slack
+            );
+        }
+        if p.horizon_periods as usize > pendubot_core::stages::HORIZON {
+            bail!(
+                "plant.horizon_periods: {}: expected 0..={} samples",
+                p.horizon_periods,
+                pendubot_core::stages::HORIZON
             );
         }
         if p.watchdog_periods == 0 {

@@ -5,6 +5,7 @@
 
 use pendubot_core::model::State;
 use pendubot_core::plant::{Disturbance, SimulatedPlant};
+use pendubot_core::stages::HORIZON;
 
 /// A failed read or write of the rig (a real driver's bus error, a timeout, ...).
 #[derive(Debug, Clone, PartialEq)]
@@ -80,6 +81,8 @@ pub struct SafetyCounters {
     pub saturated: u64,
     pub non_finite: u64,
     pub stale: u64,
+    /// Samples whose own command was missing and a controller's predicted horizon was applied.
+    pub horizon: u64,
 }
 
 /// The driver's safety layer (pure: no clock, the sample index is the time base).
@@ -89,6 +92,11 @@ pub struct Safety {
     watchdog_periods: u64,
     safe_torque: f64,
     latest: Option<(u64, f64)>,
+    /// The newest command's horizon: `horizon[i]` is the torque predicted for sample
+    /// `latest + 1 + i` (NaN: none).
+    horizon: [f64; HORIZON],
+    /// How many horizon samples may be used (0: none, ZOH within the watchdog only).
+    horizon_periods: usize,
     pub counters: SafetyCounters,
 }
 
@@ -99,13 +107,33 @@ impl Safety {
             watchdog_periods: watchdog_periods as u64,
             safe_torque: safe_torque.clamp(-limit, limit),
             latest: None,
+            horizon: [f64::NAN; HORIZON],
+            horizon_periods: 0,
             counters: SafetyCounters::default(),
         }
+    }
+
+    /// Use up to `periods` samples of a command's horizon (at most [`HORIZON`]).
+    pub fn with_horizon(mut self, periods: u32) -> Self {
+        self.horizon_periods = (periods as usize).min(HORIZON);
+        self
     }
 
     /// A command arrived for `sample`. Non-finite values are rejected (counted) and never
     /// become the held command.
     pub fn on_command(&mut self, sample: u64, torque: f64) -> Result<(), Override> {
+        self.on_command_with(sample, torque, &[])
+    }
+
+    /// A command for `sample` with its predicted `horizon` (torques of the samples after it).
+    /// The horizon's leading finite values are kept (a non-finite one ends it); it replaces
+    /// the held one only with its command (never a newer command's).
+    pub fn on_command_with(
+        &mut self,
+        sample: u64,
+        torque: f64,
+        horizon: &[f64],
+    ) -> Result<(), Override> {
         if !torque.is_finite() {
             self.counters.non_finite += 1;
             return Err(Override::NonFinite);
@@ -113,6 +141,12 @@ impl Safety {
         self.counters.commands += 1;
         if self.latest.is_none_or(|(s, _)| sample >= s) {
             self.latest = Some((sample, torque));
+            let mut ended = false;
+            for (i, slot) in self.horizon.iter_mut().enumerate() {
+                let v = horizon.get(i).copied().unwrap_or(f64::NAN);
+                ended |= !v.is_finite() || i >= self.horizon_periods;
+                *slot = if ended { f64::NAN } else { v };
+            }
         }
         Ok(())
     }
@@ -122,9 +156,22 @@ impl Safety {
         self.latest.map(|(s, _)| s)
     }
 
-    /// Torque to apply over sample `k`: the newest command if it answers a sample no older than
-    /// `watchdog_periods` before `k`, saturated; otherwise the safe torque.
+    /// Torque to apply over sample `k`: the command of `k` (the newest, if newer); else the
+    /// newest command's horizon value for `k` (its command answers `k − d`, horizon entry
+    /// `d − 1`, counted in `counters.horizon`); else the newest command if it answers a sample
+    /// no older than `watchdog_periods` before `k` (ZOH); all saturated; otherwise the safe
+    /// torque.
     pub fn torque_for(&mut self, k: u64) -> (f64, Option<Override>) {
+        if let Some((s, _)) = self.latest.filter(|(s, _)| *s < k) {
+            let d = (k - s) as usize;
+            if let Some(&h) = self.horizon.get(d - 1).filter(|h| h.is_finite()) {
+                self.counters.horizon += 1;
+                if h.abs() > self.limit {
+                    self.counters.saturated += 1;
+                }
+                return (h.clamp(-self.limit, self.limit), None);
+            }
+        }
         match self.latest {
             Some((s, u)) if s + self.watchdog_periods >= k => {
                 if u.abs() > self.limit {
@@ -190,6 +237,48 @@ mod tests {
         s.on_command(4, 2.0).unwrap();
         assert_eq!(s.latest_sample(), Some(5));
         assert_eq!(s.torque_for(5).0, 1.0);
+    }
+
+    #[test]
+    fn the_horizon_covers_missing_commands_in_order_then_the_safe_torque() {
+        let mut s = Safety::new(2.0, 2, 0.25).with_horizon(4);
+        s.on_command_with(10, 1.0, &[1.1, -5.0, 1.3, 1.4, 1.5, 1.6])
+            .unwrap();
+        assert_eq!(s.torque_for(10), (1.0, None), "its own command");
+        assert_eq!(s.torque_for(11), (1.1, None), "horizon entry 0");
+        assert_eq!(s.torque_for(12), (-2.0, None), "entry 1, saturated");
+        assert_eq!(s.torque_for(13), (1.3, None));
+        assert_eq!(s.torque_for(14), (1.4, None), "the 4th and last allowed");
+        assert_eq!(
+            s.torque_for(15),
+            (0.25, Some(Override::Stale)),
+            "beyond horizon_periods and the watchdog: safe torque"
+        );
+        assert_eq!(s.counters.horizon, 4);
+        assert_eq!(s.counters.saturated, 1);
+        assert_eq!(s.counters.stale, 1);
+        // A new command replaces the horizon; a non-finite value ends it (ZOH within the
+        // watchdog after it).
+        s.on_command_with(20, 0.5, &[0.6, f64::NAN, 0.8]).unwrap();
+        assert_eq!(s.torque_for(21).0, 0.6);
+        assert_eq!(s.torque_for(22).0, 0.5, "NaN ended it: ZOH (2 periods)");
+        assert_eq!(s.torque_for(23).0, 0.25, "no 0.8 after the NaN");
+        // An older command's horizon never replaces a newer one's.
+        s.on_command_with(30, 0.1, &[0.2, 0.3]).unwrap();
+        s.on_command_with(29, 9.0, &[9.0, 9.0]).unwrap();
+        assert_eq!(s.torque_for(31).0, 0.2);
+        // Non-finite commands never bring their horizon in.
+        assert!(s.on_command_with(31, f64::INFINITY, &[1.9]).is_err());
+        assert_eq!(s.torque_for(32).0, 0.3);
+    }
+
+    #[test]
+    fn without_horizon_periods_a_horizon_is_ignored() {
+        let mut s = Safety::new(2.0, 1, 0.0);
+        s.on_command_with(0, 1.0, &[1.5, 1.5]).unwrap();
+        assert_eq!(s.torque_for(1).0, 1.0, "ZOH");
+        assert_eq!(s.torque_for(2), (0.0, Some(Override::Stale)));
+        assert_eq!(s.counters.horizon, 0);
     }
 
     #[test]

@@ -153,6 +153,7 @@ pub struct PlantSnap {
     saturated: u64,
     non_finite: u64,
     stale: u64,
+    horizon: u64,
     missed: u64,
     late_ticks: u64,
     timeouts: u64,
@@ -188,6 +189,7 @@ impl PlantSnap {
             saturated: c.saturated,
             non_finite: c.non_finite,
             stale: c.stale,
+            horizon: c.horizon,
             missed: r.missed_deadlines,
             late_ticks: r.late_ticks,
             timeouts: r.timeouts,
@@ -216,8 +218,8 @@ impl PlantSnap {
             );
         } else {
             line += &format!(
-                ", missed deadlines {}, late ticks {}",
-                self.missed, self.late_ticks
+                ", missed deadlines {}, late ticks {}, horizon samples {}",
+                self.missed, self.late_ticks, self.horizon
             );
         }
         if self.driver_errors > 0 {
@@ -251,6 +253,7 @@ impl PlantSnap {
             kv("saturated", self.saturated.to_string()),
             kv("non_finite_rejected", self.non_finite.to_string()),
             kv("safe_torque_samples", self.stale.to_string()),
+            kv("horizon_samples", self.horizon.to_string()),
             kv("missed_deadlines", self.missed.to_string()),
             kv("timeouts", self.timeouts.to_string()),
             kv("republications", self.retries.to_string()),
@@ -333,7 +336,12 @@ pub fn run(
             sc.plant.hardware.torque_limit,
             p.watchdog_periods,
             p.safe_torque,
-        ),
+        )
+        .with_horizon(if setup.lockstep() {
+            0
+        } else {
+            p.horizon_periods
+        }),
         report: Report::default(),
         stop,
     };
@@ -709,7 +717,7 @@ fn take_commands(
 ) {
     for i in 0..host.inbox.len() {
         let c = host.inbox[i];
-        if safety.on_command(c.k, c.torque).is_err() {
+        if safety.on_command_with(c.k, c.torque, &c.horizon).is_err() {
             warn_limited!("sample {}: non-finite torque {} rejected", c.k, c.torque);
             continue;
         }
@@ -854,7 +862,7 @@ fn realtime(pl: &mut PlantLoop) -> bool {
                 in_watchdog = true;
                 if let Some(s) = watchdog_limit.allow(Instant::now()) {
                     warn!(
-                        "watchdog: at tick {k} the newest command answers sample {}: applying the safe torque {} (held at most {} periods){s}",
+                        "watchdog: at tick {k} the newest command answers sample {}: applying the safe torque {} (its horizon used up or none; held at most {} periods){s}",
                         safety.latest_sample().map_or("none".to_string(), |s| s.to_string()),
                         p.safe_torque,
                         p.watchdog_periods

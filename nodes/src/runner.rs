@@ -105,13 +105,36 @@ pub enum Sample {
         d: Decision,
         last_jump: Option<Jump>,
     },
-    /// torque_command of the process's node `from` (its index in the host).
+    /// torque_command of the process's node `from` (its index in the host), with the
+    /// controller's predicted next torques (real time; NaN-padded, all NaN in lockstep).
     Command {
         k: u64,
         torque: f64,
         law: Option<Law>,
         from: usize,
+        horizon: Horizon,
     },
+}
+
+/// A command's predicted next torques (`TorqueCommand.horizon`), NaN-padded: a `Copy` value.
+pub type Horizon = [f64; pendubot_core::stages::HORIZON];
+
+/// No prediction.
+pub const NO_HORIZON: Horizon = [f64::NAN; pendubot_core::stages::HORIZON];
+
+/// The horizon of a received message: its leading finite values, at most [`HORIZON`] of them
+/// (a non-finite value ends it; the rest NaN).
+///
+/// [`HORIZON`]: pendubot_core::stages::HORIZON
+pub fn horizon_of(values: &[f64]) -> Horizon {
+    let mut h = NO_HORIZON;
+    for (slot, v) in h.iter_mut().zip(values.iter()) {
+        if !v.is_finite() {
+            break;
+        }
+        *slot = *v;
+    }
+    h
 }
 
 impl Sample {
@@ -275,13 +298,21 @@ impl Convert {
             x_hat,
         }
     }
-    fn command(&self, k: u64, torque: f64, law: Option<Law>, from: usize) -> TorqueCommand {
+    fn command(
+        &self,
+        k: u64,
+        torque: f64,
+        law: Option<Law>,
+        from: usize,
+        horizon: &Horizon,
+    ) -> TorqueCommand {
         TorqueCommand {
             header: self.clock.header(k),
             sample: k,
             torque,
             source: self.names.get(from).cloned().unwrap_or_default(),
             law: law.map_or(String::new(), |l| l.name().to_string()),
+            horizon: horizon.iter().take_while(|v| v.is_finite()).copied().collect(),
         }
     }
 }
@@ -321,12 +352,13 @@ impl SyncPubs {
                 torque,
                 law,
                 from,
+                horizon,
             } => self
                 .commands
                 .get(from)
                 .and_then(|p| p.as_ref())
                 .is_some_and(|p| {
-                    dds::send(p, c.command(k, torque, law, from), "torque_command");
+                    dds::send(p, c.command(k, torque, law, from, &horizon), "torque_command");
                     true
                 }),
         }
@@ -452,9 +484,14 @@ impl Mirror {
                     torque,
                     law,
                     from,
+                    horizon,
                 } => {
                     if let (false, Some(Some(pb))) = (synced, p.commands.get(from)) {
-                        dds::send(pb, c.command(k, torque, law, from), "torque_command");
+                        dds::send(
+                            pb,
+                            c.command(k, torque, law, from, &horizon),
+                            "torque_command",
+                        );
                     }
                 }
             },
@@ -672,6 +709,7 @@ impl DdsIn {
                         torque: cmd.torque,
                         law: Law::from_name(&cmd.law),
                         from: usize::MAX,
+                        horizon: horizon_of(&cmd.horizon),
                     },
                     hop,
                     rx,
@@ -703,6 +741,8 @@ pub struct Received {
     pub law: Option<Law>,
     /// Reception time (wall clock, ns).
     pub rx_wall: i64,
+    /// The controller's predicted next torques (real time).
+    pub horizon: Horizon,
 }
 
 /// The runner of one process.
@@ -1003,13 +1043,21 @@ impl Host {
     fn deliver(&mut self, s: Sample, hop: Option<u64>, rx: i64, origin: Option<usize>) {
         let topic = s.topic();
         if topic == Topic::Command && self.has_plant {
-            if let Sample::Command { k, torque, law, .. } = s {
+            if let Sample::Command {
+                k,
+                torque,
+                law,
+                horizon,
+                ..
+            } = s
+            {
                 if self.inbox.len() < self.inbox.capacity() {
                     self.inbox.push(Received {
                         k,
                         torque,
                         law,
                         rx_wall: rx,
+                        horizon,
                     });
                 } else {
                     self.inbox_dropped += 1;
@@ -1161,6 +1209,11 @@ struct ObserverNode {
     status_k: Option<u64>,
     /// The last sample this node estimated.
     estimated: Option<u64>,
+    /// Real time: measurements that never arrived are predicted through with the model.
+    realtime: bool,
+    /// Samples predicted through, and restarts after a stretch too long to predict.
+    predicted: u64,
+    restarts: u64,
 }
 
 impl ObserverNode {
@@ -1169,6 +1222,9 @@ impl ObserverNode {
             stage: setup.stack()?.estimator,
             status_k: None,
             estimated: None,
+            realtime: !setup.lockstep(),
+            predicted: 0,
+            restarts: 0,
         })
     }
 }
@@ -1201,6 +1257,16 @@ impl Stage for ObserverNode {
         let Sample::Joints { k, y, effort, .. } = *s else {
             return None;
         };
+        if let (true, Some(last)) = (self.realtime, self.estimated) {
+            match self.stage.bridge(k.saturating_sub(last + 1), effort) {
+                pendubot_core::stages::Bridge::None => {}
+                pendubot_core::stages::Bridge::Predicted(n) => self.predicted += n,
+                pendubot_core::stages::Bridge::Restarted(n) => {
+                    self.restarts += 1;
+                    warn_limited!("observer: {n} measurements missing before sample {k}: too long to predict through, restarting from this measurement");
+                }
+            }
+        }
         self.estimated = Some(k);
         Some(Sample::Estimate {
             k,
@@ -1208,7 +1274,16 @@ impl Stage for ObserverNode {
         })
     }
     fn label(&self) -> String {
-        self.stage.observer_name().to_string()
+        if self.realtime {
+            format!(
+                "{}; missing measurements predicted through {}, restarts {}",
+                self.stage.observer_name(),
+                self.predicted,
+                self.restarts
+            )
+        } else {
+            self.stage.observer_name().to_string()
+        }
     }
 }
 
@@ -1218,6 +1293,12 @@ struct SupervisorNode {
     clock: SampleClock,
     last_jump: Option<Jump>,
     jumps: usize,
+    /// Real time: the last sample stepped (a gap is lost or late estimates), the starved-loop
+    /// threshold of rule 12 in samples, and how often it fired.
+    realtime: bool,
+    last_k: Option<u64>,
+    starved_after: u64,
+    starved: u64,
 }
 
 impl SupervisorNode {
@@ -1229,11 +1310,16 @@ impl SupervisorNode {
             sc.initial.q.name(),
             sc.initial.p.p()
         );
+        let stage = setup.stack()?.supervision;
         Ok(Self {
-            stage: setup.stack()?.supervision,
+            starved_after: stage.starved_samples(),
+            stage,
             clock: setup.clock,
             last_jump: None,
             jumps: 0,
+            realtime: !setup.lockstep(),
+            last_k: None,
+            starved: 0,
         })
     }
 }
@@ -1246,7 +1332,23 @@ impl Stage for SupervisorNode {
         let Sample::Estimate { k, x_hat } = *s else {
             return None;
         };
-        let d = self.stage.step(self.clock.t(k), x_hat);
+        let missed = match (self.realtime, self.last_k) {
+            (true, Some(l)) => k.saturating_sub(l + 1),
+            _ => 0,
+        };
+        self.last_k = Some(k);
+        let d = self
+            .stage
+            .step_after_gap(self.clock.t(k), x_hat, missed, self.starved_after);
+        if let Some(j) = d.mode_jump.filter(|j| j.rule == pendubot_core::supervisor::Rule::Starved) {
+            self.starved += 1;
+            warn!(
+                "supervisor: loop starved: no estimate for {missed} samples ({:.0} ms) before sample {k}: {} -> {} (rule 12)",
+                missed as f64 * self.clock.ts * 1e3,
+                j.from.name(),
+                j.to.name()
+            );
+        }
         for j in d.path_jump.iter().chain(d.mode_jump.iter()) {
             self.last_jump = Some(*j);
             self.jumps += 1;
@@ -1259,6 +1361,9 @@ impl Stage for SupervisorNode {
     }
     fn finish(&self) {
         let s = &self.stage.supervisor;
+        if self.realtime {
+            println!("supervisor: starved-loop faults (rule 12) {}", self.starved);
+        }
         println!(
             "supervisor: {} jumps; final q = {} ({}), p = {}, tau = {:.3} s",
             self.jumps,
@@ -1282,6 +1387,8 @@ struct ControllerNode {
     /// Real time: the MPC solves on a worker thread, every sample answered at once from the
     /// newest plan (lockstep keeps the solve inside its sample: lockstep == offline).
     worker: Option<crate::mpc_worker::MpcWorker>,
+    /// Real time with `plant.horizon_periods` > 0: commands carry a predicted horizon.
+    predict: bool,
 }
 
 impl ControllerNode {
@@ -1316,6 +1423,7 @@ impl ControllerNode {
             params: setup.params,
             schedule,
             worker,
+            predict: !setup.lockstep() && setup.launch.config.plant.horizon_periods > 0,
         })
     }
 }
@@ -1349,11 +1457,18 @@ impl Stage for ControllerNode {
         if let (Some(w), Some(m)) = (self.worker.as_mut(), self.stage.laws.mpc.as_mut()) {
             w.dispatch(m);
         }
+        // Real time: the next torques predicted with the model, for the driver to use while
+        // commands are missing (lockstep applies only the command of each sample: none).
+        let mut horizon = NO_HORIZON;
+        if self.predict {
+            self.stage.horizon(&d, torque, &mut horizon);
+        }
         Some(Sample::Command {
             k,
             torque,
             law: Some(d.law),
             from: 0,
+            horizon,
         })
     }
     fn wants_setpoints(&self) -> bool {

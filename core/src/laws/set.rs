@@ -39,6 +39,23 @@ impl LawSet {
         }
     }
 
+    /// What [`Self::torque`] would answer at `step` on state `x`, changing no law's state (the
+    /// horizon rollout of a controller). The NMPC is predicted by κ_u at the upright (its local
+    /// feedback) or its target's feed-forward elsewhere.
+    pub fn predict(&self, law: Law, step: usize, x: &State) -> f64 {
+        match law {
+            Law::KappaU => self.catch_upright.torque(x),
+            Law::KappaR => self.catch_rest.torque(x),
+            Law::KappaE => energy_removal(self.energy_removal_gain, x),
+            Law::Throw(k) => self.throw(k).predict(step, x),
+            Law::Kappa0 => reset_torque(x),
+            Law::Mpc => match self.mpc.as_ref() {
+                Some(m) if m.target() != crate::mpc::Target::upright() => m.target().u_ref,
+                _ => self.catch_upright.torque(x),
+            },
+        }
+    }
+
     /// Unsaturated torque of `law` at `step` samples since it became active.
     #[inline]
     pub fn torque(&mut self, law: Law, step: usize, x: &State) -> f64 {

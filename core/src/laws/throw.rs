@@ -203,6 +203,18 @@ impl Throw {
         }
     }
 
+    /// [`Self::torque`] without its side effect (the abandon check): for predictions.
+    pub fn predict(&self, step: usize, x: &State) -> f64 {
+        if self.abandoned {
+            return -self.fallback_damping * x[1];
+        }
+        ThrowView {
+            throw: self,
+            mirrored: self.mirrored,
+        }
+        .torque(step, x)
+    }
+
     /// Torque at sample `step` since the throw started.
     #[inline]
     pub fn torque(&mut self, step: usize, x: &State) -> f64 {

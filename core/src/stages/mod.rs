@@ -25,6 +25,29 @@ pub struct EstimatorStage {
     offsets: AngleOffsets,
     ts: f64,
     started: bool,
+    /// The plant model, for predicting through a missing measurement (real time).
+    model: Option<Params>,
+    /// The last estimate (the start of such a prediction).
+    last: Option<State>,
+}
+
+/// Samples of torque commands a controller predicts beyond the one it answers (the horizon
+/// of [`ControllerStage::horizon`], carried by `TorqueCommand.horizon`).
+pub const HORIZON: usize = 32;
+
+/// The longest stretch of missing measurements the observer predicts through with the model
+/// [s]; after a longer one it restarts from the next measurement (velocities unknown).
+pub const PREDICT_MAX_S: f64 = 0.05;
+
+/// What [`EstimatorStage::bridge`] did over a stretch of missing measurements.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Bridge {
+    /// Nothing was missing.
+    None,
+    /// Predicted through `n` samples with the model (pseudo-measurements of the predicted angles).
+    Predicted(u64),
+    /// Too long (or no model): the observer restarts from the next measurement.
+    Restarted(u64),
 }
 
 impl EstimatorStage {
@@ -34,6 +57,41 @@ impl EstimatorStage {
             offsets: AngleOffsets::default(),
             ts,
             started: false,
+            model: None,
+            last: None,
+        }
+    }
+    /// The model the observer predicts with through missing measurements ([`Self::bridge`]).
+    pub fn set_model(&mut self, params: Params) {
+        self.model = Some(params);
+    }
+    /// Real time: `missed` measurements before the next one never arrived (lost or late), the
+    /// torque `u` applied meanwhile (the next sample's `u_prev`, the best known). Up to
+    /// [`PREDICT_MAX_S`] the observer is stepped on the model's predicted angles from the last
+    /// estimate, so its state (velocities) carries through; a longer stretch restarts it at the
+    /// next measurement. Loss-free runs never call this (the offline run is unchanged).
+    pub fn bridge(&mut self, missed: u64, u: f64) -> Bridge {
+        if missed == 0 {
+            return Bridge::None;
+        }
+        let max = (PREDICT_MAX_S / self.ts).round() as u64;
+        match (self.model.as_ref(), self.last) {
+            (Some(p), Some(mut x)) if self.started && missed <= max => {
+                for _ in 0..missed {
+                    let xp = crate::model::integrate::rk4_step(p, &x, u, [0.0; 2], self.ts);
+                    if !xp.iter().all(|v| v.is_finite()) {
+                        self.started = false;
+                        return Bridge::Restarted(missed);
+                    }
+                    x = self.observer.update([xp[0], xp[2]], u);
+                }
+                self.last = Some(x);
+                Bridge::Predicted(missed)
+            }
+            _ => {
+                self.started = false;
+                Bridge::Restarted(missed)
+            }
         }
     }
     pub fn observer_name(&self) -> &'static str {
@@ -50,12 +108,15 @@ impl EstimatorStage {
     #[inline]
     pub fn step(&mut self, raw: [f64; 2], u_prev: f64) -> State {
         let y = self.offsets.apply(raw);
-        if !self.started {
+        let x = if !self.started {
             self.observer.reset(y);
             self.started = true;
-            return self.observer.update(y, 0.0);
-        }
-        self.observer.update(y, u_prev)
+            self.observer.update(y, 0.0)
+        } else {
+            self.observer.update(y, u_prev)
+        };
+        self.last = Some(x);
+        x
     }
     /// New cumulative offsets from the supervisor (rule 9): the observer's stored angles move
     /// with them, so the velocity estimate does not jump.
@@ -147,6 +208,50 @@ impl SupervisorStage {
         0.5 * self.supervisor.cfg.timers.t_calib
     }
 
+    /// Real time: sample at time `t` after `missed` samples without an estimate. τ counts the
+    /// missed samples (timers and throw schedules stay on the sample clock); `missed` ≥
+    /// `starved_after` samples is the starved-loop fault (rule 12: a catch or throw falls back
+    /// to recovery, κ_e; the ordinary rules catch again from there). `missed == 0` is
+    /// [`Self::step`] exactly.
+    pub fn step_after_gap(
+        &mut self,
+        t: f64,
+        x_hat: State,
+        missed: u64,
+        starved_after: u64,
+    ) -> Decision {
+        if missed == 0 || self.unified {
+            return self.step(t, x_hat);
+        }
+        self.supervisor.skip(missed);
+        if missed >= starved_after.max(1) {
+            if let Some(j) = self.supervisor.starve(t) {
+                self.started = true;
+                let sup = &self.supervisor;
+                return Decision {
+                    t,
+                    x_hat,
+                    energies: Energies::of(&self.params, &x_hat),
+                    mode: sup.mode(),
+                    path: sup.path(),
+                    law: sup.law(),
+                    law_entered: true,
+                    steps_in_mode: sup.steps_in_mode(),
+                    path_jump: None,
+                    mode_jump: Some(j),
+                    offsets: self.offsets,
+                    rezeroed: false,
+                };
+            }
+        }
+        self.step(t, x_hat)
+    }
+
+    /// The starved-loop threshold of rule 12 in samples at this stage's period.
+    pub fn starved_samples(&self) -> u64 {
+        ((crate::supervisor::STARVED_S / self.ts).ceil() as u64).max(1)
+    }
+
     /// Sample at time `t` with the observer's estimate.
     #[inline]
     pub fn step(&mut self, t: f64, x_hat: State) -> Decision {
@@ -222,6 +327,8 @@ pub struct ControllerStage {
     torque_limit: f64,
     /// Law and steps in mode of the last decision stepped (none after [`Self::skip`]).
     last: Option<(Law, u64)>,
+    /// Model and period of the horizon prediction ([`Self::horizon`]).
+    model: Option<(Params, f64)>,
 }
 
 impl ControllerStage {
@@ -230,7 +337,41 @@ impl ControllerStage {
             laws,
             torque_limit,
             last: None,
+            model: None,
         }
+    }
+    /// The model and period the horizon is predicted with.
+    pub fn set_model(&mut self, params: Params, ts: f64) {
+        self.model = Some((params, ts));
+    }
+    /// The next torques after `u0` (the command just computed for decision `d`), predicted
+    /// with the model: x̂ is stepped with `u0`, the active law evaluated on the predicted state
+    /// ([`LawSet::predict`], without changing any law's state), and so on: `out[i]` is the
+    /// torque for sample `k + 1 + i`, clipped to the limit. A non-finite prediction ends the
+    /// horizon (NaN from there on: the driver does not use it). Returns the samples predicted
+    /// (0 without a model). Pure: the stage is not changed, so the loss-free run is unchanged.
+    pub fn horizon(&self, d: &Decision, u0: f64, out: &mut [f64]) -> usize {
+        out.fill(f64::NAN);
+        let Some((p, ts)) = self.model.as_ref() else {
+            return 0;
+        };
+        let mut x = d.x_hat;
+        let mut u = u0;
+        for (i, slot) in out.iter_mut().enumerate() {
+            x = crate::model::integrate::rk4_step(p, &x, u, [0.0; 2], *ts);
+            if !x.iter().all(|v| v.is_finite()) {
+                return i;
+            }
+            let raw = self
+                .laws
+                .predict(d.law, d.steps_in_mode as usize + 1 + i, &x);
+            if !raw.is_finite() {
+                return i;
+            }
+            u = raw.clamp(-self.torque_limit, self.torque_limit);
+            *slot = u;
+        }
+        out.len()
     }
     /// A decision for a law this stage does not serve (a controller node computing only some
     /// laws): its stretch of samples ends, the next one it serves starts its law.

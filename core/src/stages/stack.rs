@@ -35,10 +35,14 @@ impl ControlStack {
         supervisor: Supervisor,
         laws: LawSet,
     ) -> Self {
+        let mut estimator = EstimatorStage::new(observer, ts);
+        estimator.set_model(params);
+        let mut controller = ControllerStage::new(laws, torque_limit);
+        controller.set_model(params, ts);
         Self {
-            estimator: EstimatorStage::new(observer, ts),
+            estimator,
             supervision: SupervisorStage::new(params, ts, supervisor),
-            controller: ControllerStage::new(laws, torque_limit),
+            controller,
             u_prev: 0.0,
         }
     }

@@ -280,10 +280,17 @@ pub enum Rule {
     Stuck,
     /// 11: path p updated near A_ur / A_ru.
     PathUpdate,
+    /// 12: the loop starved (real time: no estimate for [`STARVED_S`] or more, lost or late
+    /// samples): the active catch or throw is abandoned for the recovery mode (κ_e), from
+    /// which the ordinary rules catch again (rule 4 at once if the arm is still upright).
+    Starved,
 }
 
+/// A gap of at least this long without an estimate is a starved loop (rule 12) [s].
+pub const STARVED_S: f64 = 0.1;
+
 impl Rule {
-    pub const ALL: [Rule; 11] = [
+    pub const ALL: [Rule; 12] = [
         Rule::NearUnstableThrowDown,
         Rule::CatchAtRest,
         Rule::SettledThrowUp,
@@ -295,8 +302,9 @@ impl Rule {
         Rule::CalibrationDone,
         Rule::Stuck,
         Rule::PathUpdate,
+        Rule::Starved,
     ];
-    /// The SPEC's rule number (1..=11), as reports and messages carry it.
+    /// The SPEC's rule number (1..=11; 12 is the starved-loop fault of real time), as reports and messages carry it.
     pub fn number(self) -> u8 {
         match self {
             Self::NearUnstableThrowDown => 1,
@@ -310,6 +318,7 @@ impl Rule {
             Self::CalibrationDone => 9,
             Self::Stuck => 10,
             Self::PathUpdate => 11,
+            Self::Starved => 12,
         }
     }
     /// The rule of a SPEC number, if there is one.
@@ -329,6 +338,7 @@ impl Rule {
             Self::CalibrationDone => "calibration finished: angles re-zeroed",
             Self::Stuck => "stuck: no progress for T_reset, recalibrate",
             Self::PathUpdate => "path update near A_ur / A_ru",
+            Self::Starved => "starved: no estimate for the loop, recover",
         }
     }
     /// Description of a rule number from a report or message ("unknown rule" for others).
@@ -340,7 +350,7 @@ impl Rule {
 impl TryFrom<u8> for Rule {
     type Error = ConfigError;
     fn try_from(n: u8) -> Result<Self, ConfigError> {
-        Rule::from_number(n).ok_or_else(|| ConfigError::value(format!("rule {n}: expected 1..=11")))
+        Rule::from_number(n).ok_or_else(|| ConfigError::value(format!("rule {n}: expected 1..=12")))
     }
 }
 
@@ -505,6 +515,35 @@ impl Supervisor {
             .into_iter()
             .find(|(_, applies, _)| *applies)
             .map(|(rule, _, to)| (rule, to))
+    }
+
+    /// Real time: `n` samples passed without an estimate (lost or late); τ counts them, so
+    /// the timers and the throws' schedules stay on the sample clock. Loss-free runs never call
+    /// this.
+    pub fn skip(&mut self, n: u64) {
+        if self.started {
+            self.steps_in_mode += n;
+        }
+    }
+
+    /// The starved-loop fault (rule 12) at time `t`: a catch or a throw is abandoned for the
+    /// recovery mode (τ = 0); recovery and reset are left alone (None).
+    pub fn starve(&mut self, t: f64) -> Option<Jump> {
+        if matches!(self.q, Mode::Recovery | Mode::Reset) {
+            return None;
+        }
+        let j = Jump {
+            t,
+            from: self.q,
+            to: Mode::Recovery,
+            from_path: self.p,
+            to_path: self.p,
+            rule: Rule::Starved,
+        };
+        self.q = Mode::Recovery;
+        self.steps_in_mode = 0;
+        self.started = true;
+        Some(j)
     }
 
     /// One sample at time `t` with the energies of the estimated state. Advances τ.
