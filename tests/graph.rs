@@ -3,8 +3,8 @@
 //! network namespace (tools/netns-run) and in localhost-only mode: lockstep runs equal the
 //! offline simulator bit for bit (and each other) in every layout, real-time runs swing up and
 //! hold, the container loop allocates nothing, a killed controller or container makes the
-//! driver fall back to the safe torque after exactly the watchdog's two periods and is
-//! restarted, and the launcher cleans up.
+//! driver fall back to the safe torque after exactly its last command's horizon (32 periods)
+//! and is restarted, and the launcher cleans up.
 //!
 //! The real-time tests of the default suite use the layouts that keep DDS off the loop
 //! (`single`), so they hold on a loaded 2-core machine; the same catch in the `split` and
@@ -562,9 +562,11 @@ fn kill_during_run(
 /// After a kill: the safe torque exactly when the watchdog says, a restart, commands resumed
 /// after it, and the launch completes.
 fn safe_torque_then_restart(log: &str, success: bool, tick: u64, answered: u64) {
-    // The last command (sample s) covers its own period and is held for two more; the interval
-    // integrated at tick s + 4 is the first with the safe torque.
-    assert_eq!(tick - answered, 4, "{log}");
+    // The last command (sample s) covers its own period, its horizon the 32 samples after it
+    // (`plant.horizon_periods`, longer than the watchdog's 2 periods of ZOH); the interval
+    // integrated at tick s + 34 is the first with the safe torque. (Before the horizon
+    // (issue 10) it was s + 4: 1 + 2 periods of ZOH.)
+    assert_eq!(tick - answered, 34, "{log}");
     let restarted_at = log
         .find("restart 1/3")
         .unwrap_or_else(|| panic!("no restart:\n{log}"));
@@ -581,7 +583,7 @@ fn safe_torque_then_restart(log: &str, success: bool, tick: u64, answered: u64) 
 const KILL_NODES: &str = "nodes:\n  plant: { kind: plant }\n  observer: { kind: observer }\n  supervisor: { kind: supervisor }\n  catch_controller: { kind: controller, laws: [kappa_u, kappa_r], restart: on_failure }\n  swing_controller: { kind: controller, laws: [kappa_e, alpha_ur_r, alpha_ru_r, alpha_r_u, kappa_0] }\n";
 
 #[test]
-fn killed_controller_gets_the_safe_torque_after_two_periods_and_is_restarted() {
+fn killed_controller_gets_the_safe_torque_after_its_horizon_and_is_restarted() {
     let _g = serial();
     let cfg = launch_config(
         "kill",
@@ -599,7 +601,7 @@ fn killed_controller_gets_the_safe_torque_after_two_periods_and_is_restarted() {
 }
 
 /// Killing the control container of the split layout: the driver applies the safe torque after
-/// the watchdog's two periods, the restart policy brings the container back, commands resume.
+/// the last command's horizon, the restart policy brings the container back, commands resume.
 #[test]
 fn killed_control_container_gets_the_safe_torque_and_is_restarted() {
     let _g = serial();

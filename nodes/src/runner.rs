@@ -1263,7 +1263,7 @@ impl Stage for ObserverNode {
                 pendubot_core::stages::Bridge::Predicted(n) => self.predicted += n,
                 pendubot_core::stages::Bridge::Restarted(n) => {
                     self.restarts += 1;
-                    warn_limited!("observer: {n} measurements missing before sample {k}: too long to predict through, restarting from this measurement");
+                    warn_limited!("{n} measurements missing before sample {k}: too long to predict through, restarting from this measurement");
                 }
             }
         }
@@ -1343,7 +1343,7 @@ impl Stage for SupervisorNode {
         if let Some(j) = d.mode_jump.filter(|j| j.rule == pendubot_core::supervisor::Rule::Starved) {
             self.starved += 1;
             warn!(
-                "supervisor: loop starved: no estimate for {missed} samples ({:.0} ms) before sample {k}: {} -> {} (rule 12)",
+                "loop starved: no estimate for {missed} samples ({:.0} ms) before sample {k}: {} -> {} (rule 12)",
                 missed as f64 * self.clock.ts * 1e3,
                 j.from.name(),
                 j.to.name()
