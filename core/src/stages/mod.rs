@@ -67,9 +67,10 @@ impl EstimatorStage {
     }
     /// Real time: `missed` measurements before the next one never arrived (lost or late), the
     /// torque `u` applied meanwhile (the next sample's `u_prev`, the best known). Up to
-    /// [`PREDICT_MAX_S`] the observer is stepped on the model's predicted angles from the last
-    /// estimate, so its state (velocities) carries through; a longer stretch restarts it at the
-    /// next measurement. Loss-free runs never call this (the offline run is unchanged).
+    /// [`PREDICT_MAX_S`] the model predicts the state through them from the last estimate and
+    /// the observer starts from that prediction (`Observer::initialize`: the state one sample
+    /// before the next measurement), so its velocities carry through; a longer stretch
+    /// restarts it at the next measurement. Loss-free runs never call this (the offline run is unchanged).
     pub fn bridge(&mut self, missed: u64, u: f64) -> Bridge {
         if missed == 0 {
             return Bridge::None;
@@ -78,13 +79,15 @@ impl EstimatorStage {
         match (self.model.as_ref(), self.last) {
             (Some(p), Some(mut x)) if self.started && missed <= max => {
                 for _ in 0..missed {
-                    let xp = crate::model::integrate::rk4_step(p, &x, u, [0.0; 2], self.ts);
-                    if !xp.iter().all(|v| v.is_finite()) {
-                        self.started = false;
-                        return Bridge::Restarted(missed);
-                    }
-                    x = self.observer.update([xp[0], xp[2]], u);
+                    x = crate::model::integrate::rk4_step(p, &x, u, [0.0; 2], self.ts);
                 }
+                if !x.iter().all(|v| v.is_finite()) {
+                    self.started = false;
+                    return Bridge::Restarted(missed);
+                }
+                // The predicted state of the last missing sample, as the state one sample
+                // before the next measurement (no difference across the gap is taken).
+                self.observer.initialize(&x, self.ts);
                 self.last = Some(x);
                 Bridge::Predicted(missed)
             }
