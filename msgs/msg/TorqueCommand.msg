@@ -21,5 +21,6 @@ string law
 # Real time: the controller's prediction of its next commands (the torque for samples
 # sample+1, sample+2, ..., from the model stepped with this torque and its law), for the driver
 # to apply in order while the commands of those samples are missing or late; each is within the
-# torque limit; NaN ends it; empty in lockstep (never used there) and from peers without one.
+# torque limit; NaN ends it; empty in lockstep (never used there). (Added in issue 10: the
+# type hash changed; bags recorded before it hold the older TorqueCommand.)
 float64[] horizon

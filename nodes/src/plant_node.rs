@@ -56,6 +56,9 @@ struct Report {
     published: u64,
     /// Samples integrated by the driver.
     steps: u64,
+    /// The largest |torque| written to the driver, and non-finite torques written (none).
+    max_abs_torque: f64,
+    non_finite_written: u64,
     /// Heap allocations on the loop path of this thread (driver read/write, the in-process
     /// chain of the container's stages, the command hand-off, safety), and the samples counted.
     loop_allocations: u64,
@@ -405,6 +408,10 @@ pub fn run(
     } else {
         info!("{}; {}", snap.summary(false), report.gaps.summary(sc.ts));
     }
+    info!(
+        "torque written to the driver: max |u| {:.4} N·m (limit {}), non-finite {}",
+        report.max_abs_torque, sc.plant.hardware.torque_limit, report.non_finite_written
+    );
     if crate::alloc_probe::installed() {
         info!(
             "loop path: {} heap allocations over {} samples ({} layout)",
@@ -503,6 +510,13 @@ fn read(driver: &mut dyn Driver, k: u64, r: &mut Report) -> Option<[f64; 2]> {
 
 /// Commands the motor; an error is counted and reported (rate-limited).
 fn write(driver: &mut dyn Driver, k: u64, u: f64, r: &mut Report) -> f64 {
+    // What reached the actuator, for the fault reports: the largest |torque| and any
+    // non-finite value (the safety layer lets none through).
+    if u.is_finite() {
+        r.max_abs_torque = r.max_abs_torque.max(u.abs());
+    } else {
+        r.non_finite_written += 1;
+    }
     match driver.write(u) {
         Ok(applied) => {
             r.steps += 1;
