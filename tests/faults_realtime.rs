@@ -165,7 +165,7 @@ fn a_1s_blackout_is_reported_as_a_starved_loop_and_the_arm_is_caught_again() {
 }
 
 #[test]
-fn a_killed_catch_controller_gets_the_safe_torque_is_restarted_and_catches_again() {
+fn a_killed_catch_controller_gets_the_safe_torque_is_restarted_and_the_arm_is_held() {
     let _g = serial();
     let nodes = "nodes:\n  plant: { kind: plant }\n  observer: { kind: observer }\n  supervisor: { kind: supervisor }\n  catch_controller: { kind: controller, laws: [kappa_u, kappa_r], restart: on_failure }\n  swing_controller: { kind: controller, laws: [kappa_e, alpha_ur_r, alpha_ru_r, alpha_r_u, kappa_0] }\n";
     let cfg = distributed_1khz("kill", 14.0, nodes);
@@ -196,15 +196,9 @@ fn a_killed_catch_controller_gets_the_safe_torque_is_restarted_and_catches_again
         "{log}"
     );
     assert!(log.contains("commands resumed"), "{log}");
-    // The arm fell (lost catch, rule 8, or the starved loop) and was caught again.
-    let jumps = logged_jumps(&log);
-    let first = jumps
-        .iter()
-        .position(|j| j.2 == -3 && j.3 == 4)
-        .unwrap_or_else(|| panic!("never caught:\n{log}"));
-    assert!(
-        jumps[first + 1..].iter().any(|j| j.2 == -3 && j.3 == 4),
-        "not caught again after the kill: {jumps:?}\n{log}"
-    );
+    assert!(counter(&log, "safe-torque samples ") >= 50, "{log}");
+    // The restarted node catches again: the arm is held at the end, whether the gap was short
+    // enough for κ_u to keep it (measured: a 123 ms gap, no jump) or it fell (rule 8) and the
+    // swing-up caught it again.
     assert_held(&log);
 }
