@@ -1263,7 +1263,7 @@ impl Stage for ObserverNode {
                 pendubot_core::stages::Bridge::Predicted(n) => self.predicted += n,
                 pendubot_core::stages::Bridge::Restarted(n) => {
                     self.restarts += 1;
-                    warn_limited!("{n} measurements missing before sample {k}: too long to predict through, restarting from this measurement");
+                    warn_limited!("{n} measurements missing before sample {k}: too long to predict through: the observer starts over at this measurement");
                 }
             }
         }
@@ -1276,7 +1276,7 @@ impl Stage for ObserverNode {
     fn label(&self) -> String {
         if self.realtime {
             format!(
-                "{}; missing measurements predicted through {}, restarts {}",
+                "{}; missing measurements predicted through {}, started over {}",
                 self.stage.observer_name(),
                 self.predicted,
                 self.restarts
