@@ -882,6 +882,11 @@ mod tests {
                 .starts_with("containers.a.cpu_affinity")
         );
         assert!(err("plant: { deadline_slack: 1.5 }\n").starts_with("plant.deadline_slack"));
+        assert_eq!(
+            err("plant: { horizon_periods: 33 }\n"),
+            "plant.horizon_periods: 33: expected 0..=32 samples"
+        );
+        assert!(parse(&format!("{BASE}plant: {{ horizon_periods: 0 }}\n")).is_ok());
         assert!(
             serde_yaml::from_str::<LaunchConfig>(&format!(
                 "{BASE}containers:\n  a: {{ nodes: [plant], prio: 3 }}\n"
