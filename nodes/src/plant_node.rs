@@ -57,6 +57,9 @@ struct Report {
     published: u64,
     /// Samples integrated by the driver.
     steps: u64,
+    /// The largest |torque| written to the driver, and non-finite torques written (none).
+    max_abs_torque: f64,
+    non_finite_written: u64,
     /// Heap allocations on the loop path of this thread (driver read/write, the in-process
     /// chain of the container's stages, the command hand-off, safety), and the samples counted.
     loop_allocations: u64,
@@ -154,6 +157,7 @@ pub struct PlantSnap {
     saturated: u64,
     non_finite: u64,
     stale: u64,
+    horizon: u64,
     missed: u64,
     late_ticks: u64,
     timeouts: u64,
@@ -194,6 +198,7 @@ impl PlantSnap {
             saturated: c.saturated,
             non_finite: c.non_finite,
             stale: c.stale,
+            horizon: c.horizon,
             missed: r.missed_deadlines,
             late_ticks: r.late_ticks,
             timeouts: r.timeouts,
@@ -222,8 +227,8 @@ impl PlantSnap {
             );
         } else {
             line += &format!(
-                ", missed deadlines {}, late ticks {}",
-                self.missed, self.late_ticks
+                ", missed deadlines {}, late ticks {}, horizon samples {}",
+                self.missed, self.late_ticks, self.horizon
             );
         }
         if self.driver_errors > 0 {
@@ -264,6 +269,7 @@ impl PlantSnap {
             kv("saturated", self.saturated.to_string()),
             kv("non_finite_rejected", self.non_finite.to_string()),
             kv("safe_torque_samples", self.stale.to_string()),
+            kv("horizon_samples", self.horizon.to_string()),
             kv("missed_deadlines", self.missed.to_string()),
             kv("timeouts", self.timeouts.to_string()),
             kv("republications", self.retries.to_string()),
@@ -367,7 +373,12 @@ pub fn run(
             sc.plant.hardware.torque_limit,
             p.watchdog_periods,
             p.safe_torque,
-        ),
+        )
+        .with_horizon(if setup.lockstep() {
+            0
+        } else {
+            p.horizon_periods
+        }),
         report: Report::default(),
         stop,
     };
@@ -436,6 +447,10 @@ pub fn run(
     } else {
         info!("{}; {}", snap.summary(false), report.gaps.summary(sc.ts));
     }
+    info!(
+        "torque written to the driver: max |u| {:.4} N·m (limit {}), non-finite {}",
+        report.max_abs_torque, sc.plant.hardware.torque_limit, report.non_finite_written
+    );
     if crate::alloc_probe::installed() {
         info!(
             "loop path: {} heap allocations over {} samples ({} layout)",
@@ -539,6 +554,13 @@ fn read(driver: &mut dyn Driver, k: u64, r: &mut Report) -> Option<[f64; 2]> {
 
 /// Commands the motor; an error is counted and reported (rate-limited).
 fn write(driver: &mut dyn Driver, k: u64, u: f64, r: &mut Report) -> f64 {
+    // What reached the actuator, for the fault reports: the largest |torque| and any
+    // non-finite value (the safety layer lets none through).
+    if u.is_finite() {
+        r.max_abs_torque = r.max_abs_torque.max(u.abs());
+    } else {
+        r.non_finite_written += 1;
+    }
     match driver.write(u) {
         Ok(applied) => {
             r.steps += 1;
@@ -753,7 +775,7 @@ fn take_commands(
 ) {
     for i in 0..host.inbox.len() {
         let c = host.inbox[i];
-        if safety.on_command(c.k, c.torque).is_err() {
+        if safety.on_command_with(c.k, c.torque, &c.horizon).is_err() {
             warn_limited!("sample {}: non-finite torque {} rejected", c.k, c.torque);
             continue;
         }
@@ -898,7 +920,7 @@ fn realtime(pl: &mut PlantLoop) -> bool {
                 in_watchdog = true;
                 if let Some(s) = watchdog_limit.allow(Instant::now()) {
                     warn!(
-                        "watchdog: at tick {k} the newest command answers sample {}: applying the safe torque {} (held at most {} periods){s}",
+                        "watchdog: at tick {k} the newest command answers sample {}: applying the safe torque {} (its horizon used up or none; held at most {} periods){s}",
                         safety.latest_sample().map_or("none".to_string(), |s| s.to_string()),
                         p.safe_torque,
                         p.watchdog_periods
