@@ -5,7 +5,7 @@
 //! node died (RustDDS 0.15.1 lost its event-loop and discovery threads on the EINTR that
 //! SIGCONT causes; vendor/rustdds/PATCHES.md). Always inside a private loopback-only network
 //! namespace (tools/netns-run). Assertions are on resumption and survival, not on tight timing.
-//! The lockstep graph goes on after a stopped observer too.
+//! In lockstep, sim time waits for a stopped observer: the result is the offline run's.
 
 mod common;
 use common::*;
@@ -366,17 +366,30 @@ fn every_node_survives_sigstop_and_sigcont_and_commands_resume() {
     assert!(long >= 2, "{summary}");
 }
 
-/// Lockstep: the observer stopped for 2.5 s, longer than two of the plant's 1 s command
-/// timeouts, misses samples (the plant applies the safe torque to them, reported) and then the
-/// graph goes on in lockstep: two or three timeouts, not one per sample for the rest of the run
-/// (the observer used to wait for a status of a sample it never estimated, its 1 s wait
-/// restarted by every re-publication).
+/// Lockstep: the observer stopped for 2.5 s. Sim time waits for it: the plant holds the
+/// sample, reports the stall while it lasts (every second) and when it ends, no sample times
+/// out (no safe torque), every node goes on to the end, and the run is the offline run exactly
+/// (jumps and final state).
 #[test]
-fn lockstep_graph_goes_on_after_sigstop_of_the_observer() {
+fn lockstep_graph_waits_for_a_stopped_observer_and_equals_the_offline_run() {
     let _g = serial();
+    // The default scenario, 15 s, as a file the offline run reads too.
+    let root = repo_root().canonicalize().unwrap();
+    let scenario = scratch_dir("pause-ls-scenario").join("scenario.yaml");
+    let text = std::fs::read_to_string(root.join("launch-configs/scenarios/swing-up-from-rest.yaml"))
+        .unwrap()
+        .replace("duration: 12.0", "duration: 15.0")
+        .replace(
+            "design: ../designs/p1.design.yaml",
+            &format!("design: {}", root.join("launch-configs/designs/p1.design.yaml").display()),
+        );
+    std::fs::write(&scenario, text).unwrap();
     let cfg = launch_config(
         "pause-ls",
-        "name: pause\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nduration: 15.0\nscenario: ROOT/launch-configs/scenarios/swing-up-from-rest.yaml\n",
+        &format!(
+            "name: pause\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nscenario: {}\n",
+            scenario.display()
+        ),
     );
     let mut launch = Launch::start(&cfg);
     launch.wait_for("plant: 30000 samples", Duration::from_secs(60));
@@ -397,17 +410,21 @@ fn lockstep_graph_goes_on_after_sigstop_of_the_observer() {
         .lines()
         .find(|l| l.contains("plant: loop latency"))
         .unwrap_or_else(|| panic!("no plant summary:\n{log}"));
-    for l in log.lines().filter(|l| {
-        l.contains("no torque command for sample") || l.contains("no supervisor status")
-    }) {
+    for l in log.lines().filter(|l| l.contains("lockstep: sample")) {
         eprintln!("{l}");
     }
     eprintln!("{summary}");
     let timeouts: u64 = number(after(summary, "timeouts "));
+    assert_eq!(timeouts, 0, "lockstep waits, it does not time out: {summary}\n{log}");
+    let stale: u64 = number(after(summary, "safe-torque samples "));
+    assert_eq!(stale, 0, "{summary}");
+    let stalls: u64 = number(after(summary, "stalls "));
+    assert!(stalls >= 1, "the stop was a stall: {summary}");
     assert!(
-        (2..=4).contains(&timeouts),
-        "the 2.5 s stop should cost two or three samples their command, not more: {summary}\n{log}"
+        log.contains("has waited 2 s for its torque command"),
+        "the stall is reported while it lasts:\n{log}"
     );
+    assert!(log.contains("answered after a stall of 2."), "{log}");
     // Every node went on to the end (each reports its count of samples at exit).
     for node in ["observer", "supervisor"] {
         let line = log
@@ -415,6 +432,27 @@ fn lockstep_graph_goes_on_after_sigstop_of_the_observer() {
             .find(|l| l.contains(&format!("{node}: ")) && l.contains(" samples, input hop"))
             .unwrap_or_else(|| panic!("no summary of {node}:\n{log}"));
         let n: u64 = number(after(line, &format!("{node}: ")));
-        assert!(n + 10 >= 30_000, "{node} stopped early: {line}");
+        assert_eq!(n, 30_000, "{node} stepped every sample once: {line}");
     }
+    // The offline run of the same scenario, exactly.
+    let (off, _) = pendubot_json(&["sim", scenario.to_str().unwrap(), "--json", "--no-output"]);
+    assert_eq!(logged_jumps(&log), offline_jumps(&off), "jumps differ from the offline run");
+    let fin: Vec<f64> = off["final_state"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let line = log
+        .lines()
+        .find(|l| l.contains("plant: final true state ["))
+        .unwrap_or_else(|| panic!("no final state:\n{log}"));
+    let logged: Vec<f64> = after(line, "final true state [")
+        .split_once(']')
+        .unwrap()
+        .0
+        .split(", ")
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(logged, fin, "final state differs from the offline run");
 }

@@ -12,6 +12,8 @@ use std::process::Command;
 
 const TS_NS: i64 = 500_000; // swing-up-from-rest: Ts = 0.5 ms
 
+/// One DDS copy of each lockstep sample (the default sends two, from two writers, against
+/// random loss; the bag would hold both): the counts below are of publications.
 fn launch_config(dir: &Path, duration: f64, record: &str) -> std::path::PathBuf {
     let root = repo_root().canonicalize().unwrap();
     let cfg = dir.join("launch.yaml");
@@ -19,7 +21,8 @@ fn launch_config(dir: &Path, duration: f64, record: &str) -> std::path::PathBuf 
         &cfg,
         format!(
             "name: record-test\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\n\
-             scenario: {}/launch-configs/scenarios/swing-up-from-rest.yaml\nduration: {duration}\n{record}",
+             scenario: {}/launch-configs/scenarios/swing-up-from-rest.yaml\nduration: {duration}\n\
+             plant: {{ lockstep_copies: 1 }}\n{record}",
             root.display()
         ),
     )

@@ -138,12 +138,21 @@ fn default_max_restarts() -> u32 {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlantParams {
-    /// Lockstep: how long to wait for the command of a sample before applying the safe torque
-    /// (reported, never silent) [s].
-    pub command_timeout_s: f64,
-    /// Lockstep: re-publish the joint states of a sample if no command came within this [s]
-    /// (covers discovery races and lost samples; downstream nodes answer duplicates from cache).
+    /// Lockstep: give up on the command of a sample after this long and apply the safe torque
+    /// (reported, never silent) [s]. Absent (the default): wait as long as it takes — sim time
+    /// does not advance while a node is away, the stall is reported every second.
+    pub command_timeout_s: Option<f64>,
+    /// Lockstep: the longest interval between two re-publications of a sample whose command has
+    /// not come (the cap of the adaptive retry interval, and the interval before the loop's
+    /// round trip is known) [s]. Downstream nodes answer re-publications from their caches.
     pub retry_interval_s: f64,
+    /// Lockstep: the shortest re-publication interval [s]; the interval adapts to the measured
+    /// loss-free round trip (smoothed round trip + 4 × its deviation, as TCP's RTO).
+    pub retry_min_s: f64,
+    /// Lockstep: each loop sample that goes to another process is sent this many times over
+    /// DDS (1..=4), so that a random loss rarely costs a re-publication; a copy arriving right
+    /// after the first is left unanswered, so nothing is stepped or answered twice.
+    pub lockstep_copies: u32,
     /// Commands older than this many periods are stale: the driver applies the safe torque.
     pub watchdog_periods: u32,
     /// Torque applied when there is no valid fresh command [N·m].
@@ -167,8 +176,10 @@ pub struct PlantParams {
 impl Default for PlantParams {
     fn default() -> Self {
         Self {
-            command_timeout_s: 1.0,
+            command_timeout_s: None,
             retry_interval_s: 0.05,
+            retry_min_s: 0.001,
+            lockstep_copies: 2,
             watchdog_periods: 2,
             safe_torque: 0.0,
             publish_true_state: true,
@@ -441,13 +452,31 @@ impl LaunchConfig {
         }
         let p = &self.plant;
         for (key, v, lo) in [
-            ("plant.command_timeout_s", p.command_timeout_s, 1e-4),
+            (
+                "plant.command_timeout_s",
+                p.command_timeout_s.unwrap_or(1.0),
+                1e-4,
+            ),
             ("plant.retry_interval_s", p.retry_interval_s, 1e-4),
+            ("plant.retry_min_s", p.retry_min_s, 1e-5),
             ("plant.startup_timeout_s", p.startup_timeout_s, 0.1),
         ] {
             if !(v.is_finite() && v >= lo && v <= 600.0) {
                 bail!("{key}: {v}: expected {lo} <= value <= 600 s");
             }
+        }
+        if !(1..=4).contains(&p.lockstep_copies) {
+            bail!(
+                "plant.lockstep_copies: {}: expected 1..=4 copies of each loop sample",
+                p.lockstep_copies
+            );
+        }
+        if p.retry_min_s > p.retry_interval_s {
+            bail!(
+                "plant.retry_min_s: {}: expected at most plant.retry_interval_s ({})",
+                p.retry_min_s,
+                p.retry_interval_s
+            );
         }
         if !(p.startup_delay_s.is_finite() && (0.0..=60.0).contains(&p.startup_delay_s)) {
             bail!(

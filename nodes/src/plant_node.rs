@@ -3,9 +3,15 @@
 //! the torque command through the safety layer. It is the clock of its process: publishing a
 //! sample runs the process's other nodes in-process (`runner::Host`).
 //!
-//! Lockstep: sample k is published, the node waits for the torque command answering k
-//! (re-publishing k every `retry_interval_s`; downstream nodes answer duplicates from cache),
-//! then advances. No command within `command_timeout_s` → the safe torque, reported.
+//! Lockstep: sample k is published, the node waits for the torque command answering k, then
+//! advances. Until it comes, k is re-published after an adaptive interval (the measured
+//! loss-free round trip: smoothed + 4 × deviation, as TCP's RTO, within `retry_min_s` ..
+//! `retry_interval_s`, doubling after two unanswered re-publications); every downstream node
+//! answers a re-publication from its cache, so a message lost at any hop costs one interval and
+//! no stage runs twice. Sim time does not advance while the graph does not answer (a stopped,
+//! restarting or cut-off node): the stall is reported every second (log and /diagnostics) and
+//! the run stays the offline run. `command_timeout_s` (absent by default) gives up on a sample
+//! after that long: the safe torque, reported.
 //! Real time: a tick every Ts; at tick k the interval [k−1, k] is integrated with the newest
 //! command the watchdog accepts (ZOH), then sample k is published. A command for k−1 that has not
 //! arrived by tick k (plus `plant.deadline_slack` of a period while a command from another
@@ -30,6 +36,110 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use tracing::{error, info, warn};
 
+/// How often a lockstep stall (no command for the current sample) is reported.
+const STALL_REPORT: Duration = Duration::from_secs(1);
+
+/// The lockstep re-publication interval: RFC 6298's retransmission timeout over the round
+/// trips of samples answered at their first publication (Karn: re-published samples are not
+/// measured), bounded by `retry_min_s` and `retry_interval_s`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct RetryTimer {
+    min: f64,
+    max: f64,
+    srtt: Option<f64>,
+    rttvar: f64,
+}
+
+impl RetryTimer {
+    pub(crate) fn new(min_s: f64, max_s: f64) -> Self {
+        Self {
+            min: min_s,
+            max: max_s,
+            srtt: None,
+            rttvar: 0.0,
+        }
+    }
+    /// A round trip [s] of a sample answered at its first publication.
+    pub(crate) fn measured(&mut self, rtt: f64) {
+        match self.srtt {
+            None => {
+                self.srtt = Some(rtt);
+                self.rttvar = rtt / 2.0;
+            }
+            Some(s) => {
+                self.rttvar = 0.75 * self.rttvar + 0.25 * (s - rtt).abs();
+                self.srtt = Some(0.875 * s + 0.125 * rtt);
+            }
+        }
+    }
+    /// The wait before re-publication number `n + 1` of a sample (`n` made so far): the RTO,
+    /// doubled from the third on (a node away, a blackout), never beyond the cap.
+    pub(crate) fn interval(&self, n: u32) -> Duration {
+        let rto = self
+            .srtt
+            .map_or(self.max, |s| (s + 4.0 * self.rttvar).clamp(self.min, self.max));
+        let backoff = 2f64.powi(n.saturating_sub(1).min(16) as i32);
+        Duration::from_secs_f64((rto * backoff).min(self.max))
+    }
+}
+
+/// Lockstep: the DDS writers of the loop topics the plant's process does not publish itself. A
+/// writer that appears during a stall (the graph did not answer for a second) is a node that
+/// restarted (or a foreign writer): the plant says so, because a restarted node starts from a
+/// fresh state. Writers discovered outside a stall (late discovery at start-up) are only noted.
+struct WriterWatch {
+    dp: rustdds::DomainParticipant,
+    /// The plant's own participant (its writers are left out).
+    own: rustdds::GUID,
+    /// DDS topic name and the node kind that publishes it.
+    topics: Vec<(String, &'static str)>,
+    known: Vec<rustdds::GUID>,
+}
+
+impl WriterWatch {
+    fn new(ctx: &ros2_client::Context, ns: &str) -> Self {
+        use rustdds::RTPSEntity;
+        let dp = ctx.domain_participant();
+        let own = dp.guid();
+        let topics = [
+            (topics::STATE_ESTIMATE.0, "an observer"),
+            (topics::STATUS.0, "a supervisor"),
+            (topics::TORQUE_COMMAND.0, "a controller"),
+        ]
+        .iter()
+        .map(|(t, who)| (format!("rt{}", dds::topic_name(ns, t)), *who))
+        .collect();
+        Self {
+            dp,
+            own,
+            topics,
+            known: Vec::new(),
+        }
+    }
+    /// Looks at the discovered writers; returns how many new ones appeared, each reported if
+    /// `stalled`.
+    fn check(&mut self, k: u64, stalled: bool) -> u64 {
+        let mut new = 0;
+        for w in self.dp.discovered_writers() {
+            let d = &w.publication_topic_data;
+            if d.key.prefix == self.own.prefix || self.known.contains(&d.key) {
+                continue;
+            }
+            let Some((topic, who)) = self.topics.iter().find(|(t, _)| *t == d.topic_name) else {
+                continue;
+            };
+            self.known.push(d.key);
+            if stalled {
+                new += 1;
+                warn!(
+                    "lockstep: a new writer of {topic} appeared at sample {k}: {who} node restarted (it lost its state: from here the run is no longer the offline run) or a foreign node publishes there"
+                );
+            }
+        }
+        new
+    }
+}
+
 /// Publication instants kept for latency matching (real time).
 const RING: usize = 64;
 /// Edges of the loop-latency histogram on /diagnostics [µs]: [0, 50), [50, 100), … , ≥ 3200.
@@ -48,6 +158,14 @@ struct Report {
     missed_deadlines: u64,
     timeouts: u64,
     retries: u64,
+    /// Lockstep: stalls (a sample that waited at least `STALL_REPORT` for its command), the
+    /// longest one and the one open now [s], new writers on the loop topics (restarted nodes).
+    stalls: u64,
+    longest_stall_s: f64,
+    stall_open_s: f64,
+    new_writers: u64,
+    /// Lockstep: the current first re-publication interval [s].
+    retry_s: f64,
     ignored_commands: u64,
     late_ticks: u64,
     disturbances: u64,
@@ -99,6 +217,8 @@ struct PlantLoop<'a> {
     safety: Safety,
     report: Report,
     stop: &'a AtomicBool,
+    /// Lockstep: new writers on the loop topics (restarted nodes).
+    watch: Option<WriterWatch>,
 }
 
 type Parts<'s> = (
@@ -157,6 +277,11 @@ pub struct PlantSnap {
     late_ticks: u64,
     timeouts: u64,
     retries: u64,
+    stalls: u64,
+    longest_stall_s: f64,
+    stall_open_s: f64,
+    new_writers: u64,
+    retry_s: f64,
     published: u64,
     disturbances: u64,
     driver_errors: u64,
@@ -192,6 +317,11 @@ impl PlantSnap {
             late_ticks: r.late_ticks,
             timeouts: r.timeouts,
             retries: r.retries,
+            stalls: r.stalls,
+            longest_stall_s: r.longest_stall_s,
+            stall_open_s: r.stall_open_s,
+            new_writers: r.new_writers,
+            retry_s: r.retry_s,
             published: r.published,
             disturbances: r.disturbances,
             driver_errors: r.driver_errors,
@@ -211,8 +341,14 @@ impl PlantSnap {
         );
         if lockstep {
             line += &format!(
-                ", timeouts {}, re-publications {}, joint_states published {}",
-                self.timeouts, self.retries, self.published
+                ", timeouts {}, re-publications {}, joint_states published {}, stalls {} (longest {:.2} s), new loop writers {}, retry interval {:.2} ms",
+                self.timeouts,
+                self.retries,
+                self.published,
+                self.stalls,
+                self.longest_stall_s,
+                self.new_writers,
+                self.retry_s * 1e3
             );
         } else {
             line += &format!(
@@ -254,6 +390,11 @@ impl PlantSnap {
             kv("missed_deadlines", self.missed.to_string()),
             kv("timeouts", self.timeouts.to_string()),
             kv("republications", self.retries.to_string()),
+            kv("lockstep_stalls", self.stalls.to_string()),
+            kv("lockstep_stall_open_s", format!("{:.1}", self.stall_open_s)),
+            kv("lockstep_longest_stall_s", format!("{:.2}", self.longest_stall_s)),
+            kv("lockstep_retry_interval_ms", format!("{:.2}", self.retry_s * 1e3)),
+            kv("new_loop_writers", self.new_writers.to_string()),
             kv("disturbances", self.disturbances.to_string()),
             kv("driver_errors", self.driver_errors.to_string()),
             kv(
@@ -275,9 +416,21 @@ impl PlantSnap {
                 self.gap_from_tick
             )
         });
+        let stall_now = (lockstep && self.stall_open_s > 0.0).then(|| {
+            format!(
+                "lockstep stalled: no torque command for the current sample for {:.0} s (sim time held at {:.4} s); ",
+                self.stall_open_s, self.t
+            )
+        });
+        let stale_now = stale_now.or(stall_now);
         let level = if stale_now.is_some() {
             DiagnosticStatus::ERROR
-        } else if self.timeouts > 0 || self.missed > 0 || self.driver_errors > 0 {
+        } else if self.timeouts > 0
+            || self.missed > 0
+            || self.driver_errors > 0
+            || self.new_writers > 0
+            || self.stalls > 0
+        {
             DiagnosticStatus::WARN
         } else {
             DiagnosticStatus::OK
@@ -336,6 +489,9 @@ pub fn run(
         ),
         report: Report::default(),
         stop,
+        watch: setup
+            .lockstep()
+            .then(|| WriterWatch::new(&ep.ctx, &ns)),
     };
     // Every controller node is known before the loop: counting its commands never allocates.
     for (node_name, spec) in &setup.launch.config.nodes {
@@ -579,9 +735,10 @@ fn serve_disturbances(setup: &Setup, io: &Io, driver: &mut dyn Driver, report: &
 }
 
 fn lockstep(pl: &mut PlantLoop) -> bool {
+    let mut watch = pl.watch.take();
     let (setup, host, io, driver, safety, report, stop) = pl.parts();
     let p = &setup.launch.config.plant;
-    let retry = Duration::from_secs_f64(p.retry_interval_s);
+    let mut timer = RetryTimer::new(p.retry_min_s, p.retry_interval_s);
     let mut effort = 0.0;
     let n = setup.samples();
     let mut last_diag = Instant::now();
@@ -605,13 +762,18 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
         report.published += 1;
         host.publish(sample);
         meter.end(report);
-        let timeout = Duration::from_secs_f64(if k == 0 {
-            p.startup_timeout_s
+        // Sample 0 waits for discovery (up to `startup_timeout_s`); the others as long as it
+        // takes unless `command_timeout_s` is set.
+        let give_up = if k == 0 {
+            Some(p.startup_timeout_s)
         } else {
             p.command_timeout_s
-        });
+        }
+        .map(Duration::from_secs_f64);
         let mut last_send = t_pub;
+        let mut resent = 0u32;
         let mut answered = false;
+        let mut next_report = t_pub + STALL_REPORT;
         loop {
             host.pump();
             let meter = AllocMeter::begin();
@@ -632,9 +794,10 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
                 }
                 if safety.on_command(k, c.torque).is_ok() {
                     // Sample 0 waits for discovery and re-sent samples wait for a retry: neither
-                    // is a loop latency.
-                    if k > 0 && last_send == t_pub {
+                    // is a loop latency (nor a round trip the retry interval learns from).
+                    if k > 0 && resent == 0 {
                         report.latency.record((c.rx_wall - wall_pub).max(0) as u64);
+                        timer.measured(t_pub.elapsed().as_secs_f64());
                     }
                     answered = true;
                 }
@@ -645,21 +808,61 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
                 break;
             }
             let now = Instant::now();
-            if now - t_pub >= timeout {
+            if let Some(g) = give_up.filter(|g| now - t_pub >= *g) {
                 report.timeouts += 1;
-                warn_limited!("no torque command for sample {k} (t = {:.4} s) within {:.3} s: applying the safe torque {}", setup.clock.t(k), timeout.as_secs_f64(), p.safe_torque);
+                warn_limited!("no torque command for sample {k} (t = {:.4} s) within {:.3} s: applying the safe torque {}", setup.clock.t(k), g.as_secs_f64(), p.safe_torque);
                 break;
             }
-            if now - last_send >= retry {
+            if k > 0 && now >= next_report {
+                // Sim time is held: say so, in the log and on /diagnostics, every second.
+                let waited = (now - t_pub).as_secs_f64();
+                report.stall_open_s = waited;
+                if let Some(w) = watch.as_mut() {
+                    report.new_writers += w.check(k, true);
+                }
+                warn!(
+                    "lockstep: sample {k} (t = {:.4} s) has waited {waited:.0} s for its torque command ({resent} re-publications): sim time is held until the graph answers (a node stopped, restarting or cut off?)",
+                    setup.clock.t(k)
+                );
+                report.retry_s = timer.interval(0).as_secs_f64();
+                let snap = PlantSnap::of(report, safety, driver.time(), setup.clock.ts, host.layout, false);
+                host.plant_diagnostics(snap, false);
+                next_report = now + STALL_REPORT;
+            }
+            if now - last_send >= timer.interval(resent) {
                 report.published += 1;
                 host.republish(sample);
                 report.retries += 1;
+                resent += 1;
                 last_send = now;
             }
-            let wake = (last_send + retry)
-                .min(t_pub + timeout)
+            let mut wake = (last_send + timer.interval(resent))
+                .min(next_report)
                 .min(host.next_wake(now));
+            if let Some(g) = give_up {
+                wake = wake.min(t_pub + g);
+            }
             host.reactor.wait(wake);
+        }
+        if k == 0 {
+            // The writers known once the graph answered the first sample.
+            if let Some(w) = watch.as_mut() {
+                w.check(0, false);
+            }
+        }
+        let waited = t_pub.elapsed().as_secs_f64();
+        if k > 0 && waited >= STALL_REPORT.as_secs_f64() {
+            if let Some(w) = watch.as_mut() {
+                report.new_writers += w.check(k, true);
+            }
+            report.stalls += 1;
+            report.longest_stall_s = report.longest_stall_s.max(waited);
+            report.stall_open_s = 0.0;
+            if answered {
+                info!(
+                    "lockstep: sample {k} answered after a stall of {waited:.2} s ({resent} re-publications); the run goes on unchanged"
+                );
+            }
         }
         let meter = AllocMeter::begin();
         // Lockstep applies only the command of this very sample.
@@ -675,9 +878,18 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
         if k > 0 {
             report.counted_samples += 1;
         }
+        meter.end(report);
+        if last_diag.elapsed() >= Duration::from_secs(1) {
+            if let Some(w) = watch.as_mut() {
+                w.check(k, false);
+            }
+            report.retry_s = timer.interval(0).as_secs_f64();
+        }
+        let meter = AllocMeter::begin();
         diagnostics_1hz(setup.clock.ts, host, report, safety, driver, &mut last_diag);
         meter.end(report);
     }
+    report.retry_s = timer.interval(0).as_secs_f64();
     true
 }
 

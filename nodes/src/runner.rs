@@ -43,6 +43,10 @@ const IDLE_WAKE: Duration = Duration::from_millis(100);
 const MIRROR_QUEUE: usize = 1024;
 /// How often the mirror thread looks at its queue.
 const MIRROR_PERIOD: Duration = Duration::from_millis(1);
+/// Lockstep: a duplicate input arriving this soon after the node sent its answer is one of the
+/// redundant copies (`plant.lockstep_copies`), left unanswered; re-publications come at least
+/// `plant.retry_min_s` apart (and the reactor's wait is 1 ms at the least).
+const COPY_HOLDOFF: Duration = Duration::from_micros(200);
 /// Commands a local plant can receive between two of its ticks.
 const INBOX: usize = 256;
 pub const JOINTS: [&str; 2] = ["shoulder", "elbow"];
@@ -149,7 +153,10 @@ pub trait Stage: Send {
         true
     }
     /// Lockstep: whether input sample `k` can be stepped now (the observer needs the status of
-    /// k − 1); the host waits up to 1 s, then steps anyway with a warning.
+    /// k − 1). The host holds the sample until it can (sim time does not advance meanwhile) and
+    /// asks again for what it waits on: each arrival of the held sample re-sends this node's
+    /// output of k − 1, which downstream nodes answer from their caches (the status of k − 1
+    /// among the answers).
     fn ready(&self, _k: u64) -> bool {
         true
     }
@@ -178,6 +185,9 @@ struct NodeStats {
     /// Input samples that never arrived (gaps in k; real time only, lockstep re-sends).
     skipped: u64,
     duplicates: u64,
+    /// Lockstep: outputs of the previous sample re-sent to recover a lost dependency (the
+    /// observer's supervisor status).
+    rerequests: u64,
 }
 
 impl NodeStats {
@@ -188,6 +198,7 @@ impl NodeStats {
             processed: 0,
             skipped: 0,
             duplicates: 0,
+            rerequests: 0,
         }
     }
     fn input(&mut self, hop: Option<u64>, k: u64, last: Option<u64>) {
@@ -205,6 +216,7 @@ impl NodeStats {
             processed: self.processed,
             skipped: self.skipped,
             duplicates: self.duplicates,
+            rerequests: self.rerequests,
         }
     }
 }
@@ -217,18 +229,23 @@ pub struct NodeSnap {
     processed: u64,
     skipped: u64,
     duplicates: u64,
+    rerequests: u64,
 }
 
 impl NodeSnap {
     fn summary(&self) -> String {
-        format!(
+        let mut line = format!(
             "{} samples, input hop latency {}, stage cost {}, skipped {}, duplicates answered {}",
             self.processed,
             self.hop.summary(),
             self.cost.summary(),
             self.skipped,
             self.duplicates
-        )
+        );
+        if self.rerequests > 0 {
+            line += &format!(", re-requests {}", self.rerequests);
+        }
+        line
     }
 }
 
@@ -295,11 +312,17 @@ struct SyncPubs {
     status: Option<Publisher<SupervisorStatus>>,
     /// By host node index.
     commands: Vec<Option<Publisher<TorqueCommand>>>,
+    /// Lockstep: second writers of the same topics that send a redundant copy of each sample
+    /// (`plant.lockstep_copies`). A second *writer*, because RustDDS coalesces the samples
+    /// queued in one writer into one datagram, which one loss would take whole.
+    copy: Option<Box<SyncPubs>>,
 }
 
 impl SyncPubs {
+    /// Publishes `s` (and its redundant copies: lockstep sends each loop sample more than once
+    /// so that a random loss rarely costs a re-publication).
     fn publish(&self, c: &Convert, s: &Sample) -> bool {
-        match *s {
+        let sent = match *s {
             Sample::Joints { k, y, effort, .. } => self.joints.as_ref().is_some_and(|p| {
                 dds::send(p, c.joints(k, y, effort), "joint_states");
                 true
@@ -329,7 +352,11 @@ impl SyncPubs {
                     dds::send(p, c.command(k, torque, law, from), "torque_command");
                     true
                 }),
+        };
+        if let Some(copy) = &self.copy {
+            copy.publish(c, s);
         }
+        sent
     }
 }
 
@@ -472,6 +499,7 @@ impl Mirror {
                     kv("processed", snap.processed.to_string()),
                     kv("skipped", snap.skipped.to_string()),
                     kv("duplicates_answered", snap.duplicates.to_string()),
+                    kv("rerequests", snap.rerequests.to_string()),
                     kv("final", last.to_string()),
                 ]);
                 let status = DiagnosticStatus {
@@ -523,32 +551,61 @@ struct Hosted {
     run_broken: bool,
     pending: Option<(Sample, Option<u64>, Instant)>,
     waited_warned: bool,
+    lockstep: bool,
+    /// Lockstep: the first input sample offered (a node whose first step is a later sample
+    /// joined a run under way: restarted).
+    first_seen: Option<u64>,
+    /// When this node last sent its output of sample k (fresh or from cache): a copy of an input
+    /// arriving within `COPY_HOLDOFF` of it is a redundant copy, not a re-publication.
+    last_out: Option<(u64, Instant)>,
+    /// Redundant copies of inputs left unanswered.
+    copies_dropped: u64,
 }
 
 impl Hosted {
     /// An input sample; returns the output to emit and whether it is new (not a duplicate).
+    ///
+    /// Only a new sample is shown to the stage (`serves`): a late duplicate of an older sample
+    /// must not end a controller's stretch (that would restart its law: not the offline run).
     fn offer(&mut self, s: Sample, hop: Option<u64>, lockstep: bool) -> Option<(Sample, bool)> {
-        if !self.stage.serves(&s) {
-            self.run_broken = true;
-            return None;
-        }
         let k = s.k();
+        if lockstep && self.first_seen.is_none() {
+            self.first_seen = Some(k);
+        }
         match classify(k, self.last) {
             Step::Duplicate => {
                 let c = self.cached?;
+                if self.just_sent(k) {
+                    self.copies_dropped += 1;
+                    return None;
+                }
                 self.stats.duplicates += 1;
+                self.last_out = Some((k, Instant::now()));
                 Some((c, false))
             }
             Step::Old => None,
             Step::New => {
+                if !self.stage.serves(&s) {
+                    self.run_broken = true;
+                    return None;
+                }
                 if self.pending.as_ref().is_some_and(|(p, _, _)| p.k() > k) {
                     return None;
                 }
                 if lockstep && !self.stage.ready(k) {
                     if self.pending.as_ref().is_none_or(|(p, _, _)| p.k() < k) {
                         self.pending = Some((s, hop, Instant::now()));
+                        self.waited_warned = false;
                     }
-                    return None;
+                    // What it waits on answers the previous sample: re-send this node's output
+                    // of k − 1 (answered from the caches downstream, so nothing runs twice).
+                    let again = self.cached.filter(|c| c.k() + 1 == k)?;
+                    if self.just_sent(k - 1) {
+                        return None;
+                    }
+                    self.stats.rerequests += 1;
+                    self.last_out = Some((k - 1, Instant::now()));
+                    return Some((again, false));
                 }
                 self.pending = None;
                 self.process(s, hop)
@@ -556,8 +613,23 @@ impl Hosted {
         }
     }
 
+    /// Whether the output of sample `k` was sent less than `COPY_HOLDOFF` ago.
+    fn just_sent(&self, k: u64) -> bool {
+        self.last_out
+            .is_some_and(|(o, t)| o == k && t.elapsed() < COPY_HOLDOFF)
+    }
+
     fn process(&mut self, s: Sample, hop: Option<u64>) -> Option<(Sample, bool)> {
         let k = s.k();
+        if self.lockstep && self.last.is_none() && k > 0 && self.first_seen == Some(k) {
+            // Its first input was stepped at once: the samples before it were stepped by a
+            // process that is gone (a controller that joins late but serves later samples
+            // only, or a late discovery, is not this).
+            warn!(
+                "{}: the first input sample is {k}: this node joined a lockstep run under way (restarted) and starts from a fresh state: from here the run is no longer the offline run",
+                self.name
+            );
+        }
         self.stats
             .input(hop, k, if self.run_broken { None } else { self.last });
         self.run_broken = false;
@@ -570,6 +642,7 @@ impl Hosted {
         }
         self.cached = Some(out);
         self.last = Some(k);
+        self.last_out = Some((k, Instant::now()));
         Some((out, true))
     }
 }
@@ -797,6 +870,10 @@ impl Host {
                 run_broken: false,
                 pending: None,
                 waited_warned: false,
+                lockstep: setup.lockstep(),
+                first_seen: None,
+                last_out: None,
+                copies_dropped: 0,
             });
         }
         let conv = Convert {
@@ -908,6 +985,49 @@ impl Host {
                 sync.commands.push(None);
                 mp.commands.push(cmd);
             }
+        }
+        // Lockstep: the writers of the redundant copies (the same topics, the same nodes).
+        let copies = if setup.lockstep() {
+            cfg.plant.lockstep_copies
+        } else {
+            1
+        };
+        let of_kind = |kind: NodeKind| {
+            members
+                .iter()
+                .find(|(_, k)| *k == kind)
+                .map(|(n, _)| n.clone())
+                .unwrap_or_default()
+        };
+        for _ in 1..copies {
+            let mut c = SyncPubs {
+                copy: sync.copy.take(),
+                ..SyncPubs::default()
+            };
+            if sync.joints.is_some() {
+                let node = ep.node(&of_kind(NodeKind::Plant))?;
+                c.joints = Some(dds::publisher(node, &ns, topics::JOINT_STATES)?);
+            }
+            if sync.estimate.is_some() {
+                let node = ep.node(&of_kind(NodeKind::Observer))?;
+                c.estimate = Some(dds::publisher(node, &ns, topics::STATE_ESTIMATE)?);
+            }
+            if sync.status.is_some() {
+                let node = ep.node(&of_kind(NodeKind::Supervisor))?;
+                c.status = Some(dds::publisher(node, &ns, topics::STATUS)?);
+            }
+            for (i, h) in nodes.iter().enumerate() {
+                let p = match sync.commands.get(i) {
+                    Some(Some(_)) => Some(dds::publisher(
+                        ep.node(&h.name)?,
+                        &ns,
+                        topics::TORQUE_COMMAND,
+                    )?),
+                    _ => None,
+                };
+                c.commands.push(p);
+            }
+            sync.copy = Some(Box::new(c));
         }
         let mirror = Mirror {
             c: conv.clone(),
@@ -1041,17 +1161,17 @@ impl Host {
         };
         let k = s.k();
         if !n.stage.ready(k) {
-            if since.elapsed() < Duration::from_secs(1) {
-                return;
-            }
-            if !n.waited_warned {
+            // Lockstep waits as long as it takes (the sample stays held; each re-publication
+            // asks again); said once per held sample after 1 s.
+            if since.elapsed() >= Duration::from_secs(1) && !n.waited_warned {
                 warn!(
-                    "{}: input sample {k} waited 1 s for what it depends on (lockstep: the supervisor status of sample {}); stepping it without",
+                    "{}: input sample {k} has waited 1 s for what it depends on (the supervisor status of sample {}); still waiting (sim time is held)",
                     n.name,
                     k.saturating_sub(1)
                 );
                 n.waited_warned = true;
             }
+            return;
         }
         n.pending = None;
         if let Some((out, fresh)) = n.process(s, hop) {
@@ -1138,6 +1258,9 @@ impl Host {
         }
         for n in &self.nodes {
             let mut line = n.stats.snap().summary();
+            if n.copies_dropped > 0 {
+                line += &format!(", redundant copies left unanswered {}", n.copies_dropped);
+            }
             let label = n.stage.label();
             if !label.is_empty() {
                 line += &format!(" ({label})");
