@@ -83,10 +83,10 @@ impl RetryTimer {
     }
 }
 
-/// Lockstep: the DDS writers of the loop topics the plant's process does not publish itself. A
-/// writer that appears during a stall (the graph did not answer for a second) is a node that
-/// restarted (or a foreign writer): the plant says so, because a restarted node starts from a
-/// fresh state. Writers discovered outside a stall (late discovery at start-up) are only noted.
+/// Lockstep: the DDS writers of the loop topics the plant's process does not publish itself.
+/// Once a participant of every other process of the launch has been seen, a writer of a new
+/// participant is a node that restarted (or a foreign writer): the plant says so, because a
+/// restarted node starts from a fresh state.
 struct WriterWatch {
     dp: rustdds::DomainParticipant,
     /// The plant's own participant (its writers are left out).
@@ -94,10 +94,14 @@ struct WriterWatch {
     /// DDS topic name and the node kind that publishes it.
     topics: Vec<(String, &'static str)>,
     known: Vec<rustdds::GUID>,
+    /// One writer of each participant seen, and how many participants (the launch's other
+    /// processes) make the graph complete.
+    participants: Vec<rustdds::GUID>,
+    expected: usize,
 }
 
 impl WriterWatch {
-    fn new(ctx: &ros2_client::Context, ns: &str) -> Self {
+    fn new(ctx: &ros2_client::Context, ns: &str, expected: usize) -> Self {
         use rustdds::RTPSEntity;
         let dp = ctx.domain_participant();
         let own = dp.guid();
@@ -114,11 +118,13 @@ impl WriterWatch {
             own,
             topics,
             known: Vec::new(),
+            participants: Vec::new(),
+            expected,
         }
     }
-    /// Looks at the discovered writers; returns how many new ones appeared, each reported if
-    /// `stalled`.
-    fn check(&mut self, k: u64, stalled: bool) -> u64 {
+    /// Looks at the discovered writers; returns how many writers of new participants appeared
+    /// after the graph was complete (each reported).
+    fn check(&mut self, k: u64) -> u64 {
         let mut new = 0;
         for w in self.dp.discovered_writers() {
             let d = &w.publication_topic_data;
@@ -129,7 +135,12 @@ impl WriterWatch {
                 continue;
             };
             self.known.push(d.key);
-            if stalled {
+            if self.participants.iter().any(|p| p.prefix == d.key.prefix) {
+                continue;
+            }
+            let complete = self.participants.len() >= self.expected;
+            self.participants.push(d.key);
+            if complete {
                 new += 1;
                 warn!(
                     "lockstep: a new writer of {topic} appeared at sample {k}: {who} node restarted (it lost its state: from here the run is no longer the offline run) or a foreign node publishes there"
@@ -491,7 +502,10 @@ pub fn run(
         stop,
         watch: setup
             .lockstep()
-            .then(|| WriterWatch::new(&ep.ctx, &ns)),
+            .then(|| {
+                let others = setup.launch.config.processes().len().saturating_sub(1);
+                WriterWatch::new(&ep.ctx, &ns, others)
+            }),
     };
     // Every controller node is known before the loop: counting its commands never allocates.
     for (node_name, spec) in &setup.launch.config.nodes {
@@ -818,7 +832,7 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
                 let waited = (now - t_pub).as_secs_f64();
                 report.stall_open_s = waited;
                 if let Some(w) = watch.as_mut() {
-                    report.new_writers += w.check(k, true);
+                    report.new_writers += w.check(k);
                 }
                 warn!(
                     "lockstep: sample {k} (t = {:.4} s) has waited {waited:.0} s for its torque command ({resent} re-publications): sim time is held until the graph answers (a node stopped, restarting or cut off?)",
@@ -845,15 +859,14 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
             host.reactor.wait(wake);
         }
         if k == 0 {
-            // The writers known once the graph answered the first sample.
             if let Some(w) = watch.as_mut() {
-                w.check(0, false);
+                report.new_writers += w.check(0);
             }
         }
         let waited = t_pub.elapsed().as_secs_f64();
         if k > 0 && waited >= STALL_REPORT.as_secs_f64() {
             if let Some(w) = watch.as_mut() {
-                report.new_writers += w.check(k, true);
+                report.new_writers += w.check(k);
             }
             report.stalls += 1;
             report.longest_stall_s = report.longest_stall_s.max(waited);
@@ -881,7 +894,7 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
         meter.end(report);
         if last_diag.elapsed() >= Duration::from_secs(1) {
             if let Some(w) = watch.as_mut() {
-                w.check(k, false);
+                report.new_writers += w.check(k);
             }
             report.retry_s = timer.interval(0).as_secs_f64();
         }
