@@ -771,6 +771,27 @@ mod tests {
     }
 
     #[test]
+    fn lockstep_retry_keys_are_validated() {
+        let err = |extra: &str| parse(&format!("{BASE}{extra}")).unwrap_err().to_string();
+        let p = parse(BASE).unwrap().plant;
+        assert_eq!(
+            (p.command_timeout_s, p.retry_min_s, p.retry_interval_s, p.lockstep_copies),
+            (None, 0.001, 0.05, 2),
+            "lockstep waits as long as it takes by default"
+        );
+        let p = parse(&format!("{BASE}plant: {{ command_timeout_s: 2.5 }}\n")).unwrap().plant;
+        assert_eq!(p.command_timeout_s, Some(2.5));
+        assert!(err("plant: { command_timeout_s: 0 }\n")
+            .starts_with("plant.command_timeout_s: 0: expected 0.0001 <= value <= 600 s"));
+        assert!(err("plant: { lockstep_copies: 0 }\n")
+            .starts_with("plant.lockstep_copies: 0: expected 1..=4"));
+        assert!(err("plant: { lockstep_copies: 5 }\n").starts_with("plant.lockstep_copies: 5"));
+        assert!(err("plant: { retry_min_s: 0.1 }\n")
+            .starts_with("plant.retry_min_s: 0.1: expected at most plant.retry_interval_s (0.05)"));
+        assert!(err("plant: { retry_min_s: 0 }\n").starts_with("plant.retry_min_s: 0: expected"));
+    }
+
+    #[test]
     fn bad_graphs_and_values_are_explained() {
         let err = |extra: &str| parse(&format!("{BASE}{extra}")).unwrap_err().to_string();
         assert!(err("namespace: /\n").starts_with("namespace:"));

@@ -1133,3 +1133,35 @@ pub(crate) fn sleep_until(t: Instant) {
         std::thread::yield_now();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::RetryTimer;
+    use std::time::Duration;
+
+    #[test]
+    fn the_retry_interval_follows_the_round_trip_within_its_bounds_and_backs_off() {
+        let ms = |d: Duration| (d.as_secs_f64() * 1e3 * 1e6).round() / 1e6;
+        let mut t = RetryTimer::new(0.001, 0.05);
+        // No round trip measured yet: the cap.
+        assert_eq!(ms(t.interval(0)), 50.0);
+        // A steady 2 ms round trip: srtt 2 ms, the deviation decays towards 0.
+        for _ in 0..200 {
+            t.measured(0.002);
+        }
+        assert!((ms(t.interval(0)) - 2.0).abs() < 1e-3, "{:?}", t.interval(0));
+        // Twice at the same interval, then doubling, never beyond the cap.
+        assert_eq!(ms(t.interval(1)), ms(t.interval(0)));
+        assert!((ms(t.interval(2)) - 4.0).abs() < 1e-3);
+        assert!((ms(t.interval(3)) - 8.0).abs() < 1e-3);
+        assert_eq!(ms(t.interval(10)), 50.0);
+        // A fast loop is held at the floor.
+        let mut f = RetryTimer::new(0.001, 0.05);
+        f.measured(0.0001);
+        assert_eq!(ms(f.interval(0)), 1.0);
+        // The first measurement: srtt = R, rttvar = R/2, so RTO = 3 R (RFC 6298).
+        let mut g = RetryTimer::new(0.001, 0.05);
+        g.measured(0.004);
+        assert!((ms(g.interval(0)) - 12.0).abs() < 1e-3);
+    }
+}
