@@ -30,8 +30,9 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
 /// `duration` s, written to a scratch directory; returns the scenario path.
 fn scenario(tag: &str, duration: f64) -> PathBuf {
     let root = repo_root().canonicalize().unwrap();
-    let text = std::fs::read_to_string(root.join("launch-configs/scenarios/swing-up-from-rest.yaml"))
-        .unwrap();
+    let text =
+        std::fs::read_to_string(root.join("launch-configs/scenarios/swing-up-from-rest.yaml"))
+            .unwrap();
     let design = root.join("launch-configs/designs/p1.design.yaml");
     let text = text
         .replace("duration: 12.0", &format!("duration: {duration}"))
@@ -61,12 +62,7 @@ fn launch_config(scenario: &Path, extra: &str) -> PathBuf {
 
 /// The offline run of a scenario file: (q-jumps, final state).
 fn offline(scenario: &Path) -> (Vec<(String, i64, i64, i64)>, Vec<f64>) {
-    let (v, _) = pendubot_json(&[
-        "sim",
-        scenario.to_str().unwrap(),
-        "--json",
-        "--no-output",
-    ]);
+    let (v, _) = pendubot_json(&["sim", scenario.to_str().unwrap(), "--json", "--no-output"]);
     let fin = v["final_state"]
         .as_array()
         .unwrap()
@@ -229,7 +225,11 @@ fn pid_of(what: &str, config: &Path) -> u32 {
 fn assert_offline(log: &str, scenario: &Path, what: &str) {
     let (jumps, fin) = offline(scenario);
     assert!(!jumps.is_empty());
-    assert_eq!(logged_jumps(log), jumps, "{what}: jumps differ from the offline run:\n{log}");
+    assert_eq!(
+        logged_jumps(log),
+        jumps,
+        "{what}: jumps differ from the offline run:\n{log}"
+    );
     assert_eq!(
         logged_final_state(log),
         fin,
@@ -261,14 +261,20 @@ fn lockstep_at_5_percent_udp_loss_equals_the_offline_run() {
     let _g = serial();
     let log = under_bus_faults("loss50", 2.5, &["--udp-loss", "50"]);
     // The loss was there and was recovered: samples were re-published.
-    assert!(number(after(summary(&log), "re-publications ")) > 0, "{log}");
+    assert!(
+        number(after(summary(&log), "re-publications ")) > 0,
+        "{log}"
+    );
 }
 
 #[test]
 fn lockstep_at_20_percent_udp_loss_completes_as_the_offline_run() {
     let _g = serial();
     let log = under_bus_faults("loss200", 2.5, &["--udp-loss", "200"]);
-    assert!(number(after(summary(&log), "re-publications ")) > 0, "{log}");
+    assert!(
+        number(after(summary(&log), "re-publications ")) > 0,
+        "{log}"
+    );
 }
 
 /// A 1 s blackout of every UDP packet 3 s after the start (mid-run), and 0.2 s bursts every
@@ -276,16 +282,14 @@ fn lockstep_at_20_percent_udp_loss_completes_as_the_offline_run() {
 #[test]
 fn lockstep_through_a_blackout_and_bursts_equals_the_offline_run() {
     let _g = serial();
-    let log = under_bus_faults(
-        "blackout",
-        8.0,
-        &["--blackout", "3:1", "--bursts", "2:0.2"],
-    );
+    let log = under_bus_faults("blackout", 8.0, &["--blackout", "3:1", "--bursts", "2:0.2"]);
     let s = summary(&log);
     assert!(number(after(s, "re-publications ")) > 0, "{s}");
     eprintln!(
         "stall reports: {}",
-        log.lines().filter(|l| l.contains("answered after a stall")).count()
+        log.lines()
+            .filter(|l| l.contains("answered after a stall"))
+            .count()
     );
 }
 
@@ -313,7 +317,10 @@ fn lockstep_sigstop_of_every_node_keeps_the_offline_result() {
     eprintln!("{s}");
     // The three nodes on the command path stalled the plant (its own pause is not its stall).
     let stalls = number(after(s, "stalls "));
-    assert!(stalls >= 3, "each stop of a node on the command path is a stall: {s}\n{log}");
+    assert!(
+        stalls >= 3,
+        "each stop of a node on the command path is a stall: {s}\n{log}"
+    );
     assert!(
         log.contains("has waited 1 s for its torque command"),
         "the stall was not reported while it lasted:\n{log}"
@@ -364,12 +371,16 @@ fn lockstep_sigkill_with_restart_goes_on_and_is_reported() {
     assert!(log.contains("launch: plant finished the scenario"), "{log}");
     for node in ["catch_controller", "observer"] {
         assert!(
-            log.contains(&format!("launch: node {node} failed (killed by signal 9); restart 1/3")),
+            log.contains(&format!(
+                "launch: node {node} failed (killed by signal 9); restart 1/3"
+            )),
             "{log}"
         );
         assert!(
-            log.lines().any(|l| l.contains(&format!("{node}: the first input sample is"))
-                && l.contains("starts from a fresh state")),
+            log.lines().any(
+                |l| l.contains(&format!("{node}: the first input sample is"))
+                    && l.contains("starts from a fresh state")
+            ),
             "the restarted {node} did not say it lost its state:\n{log}"
         );
     }
@@ -404,10 +415,16 @@ fn lockstep_sigkill_without_restart_fails_the_launch_promptly() {
         );
         std::thread::sleep(Duration::from_millis(20));
     };
-    assert!(!ok, "the launch succeeded although the supervisor died:\n{log}");
+    assert!(
+        !ok,
+        "the launch succeeded although the supervisor died:\n{log}"
+    );
     assert!(
         log.contains("node supervisor exited (killed by signal 9): FAILED"),
         "{log}"
     );
-    assert!(!log.contains("launch: plant finished the scenario"), "{log}");
+    assert!(
+        !log.contains("launch: plant finished the scenario"),
+        "{log}"
+    );
 }

@@ -376,13 +376,17 @@ fn lockstep_graph_waits_for_a_stopped_observer_and_equals_the_offline_run() {
     // The default scenario, 15 s, as a file the offline run reads too.
     let root = repo_root().canonicalize().unwrap();
     let scenario = scratch_dir("pause-ls-scenario").join("scenario.yaml");
-    let text = std::fs::read_to_string(root.join("launch-configs/scenarios/swing-up-from-rest.yaml"))
-        .unwrap()
-        .replace("duration: 12.0", "duration: 15.0")
-        .replace(
-            "design: ../designs/p1.design.yaml",
-            &format!("design: {}", root.join("launch-configs/designs/p1.design.yaml").display()),
-        );
+    let text =
+        std::fs::read_to_string(root.join("launch-configs/scenarios/swing-up-from-rest.yaml"))
+            .unwrap()
+            .replace("duration: 12.0", "duration: 15.0")
+            .replace(
+                "design: ../designs/p1.design.yaml",
+                &format!(
+                    "design: {}",
+                    root.join("launch-configs/designs/p1.design.yaml").display()
+                ),
+            );
     std::fs::write(&scenario, text).unwrap();
     let cfg = launch_config(
         "pause-ls",
@@ -415,7 +419,10 @@ fn lockstep_graph_waits_for_a_stopped_observer_and_equals_the_offline_run() {
     }
     eprintln!("{summary}");
     let timeouts: u64 = number(after(summary, "timeouts "));
-    assert_eq!(timeouts, 0, "lockstep waits, it does not time out: {summary}\n{log}");
+    assert_eq!(
+        timeouts, 0,
+        "lockstep waits, it does not time out: {summary}\n{log}"
+    );
     let stale: u64 = number(after(summary, "safe-torque samples "));
     assert_eq!(stale, 0, "{summary}");
     let stalls: u64 = number(after(summary, "stalls "));
@@ -436,7 +443,11 @@ fn lockstep_graph_waits_for_a_stopped_observer_and_equals_the_offline_run() {
     }
     // The offline run of the same scenario, exactly.
     let (off, _) = pendubot_json(&["sim", scenario.to_str().unwrap(), "--json", "--no-output"]);
-    assert_eq!(logged_jumps(&log), offline_jumps(&off), "jumps differ from the offline run");
+    assert_eq!(
+        logged_jumps(&log),
+        offline_jumps(&off),
+        "jumps differ from the offline run"
+    );
     let fin: Vec<f64> = off["final_state"]
         .as_array()
         .unwrap()

@@ -775,11 +775,18 @@ mod tests {
         let err = |extra: &str| parse(&format!("{BASE}{extra}")).unwrap_err().to_string();
         let p = parse(BASE).unwrap().plant;
         assert_eq!(
-            (p.command_timeout_s, p.retry_min_s, p.retry_interval_s, p.lockstep_copies),
+            (
+                p.command_timeout_s,
+                p.retry_min_s,
+                p.retry_interval_s,
+                p.lockstep_copies
+            ),
             (None, 0.001, 0.05, 2),
             "lockstep waits as long as it takes by default"
         );
-        let p = parse(&format!("{BASE}plant: {{ command_timeout_s: 2.5 }}\n")).unwrap().plant;
+        let p = parse(&format!("{BASE}plant: {{ command_timeout_s: 2.5 }}\n"))
+            .unwrap()
+            .plant;
         assert_eq!(p.command_timeout_s, Some(2.5));
         assert!(err("plant: { command_timeout_s: 0 }\n")
             .starts_with("plant.command_timeout_s: 0: expected 0.0001 <= value <= 600 s"));

@@ -75,9 +75,9 @@ impl RetryTimer {
     /// The wait before re-publication number `n + 1` of a sample (`n` made so far): the RTO,
     /// doubled from the third on (a node away, a blackout), never beyond the cap.
     pub(crate) fn interval(&self, n: u32) -> Duration {
-        let rto = self
-            .srtt
-            .map_or(self.max, |s| (s + 4.0 * self.rttvar).clamp(self.min, self.max));
+        let rto = self.srtt.map_or(self.max, |s| {
+            (s + 4.0 * self.rttvar).clamp(self.min, self.max)
+        });
         let backoff = 2f64.powi(n.saturating_sub(1).min(16) as i32);
         Duration::from_secs_f64((rto * backoff).min(self.max))
     }
@@ -403,8 +403,14 @@ impl PlantSnap {
             kv("republications", self.retries.to_string()),
             kv("lockstep_stalls", self.stalls.to_string()),
             kv("lockstep_stall_open_s", format!("{:.1}", self.stall_open_s)),
-            kv("lockstep_longest_stall_s", format!("{:.2}", self.longest_stall_s)),
-            kv("lockstep_retry_interval_ms", format!("{:.2}", self.retry_s * 1e3)),
+            kv(
+                "lockstep_longest_stall_s",
+                format!("{:.2}", self.longest_stall_s),
+            ),
+            kv(
+                "lockstep_retry_interval_ms",
+                format!("{:.2}", self.retry_s * 1e3),
+            ),
             kv("new_loop_writers", self.new_writers.to_string()),
             kv("disturbances", self.disturbances.to_string()),
             kv("driver_errors", self.driver_errors.to_string()),
@@ -500,12 +506,10 @@ pub fn run(
         ),
         report: Report::default(),
         stop,
-        watch: setup
-            .lockstep()
-            .then(|| {
-                let others = setup.launch.config.processes().len().saturating_sub(1);
-                WriterWatch::new(&ep.ctx, &ns, others)
-            }),
+        watch: setup.lockstep().then(|| {
+            let others = setup.launch.config.processes().len().saturating_sub(1);
+            WriterWatch::new(&ep.ctx, &ns, others)
+        }),
     };
     // Every controller node is known before the loop: counting its commands never allocates.
     for (node_name, spec) in &setup.launch.config.nodes {
@@ -839,7 +843,14 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
                     setup.clock.t(k)
                 );
                 report.retry_s = timer.interval(0).as_secs_f64();
-                let snap = PlantSnap::of(report, safety, driver.time(), setup.clock.ts, host.layout, false);
+                let snap = PlantSnap::of(
+                    report,
+                    safety,
+                    driver.time(),
+                    setup.clock.ts,
+                    host.layout,
+                    false,
+                );
                 host.plant_diagnostics(snap, false);
                 next_report = now + STALL_REPORT;
             }
@@ -1149,7 +1160,11 @@ mod tests {
         for _ in 0..200 {
             t.measured(0.002);
         }
-        assert!((ms(t.interval(0)) - 2.0).abs() < 1e-3, "{:?}", t.interval(0));
+        assert!(
+            (ms(t.interval(0)) - 2.0).abs() < 1e-3,
+            "{:?}",
+            t.interval(0)
+        );
         // Twice at the same interval, then doubling, never beyond the cap.
         assert_eq!(ms(t.interval(1)), ms(t.interval(0)));
         assert!((ms(t.interval(2)) - 4.0).abs() < 1e-3);
