@@ -575,7 +575,9 @@ impl Hosted {
         match classify(k, self.last) {
             Step::Duplicate => {
                 let c = self.cached?;
-                if self.just_sent(k) {
+                // (Lockstep only: real time answers every duplicate, e.g. the plant's second
+                // publication of sample 0 when its clock starts.)
+                if lockstep && self.just_sent(k) {
                     self.copies_dropped += 1;
                     return None;
                 }
