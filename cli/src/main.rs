@@ -10,6 +10,7 @@ mod design_cmd;
 mod foxglove_cmd;
 mod inject_cmd;
 mod monte_carlo;
+mod param_cmd;
 mod plot;
 mod plot_cmd;
 mod setpoint_cmd;
@@ -74,6 +75,9 @@ enum Command {
     Watch(watch_cmd::WatchArgs),
     /// Topics of any ROS 2 graph on the domain: list, info (QoS), echo, hz.
     Topic(topic_cmd::TopicArgs),
+    /// Parameters of any ROS 2 node on the domain, as `ros2 param`: list, get, set
+    /// (live, `--at T` for a deterministic sample), describe, dump, load.
+    Param(param_cmd::ParamArgs),
     /// Run one container of a launch config (`containers:` or a `layout:`'s: several nodes in
     /// one process, in-process passing between them).
     Container {
@@ -126,6 +130,7 @@ fn main() -> ExitCode {
         Command::Inject(a) => inject_cmd::run(a),
         Command::Setpoint(a) => setpoint_cmd::run(a),
         Command::Topic(a) => topic_cmd::run(a),
+        Command::Param(a) => param_cmd::run(a),
         Command::Plot(a) => plot_cmd::run(a),
         Command::Watch(a) => watch_cmd::run(a),
         Command::Bag(a) => bag_cmd::run(a),

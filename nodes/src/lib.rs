@@ -20,6 +20,7 @@ pub mod inject;
 pub mod launch;
 pub mod logging;
 pub mod mpc_worker;
+pub mod params;
 pub mod pingpong;
 mod plant_node;
 pub mod rt;

@@ -166,6 +166,9 @@ pub trait Stage: Send {
     fn label(&self) -> String {
         String::new()
     }
+    /// A live parameter change, at the start of the sample it takes effect at (computed and
+    /// checked off the loop by `params`; must not allocate).
+    fn apply(&mut self, _c: &crate::params::LiveChange) {}
 }
 
 /// Per-node statistics (reported on /diagnostics at 1 Hz and at exit).
@@ -523,6 +526,8 @@ struct Hosted {
     run_broken: bool,
     pending: Option<(Sample, Option<u64>, Instant)>,
     waited_warned: bool,
+    /// Live parameter changes for this node (`params`).
+    mailbox: Option<std::sync::Arc<crate::params::Mailbox>>,
 }
 
 impl Hosted {
@@ -562,6 +567,10 @@ impl Hosted {
             .input(hop, k, if self.run_broken { None } else { self.last });
         self.run_broken = false;
         let t0 = Instant::now();
+        if let Some(mb) = &self.mailbox {
+            let stage = &mut self.stage;
+            mb.start_sample(k, &mut |c| stage.apply(c));
+        }
         let mut out = self.stage.step(&s)?;
         self.stats.cost.record(t0.elapsed().as_nanos() as u64);
         self.stats.processed += 1;
@@ -797,6 +806,7 @@ impl Host {
                 run_broken: false,
                 pending: None,
                 waited_warned: false,
+                mailbox: None,
             });
         }
         let conv = Convert {
@@ -971,6 +981,17 @@ impl Host {
                     return;
                 }
             }
+        }
+    }
+
+    /// Hands live parameter changes of hosted node `name` to its loop through `mb`.
+    pub fn attach_mailbox(&mut self, name: &str, mb: std::sync::Arc<crate::params::Mailbox>) -> bool {
+        match self.nodes.iter_mut().find(|n| n.name == name) {
+            Some(n) => {
+                n.mailbox = Some(mb);
+                true
+            }
+            None => false,
         }
     }
 
@@ -1210,6 +1231,12 @@ impl Stage for ObserverNode {
     fn label(&self) -> String {
         self.stage.observer_name().to_string()
     }
+    fn apply(&mut self, c: &crate::params::LiveChange) {
+        if let crate::params::LiveChange::Observer(cfg) = c {
+            // (Only kinds that retune are accepted by `params`.)
+            let _ = self.stage.retune(cfg);
+        }
+    }
 }
 
 /// Supervisor node: state_estimate → supervisor/status (+ supervisor/jumps, printed as they happen).
@@ -1256,6 +1283,11 @@ impl Stage for SupervisorNode {
             d,
             last_jump: self.last_jump,
         })
+    }
+    fn apply(&mut self, c: &crate::params::LiveChange) {
+        if let crate::params::LiveChange::Supervisor(cfg) = c {
+            self.stage.supervisor.cfg = *cfg;
+        }
     }
     fn finish(&self) {
         let s = &self.stage.supervisor;
@@ -1359,6 +1391,21 @@ impl Stage for ControllerNode {
     fn wants_setpoints(&self) -> bool {
         self.laws.contains(&Law::Mpc)
     }
+    fn apply(&mut self, c: &crate::params::LiveChange) {
+        if let crate::params::LiveChange::Laws {
+            energy_removal_gain,
+            catch_upright,
+            catch_rest,
+            torque_limit,
+        } = *c
+        {
+            let laws = &mut self.stage.laws;
+            laws.energy_removal_gain = energy_removal_gain;
+            laws.catch_upright = catch_upright;
+            laws.catch_rest = catch_rest;
+            self.stage.set_torque_limit(torque_limit);
+        }
+    }
     fn finish(&self) {
         if let Some(w) = self.worker.as_ref() {
             info!("{}: MPC worker: {} plans taken", self.name, w.plans_taken);
@@ -1417,6 +1464,9 @@ pub fn run_process(setup: &Setup, proc: &ProcessSpec, stop: &AtomicBool) -> Resu
         &proc.name,
     )?);
     let mut host = Host::new(setup, proc, &mut ep)?;
+    // Parameters (and the lifecycle and operator services) of every hosted node, served from
+    // a thread of their own.
+    let services = crate::params::serve(setup, proc, &mut ep, &mut host)?;
     if proc.container {
         info!(
             "container {}: {} in one process ({} layout), in-process passing between them",
@@ -1437,6 +1487,7 @@ pub fn run_process(setup: &Setup, proc: &ProcessSpec, stop: &AtomicBool) -> Resu
             true
         }
     };
+    drop(services);
     host.finish();
     // Drop order: /rosout (publishes what is queued), endpoints, nodes, context (disposes the
     // participant).

@@ -2,7 +2,7 @@
 //! `φ̇(k) = (1 − a)/Ts · (φ(k−1) − φ(k−2)) + a φ̇(k−1)`, `a = exp(−ω Ts)`.
 //! (The difference is one sample old, as in the seed.)
 
-use super::Observer;
+use super::{Observer, ObserverConfig};
 use crate::model::State;
 
 #[derive(Debug, Clone)]
@@ -58,5 +58,41 @@ impl Observer for FiniteDifference {
             s[0] -= delta[0];
             s[1] -= delta[1];
         }
+    }
+    /// A new pole: new coefficients from the next update on, the stored angles and the
+    /// velocity estimate kept.
+    fn retune(&mut self, cfg: &ObserverConfig, ts: f64) -> bool {
+        let ObserverConfig::FiniteDifference { pole } = *cfg else {
+            return false;
+        };
+        let fresh = Self::new(pole, ts);
+        self.a = fresh.a;
+        self.gain = fresh.gain;
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn retune_changes_the_coefficients_and_keeps_the_estimate() {
+        let ts = 0.001;
+        let mut fd = FiniteDifference::new(100.0, ts);
+        fd.reset([0.0, 0.0]);
+        fd.update([0.001, 0.0], 0.0);
+        let x1 = fd.update([0.002, 0.0], 0.0);
+        let mut other = fd.clone();
+        assert!(fd.retune(&ObserverConfig::FiniteDifference { pole: 50.0 }, ts));
+        assert_eq!(fd.coefficients(), FiniteDifference::new(50.0, ts).coefficients());
+        assert_eq!(fd.velocity, other.velocity);
+        assert_eq!(fd.velocity[0], x1[1]);
+        // The next update uses the new coefficients on the kept history.
+        let a = (-50.0_f64 * ts).exp();
+        let expect = (1.0 - a) / ts * (0.002 - 0.001) + a * x1[1];
+        assert_eq!(fd.update([0.003, 0.0], 0.0)[1], expect);
+        assert_ne!(other.update([0.003, 0.0], 0.0)[1], expect);
+        assert!(!fd.retune(&ObserverConfig::lqg(), ts));
     }
 }

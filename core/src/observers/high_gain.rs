@@ -215,4 +215,38 @@ impl Observer for HighGain {
         self.y_prev[0] -= delta[0];
         self.y_prev[1] -= delta[1];
     }
+    /// New ε, h_p, h_v (and model term, sub-steps, a fixed velocity limit) from the next update
+    /// on; the estimate z is kept. `velocity_limit: auto` keeps the limit in force (the design's).
+    fn retune(&mut self, cfg: &super::ObserverConfig, ts: f64) -> bool {
+        let super::ObserverConfig::HighGain {
+            epsilon,
+            h_p,
+            h_v,
+            model_term,
+            start,
+            velocity_limit,
+            substeps,
+        } = *cfg
+        else {
+            return false;
+        };
+        let g = HighGainGains {
+            epsilon,
+            h_p,
+            h_v,
+            model_term,
+            start,
+            velocity_limit: velocity_limit.resolve(None),
+            substeps,
+        };
+        let fresh = HighGain::new(&self.params, &g, ts);
+        self.kp = fresh.kp;
+        self.kv = fresh.kv;
+        self.model_term = fresh.model_term;
+        self.substeps = fresh.substeps;
+        if !matches!(velocity_limit, super::VelocityLimit::Auto) {
+            self.vlim = fresh.vlim;
+        }
+        true
+    }
 }

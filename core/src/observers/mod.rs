@@ -55,6 +55,13 @@ pub trait Observer: Send {
     /// The angle reference changed by `delta` (calibration re-zero): shift the internal angles so
     /// the velocity estimate is not disturbed.
     fn shift_angles(&mut self, delta: [f64; 2]);
+    /// New gains of the same kind at run time (a live parameter change), keeping the estimate:
+    /// `cfg` has passed [`ObserverConfig::check`]. Returns false when this observer cannot
+    /// change them live (the default; then the change is refused before it reaches the loop —
+    /// see [`ObserverConfig::retunable`]). Must not allocate (it runs on the loop path).
+    fn retune(&mut self, _cfg: &ObserverConfig, _ts: f64) -> bool {
+        false
+    }
 }
 
 /// Observer selection in configuration (`controller.observer`, selected by `kind`).
@@ -430,6 +437,11 @@ impl ObserverConfig {
             boundary_layer: default_smo_layer(),
             substeps: default_smo_substeps(),
         }
+    }
+
+    /// Whether an observer of this kind takes new gains at run time ([`Observer::retune`]).
+    pub fn retunable(&self) -> bool {
+        matches!(self, Self::FiniteDifference { .. } | Self::HighGain { .. })
     }
 
     /// Value checks; the error is `(key, message)` relative to the observer's table.

@@ -72,6 +72,10 @@ impl EstimatorStage {
     pub fn offsets(&self) -> [f64; 2] {
         self.offsets.0
     }
+    /// New observer gains at run time (see [`Observer::retune`]); false: not taken.
+    pub fn retune(&mut self, cfg: &crate::observers::ObserverConfig) -> bool {
+        self.observer.retune(cfg, self.ts)
+    }
 }
 
 /// What the supervisor decided at one sample (the supervisor status message).
@@ -234,6 +238,14 @@ impl ControllerStage {
     }
     /// A decision for a law this stage does not serve (a controller node computing only some
     /// laws): its stretch of samples ends, the next one it serves starts its law.
+    /// The torque limit the laws are clipped to [N·m].
+    pub fn torque_limit(&self) -> f64 {
+        self.torque_limit
+    }
+    /// A new torque limit at run time (a live parameter change; the caller checks it).
+    pub fn set_torque_limit(&mut self, limit: f64) {
+        self.torque_limit = limit;
+    }
     pub fn skip(&mut self) {
         self.last = None;
     }

@@ -1,0 +1,1204 @@
+//! ROS 2 parameters of the loop nodes, served through the standard `rcl_interfaces` services
+//! (`list_parameters`, `get_parameters`, `get_parameter_types`, `set_parameters`,
+//! `set_parameters_atomically`, `describe_parameters`) and announced on `/parameter_events`.
+//!
+//! ros2-client 0.12 implements these services in its spinner, but describes every parameter
+//! as "(description missing, not implemented)" without ranges or read-only flags, and a
+//! spinner per node would steal the events of the other spinners of a container's context
+//! (docs/parameters.md). So the nodes are created without the crate's services
+//! (`dds::node`) and this module serves them itself, with the same service names, types and
+//! mapping (`ServiceMapping::Enhanced`, as the crate and Fast DDS), from one thread per
+//! process that polls the servers of every hosted node — never the loop thread.
+//!
+//! A change is validated here, off the loop, with the same checks as the config file (so the
+//! reasons are the config file's messages, e.g. `controller.supervisor.thresholds: c_u_exit =
+//! 0.05 must exceed c_u = 0.08 (hysteresis)`); derived quantities (LQR gains from new catch
+//! weights) are computed here too. The loop receives the new values as one `Copy`
+//! [`LiveChange`] through a [`Mailbox`] it looks at when it starts a sample (`try_lock` in real
+//! time, so it never waits; in lockstep, which is not timed, a plain lock so a change is never
+//! skipped). The change takes effect at
+//! - the sample `round(apply_at / Ts)` when the request also sets the pseudo-parameter
+//!   `apply_at` (sim time [s]): deterministic, a request for a sample already processed is
+//!   refused; this is what lockstep tests and reproducible experiments use
+//!   (`pendubot param set NODE NAME VALUE --at T`);
+//! - otherwise the next sample the node processes (in lockstep that depends on how far the
+//!   graph had run when the request arrived: not reproducible across runs).
+//!
+//! Either way the node logs the sample it took effect at.
+
+use crate::config::NodeKind;
+use crate::graph::Setup;
+use anyhow::{anyhow, Result};
+use pendubot_core::config::ControllerConfig;
+use pendubot_core::laws::lqr::Lqr;
+use pendubot_core::laws::Law;
+use pendubot_core::model::Params;
+use pendubot_core::observers::ObserverConfig;
+use pendubot_core::supervisor::SupervisorConfig;
+use ros2_client::parameters::{raw, ParameterValue};
+use ros2_client::rcl_interfaces as ri;
+use ros2_client::service::{Server, ServiceMapping};
+use ros2_client::{Name, Node, Publisher, QosProfile, ServiceTypeName};
+use serde_json::Value as Json;
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tracing::{info, warn};
+
+/// Name of the pseudo-parameter that schedules the other changes of its request.
+pub const APPLY_AT: &str = "apply_at";
+/// Name of the supervisor's switch that allows thresholds outside the design's basin.
+pub const ALLOW_OUTSIDE_DESIGN: &str = "allow_outside_design";
+
+/// New values for the loop, computed off the loop (fixed size, no allocation to apply).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LiveChange {
+    /// Thresholds and timers of the supervisor.
+    Supervisor(SupervisorConfig),
+    /// Observer gains (same kind).
+    Observer(ObserverConfig),
+    /// A controller's laws: λ of κ_e, the catch laws (recomputed from new weights) and its
+    /// torque limit.
+    Laws {
+        energy_removal_gain: f64,
+        catch_upright: Lqr,
+        catch_rest: Lqr,
+        torque_limit: f64,
+    },
+}
+
+const SLOTS: usize = 16;
+
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    seq: u64,
+    /// None: the next sample processed.
+    at: Option<u64>,
+    change: LiveChange,
+}
+
+#[derive(Debug, Default)]
+struct Slots {
+    pending: [Option<Pending>; SLOTS],
+    /// (request seq, sample it took effect at), read by the parameter thread.
+    applied: [Option<(u64, u64)>; SLOTS],
+    /// The sample the loop last started (with this lock held).
+    last_k: Option<u64>,
+}
+
+/// Hand-over of accepted changes to one node's loop.
+#[derive(Debug)]
+pub struct Mailbox {
+    slots: Mutex<Slots>,
+    lockstep: bool,
+}
+
+impl Mailbox {
+    pub fn new(lockstep: bool) -> Self {
+        Self {
+            slots: Mutex::new(Slots::default()),
+            lockstep,
+        }
+    }
+
+    /// Loop side, at the start of sample `k`: applies every change due (in request order)
+    /// with `apply`. Real time: skipped when the parameter thread holds the lock this instant
+    /// (the change lands at a later sample); lockstep waits for it. No allocation.
+    #[inline]
+    pub fn start_sample(&self, k: u64, apply: &mut dyn FnMut(&LiveChange)) {
+        let guard = if self.lockstep {
+            match self.slots.lock() {
+                Ok(g) => g,
+                Err(p) => p.into_inner(),
+            }
+        } else {
+            match self.slots.try_lock() {
+                Ok(g) => g,
+                Err(std::sync::TryLockError::Poisoned(p)) => p.into_inner(),
+                Err(std::sync::TryLockError::WouldBlock) => return,
+            }
+        };
+        let mut s = guard;
+        s.last_k = Some(k);
+        loop {
+            let mut best: Option<usize> = None;
+            for i in 0..SLOTS {
+                if let Some(p) = s.pending[i] {
+                    let due = p.at.is_none_or(|a| a <= k);
+                    if due && best.is_none_or(|b| s.pending[b].is_some_and(|q| p.seq < q.seq)) {
+                        best = Some(i);
+                    }
+                }
+            }
+            let Some(i) = best else {
+                break;
+            };
+            let Some(p) = s.pending[i].take() else {
+                break;
+            };
+            apply(&p.change);
+            if let Some(j) = s.applied.iter().position(|a| a.is_none()) {
+                s.applied[j] = Some((p.seq, k));
+            }
+        }
+    }
+
+    /// Parameter-thread side: queues a change for sample `at` (None: the next one).
+    fn post(&self, seq: u64, at: Option<u64>, change: LiveChange) -> Result<(), String> {
+        let mut s = self.slots.lock().map_err(|_| "the node's loop failed".to_string())?;
+        if let (Some(a), Some(last)) = (at, s.last_k) {
+            if a <= last {
+                return Err(format!(
+                    "{APPLY_AT}: sample {a} has already been processed (the node is at sample {last}); nothing changed"
+                ));
+            }
+        }
+        // Changes carry the complete resulting values: they must take effect in request order.
+        let latest = s.pending.iter().flatten().filter_map(|p| p.at).max();
+        if let Some(l) = latest {
+            if at.is_none_or(|a| a < l) {
+                return Err(format!(
+                    "a change for sample {l} is pending: later requests must take effect at or after it; nothing changed"
+                ));
+            }
+        }
+        let Some(slot) = s.pending.iter().position(|p| p.is_none()) else {
+            return Err(format!(
+                "{SLOTS} changes are pending already; nothing changed"
+            ));
+        };
+        s.pending[slot] = Some(Pending { seq, at, change });
+        Ok(())
+    }
+
+    fn take_applied(&self) -> Vec<(u64, u64)> {
+        let Ok(mut s) = self.slots.lock() else {
+            return Vec::new();
+        };
+        s.applied.iter_mut().filter_map(|a| a.take()).collect()
+    }
+
+    /// The sample the node last started, if any.
+    pub fn last_sample(&self) -> Option<u64> {
+        self.slots.lock().ok().and_then(|s| s.last_k)
+    }
+}
+
+/// One declared parameter.
+#[derive(Debug, Clone)]
+pub struct Decl {
+    pub value: ParameterValue,
+    pub description: String,
+    pub constraints: String,
+    /// Some(reason): read-only, rejected with the reason.
+    pub read_only: Option<String>,
+    pub float_range: Option<(f64, f64)>,
+    /// Its key in the owner's JSON image (live parameters).
+    key: Option<Vec<String>>,
+}
+
+impl Decl {
+    fn fixed(value: ParameterValue, description: &str, why: &str) -> Self {
+        Self {
+            value,
+            description: description.into(),
+            constraints: String::new(),
+            read_only: Some(why.into()),
+            float_range: None,
+            key: None,
+        }
+    }
+    pub fn ptype(&self) -> u8 {
+        ParameterValue::to_parameter_type_raw(&self.value)
+    }
+    pub fn descriptor(&self, name: &str) -> raw::ParameterDescriptor {
+        raw::ParameterDescriptor {
+            name: name.into(),
+            r#type: self.ptype(),
+            description: self.description.clone(),
+            additional_constraints: self.constraints.clone(),
+            read_only: self.read_only.is_some(),
+            dynamic_typing: false,
+            floating_point_range: self
+                .float_range
+                .map(|(from_value, to_value)| raw::FloatingPointRange {
+                    from_value,
+                    to_value,
+                    step: 0.0,
+                })
+                .into_iter()
+                .collect(),
+            integer_range: vec![],
+        }
+    }
+}
+
+/// What the live parameters of a node change.
+#[derive(Debug, Clone)]
+enum Owner {
+    None,
+    Supervisor {
+        cfg: SupervisorConfig,
+        /// The design's verified basin level of the upright catch [J].
+        c_basin: Option<f64>,
+        allow_outside: bool,
+    },
+    Observer {
+        cfg: ObserverConfig,
+    },
+    Controller {
+        cfg: ControllerConfig,
+        laws: LawParams,
+        params: Params,
+        ts: f64,
+        /// The hardware torque limit (the laws' limit may only go down from it).
+        hardware_limit: f64,
+    },
+}
+
+/// The live parameters of a controller node (their JSON image is the parameter tree).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LawParams {
+    energy_removal_gain: f64,
+    catch_weights: pendubot_core::laws::lqr::LqrWeights,
+    torque_limit: f64,
+}
+
+/// The parameters of one node and their rules.
+pub struct NodeParams {
+    /// Fully qualified node name (`/pendubot/supervisor`).
+    pub fqn: String,
+    pub decls: BTreeMap<String, Decl>,
+    owner: Owner,
+    /// Prefix of the owner's keys in parameter names (`observer.` for the observer).
+    prefix: String,
+    ts: f64,
+    mailbox: Option<Arc<Mailbox>>,
+    seq: u64,
+    /// Accepted, not yet applied: request seq → what it changes.
+    waiting: BTreeMap<u64, String>,
+}
+
+fn double(v: f64) -> ParameterValue {
+    ParameterValue::Double(v)
+}
+
+/// The parameter leaves of a JSON image: (dotted name, path, value).
+fn leaves(prefix: &str, v: &Json, path: &mut Vec<String>, out: &mut Vec<(String, Vec<String>, ParameterValue)>) {
+    match v {
+        Json::Object(m) => {
+            for (k, v) in m {
+                path.push(k.clone());
+                leaves(prefix, v, path, out);
+                path.pop();
+            }
+        }
+        other => {
+            let value = match other {
+                Json::Bool(b) => ParameterValue::Boolean(*b),
+                Json::Number(n) if n.is_f64() => double(n.as_f64().unwrap_or(f64::NAN)),
+                Json::Number(n) => ParameterValue::Integer(n.as_i64().unwrap_or(0)),
+                Json::String(s) => ParameterValue::String(s.clone()),
+                Json::Array(a) if a.iter().all(|x| x.is_number()) => ParameterValue::DoubleArray(
+                    a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect(),
+                ),
+                _ => return,
+            };
+            out.push((format!("{prefix}{}", path.join(".")), path.clone(), value));
+        }
+    }
+}
+
+fn set_leaf(root: &mut Json, path: &[String], v: Json) -> bool {
+    let mut cur = root;
+    for k in path {
+        match cur.get_mut(k) {
+            Some(next) => cur = next,
+            None => return false,
+        }
+    }
+    *cur = v;
+    true
+}
+
+/// `value` as the JSON of a parameter of type `decl` (integers are taken for doubles, as
+/// `ros2 param set NODE x 2` sends an integer).
+fn coerce(decl: &Decl, name: &str, value: &ParameterValue) -> Result<(ParameterValue, Json), String> {
+    let wrong = || {
+        format!(
+            "parameter '{name}' is of type {:?}, got {:?}; nothing changed",
+            decl.value.to_parameter_type(),
+            value.to_parameter_type()
+        )
+    };
+    let v = match (&decl.value, value) {
+        (ParameterValue::Double(_), ParameterValue::Double(d)) => double(*d),
+        (ParameterValue::Double(_), ParameterValue::Integer(i)) => double(*i as f64),
+        (ParameterValue::Integer(_), ParameterValue::Integer(i)) => ParameterValue::Integer(*i),
+        (ParameterValue::Boolean(_), ParameterValue::Boolean(b)) => ParameterValue::Boolean(*b),
+        (ParameterValue::String(_), ParameterValue::String(s)) => ParameterValue::String(s.clone()),
+        (ParameterValue::DoubleArray(old), ParameterValue::DoubleArray(a)) => {
+            if a.len() != old.len() {
+                return Err(format!(
+                    "parameter '{name}' takes {} values, got {}; nothing changed",
+                    old.len(),
+                    a.len()
+                ));
+            }
+            ParameterValue::DoubleArray(a.clone())
+        }
+        (ParameterValue::DoubleArray(old), ParameterValue::IntegerArray(a)) => {
+            if a.len() != old.len() {
+                return Err(format!(
+                    "parameter '{name}' takes {} values, got {}; nothing changed",
+                    old.len(),
+                    a.len()
+                ));
+            }
+            ParameterValue::DoubleArray(a.iter().map(|i| *i as f64).collect())
+        }
+        _ => return Err(wrong()),
+    };
+    let json = match &v {
+        ParameterValue::Double(d) => serde_json::Number::from_f64(*d)
+            .map(Json::Number)
+            .ok_or_else(|| format!("parameter '{name}' = {d}: expected a finite number; nothing changed"))?,
+        ParameterValue::Integer(i) => Json::from(*i),
+        ParameterValue::Boolean(b) => Json::Bool(*b),
+        ParameterValue::String(s) => Json::String(s.clone()),
+        ParameterValue::DoubleArray(a) => {
+            let mut out = Vec::with_capacity(a.len());
+            for (i, d) in a.iter().enumerate() {
+                out.push(serde_json::Number::from_f64(*d).map(Json::Number).ok_or_else(|| {
+                    format!("parameter '{name}'[{i}] = {d}: expected a finite number; nothing changed")
+                })?);
+            }
+            Json::Array(out)
+        }
+        _ => return Err(wrong()),
+    };
+    Ok((v, json))
+}
+
+/// Text of a value as `ros2 param get` prints it.
+pub fn show(v: &ParameterValue) -> String {
+    match v {
+        ParameterValue::NotSet => "(not set)".into(),
+        ParameterValue::Boolean(b) => format!("Boolean value is: {}", if *b { "True" } else { "False" }),
+        ParameterValue::Integer(i) => format!("Integer value is: {i}"),
+        ParameterValue::Double(d) => format!("Double value is: {d:?}"),
+        ParameterValue::String(s) => format!("String value is: {s}"),
+        ParameterValue::ByteArray(a) => format!("Byte values are: {a:?}"),
+        ParameterValue::BooleanArray(a) => format!("Boolean values are: {a:?}"),
+        ParameterValue::IntegerArray(a) => format!("Integer values are: {a:?}"),
+        ParameterValue::DoubleArray(a) => format!("Double values are: {a:?}"),
+        ParameterValue::StringArray(a) => format!("String values are: {a:?}"),
+    }
+}
+
+impl NodeParams {
+    /// The parameter table of node `name` (of `kind`) of the launch.
+    pub fn of(setup: &Setup, name: &str, kind: NodeKind, mailbox: Option<Arc<Mailbox>>) -> Result<Self> {
+        let sc = &setup.scenario;
+        let ns = setup.namespace();
+        let fqn = if ns == "/" { format!("/{name}") } else { format!("{ns}/{name}") };
+        let ts = sc.ts;
+        let mut decls = BTreeMap::new();
+        decls.insert(
+            "ts".to_string(),
+            Decl::fixed(double(ts), "Control sample time Ts [s]", "the laws, the observer and the design are discretized at Ts; restart with another scenario ts"),
+        );
+        decls.insert(
+            "namespace".to_string(),
+            Decl::fixed(ParameterValue::String(ns.to_string()), "ROS namespace of the graph", "topic and service names are fixed at start-up"),
+        );
+        decls.insert(
+            "plant.theta".to_string(),
+            Decl::fixed(
+                ParameterValue::DoubleArray(setup.params.theta.to_vec()),
+                "Plant model: lumped parameters theta1..theta7",
+                "the plant model is fixed for the run: the design (gains, throws, basin) was made for it; re-run the design and restart",
+            ),
+        );
+        decls.insert(
+            "plant.g".to_string(),
+            Decl::fixed(double(setup.params.g), "Plant model: gravity [m/s^2]", "the plant model is fixed for the run"),
+        );
+        decls.insert(
+            "use_sim_time".to_string(),
+            Decl::fixed(
+                ParameterValue::Boolean(setup.lockstep()),
+                "Whether the node runs on sample time (lockstep) rather than the wall clock",
+                "the clock mode is fixed by the launch config",
+            ),
+        );
+        let (owner, prefix, image) = match kind {
+            NodeKind::Supervisor => {
+                let cfg = setup.stack()?.supervision.supervisor.cfg;
+                let c_basin = setup.design.evidence.as_ref().map(|e| e.basin.c_basin);
+                let mut d = Decl::fixed(
+                    ParameterValue::Boolean(false),
+                    "Allow catch thresholds outside the design's verified basin (c_u above its basin level)",
+                    "",
+                );
+                d.read_only = None;
+                decls.insert(ALLOW_OUTSIDE_DESIGN.to_string(), d);
+                let image = serde_json::to_value(cfg)?;
+                (Owner::Supervisor { cfg, c_basin, allow_outside: false }, String::new(), Some(image))
+            }
+            NodeKind::Observer => {
+                let cfg = sc.controller.observer;
+                let image = serde_json::to_value(cfg)?;
+                (Owner::Observer { cfg }, "observer.".to_string(), Some(image))
+            }
+            NodeKind::Controller => {
+                let laws: &[Law] = &setup.launch.config.node(name)?.laws;
+                let stack = setup.stack()?;
+                let lp = LawParams {
+                    energy_removal_gain: stack.controller.laws.energy_removal_gain,
+                    catch_weights: sc.controller.catch_weights,
+                    torque_limit: sc.plant.hardware.torque_limit,
+                };
+                let _ = laws;
+                let image = serde_json::to_value(lp)?;
+                (
+                    Owner::Controller {
+                        cfg: sc.controller.clone(),
+                        laws: lp,
+                        params: setup.params,
+                        ts,
+                        hardware_limit: sc.plant.hardware.torque_limit,
+                    },
+                    String::new(),
+                    Some(image),
+                )
+            }
+            NodeKind::Plant => {
+                decls.insert(
+                    "torque_limit".to_string(),
+                    Decl::fixed(
+                        double(sc.plant.hardware.torque_limit),
+                        "Driver saturation [N·m]",
+                        "the driver's limit is fixed for the run in this version; lower the controllers' torque_limit instead",
+                    ),
+                );
+                decls.insert(
+                    "safe_torque".to_string(),
+                    Decl::fixed(double(setup.launch.config.plant.safe_torque), "Torque applied without a valid command [N·m]", "a safety setting of the driver"),
+                );
+                (Owner::None, String::new(), None)
+            }
+        };
+        if let Some(image) = &image {
+            let mut out = Vec::new();
+            leaves(&prefix, image, &mut Vec::new(), &mut out);
+            for (pname, path, value) in out {
+                let mut d = Decl {
+                    value,
+                    description: describe_key(&pname),
+                    constraints: String::new(),
+                    read_only: None,
+                    float_range: None,
+                    key: Some(path),
+                };
+                match &owner {
+                    Owner::Observer { cfg } => {
+                        if pname == "observer.kind" {
+                            d.read_only = Some("the observer kind is fixed for the run (a new kind needs a new design check); restart".into());
+                        } else if !cfg.retunable() {
+                            d.read_only = Some(format!("the {} observer does not change gains live (finite_difference and high_gain do)", cfg.kind()));
+                        }
+                    }
+                    Owner::Supervisor { c_basin: Some(c), .. } if pname == "thresholds.c_u" => {
+                        d.constraints = format!("c_u <= {c} J (the design's verified basin) unless {ALLOW_OUTSIDE_DESIGN}; c_u < c_u_exit");
+                        d.float_range = Some((0.0, *c));
+                    }
+                    Owner::Controller { hardware_limit, .. } if pname == "torque_limit" => {
+                        d.constraints = format!("lowering only: 0 < torque_limit <= {hardware_limit} (the hardware limit)");
+                        d.float_range = Some((0.0, *hardware_limit));
+                    }
+                    _ => {}
+                }
+                if let Owner::Controller { .. } = owner {
+                    let _ = &d;
+                }
+                decls.insert(pname, d);
+            }
+        }
+        let mut d = Decl::fixed(
+            double(-1.0),
+            "Sim time [s] at which the other changes of the same request take effect (sample round(apply_at/Ts)); -1: the next sample. Only meaningful inside a request; reads -1",
+            "",
+        );
+        d.read_only = None;
+        decls.insert(APPLY_AT.to_string(), d);
+        Ok(Self {
+            fqn,
+            decls,
+            owner,
+            prefix,
+            ts,
+            mailbox,
+            seq: 0,
+            waiting: BTreeMap::new(),
+        })
+    }
+
+    pub fn list(&self, prefixes: &[String], depth: u64) -> ri::ListParametersResult {
+        let within = |s: &str| depth == 0 || (s.matches('.').count() as u64) < depth;
+        let mut names = Vec::new();
+        let mut pfx: Vec<String> = Vec::new();
+        for name in self.decls.keys() {
+            let all = prefixes.is_empty() && within(name);
+            let by_prefix = prefixes.iter().any(|p| {
+                name == p
+                    || name
+                        .strip_prefix(p.as_str())
+                        .and_then(|r| r.strip_prefix('.'))
+                        .is_some_and(|r| within(&format!(".{r}")))
+            });
+            if all || by_prefix {
+                names.push(name.clone());
+                if let Some((n, _)) = name.rsplit_once('.') {
+                    if !pfx.iter().any(|p| p == n) {
+                        pfx.push(n.to_string());
+                    }
+                }
+            }
+        }
+        ri::ListParametersResult { names, prefixes: pfx }
+    }
+
+    pub fn get(&self, name: &str) -> ParameterValue {
+        self.decls.get(name).map_or(ParameterValue::NotSet, |d| d.value.clone())
+    }
+
+    /// One all-or-nothing request. Returns the changed parameters (for the event).
+    pub fn set(&mut self, req: &[raw::Parameter]) -> Result<Vec<raw::Parameter>, String> {
+        let mut at = None;
+        let mut allow = None;
+        let mut changes: Vec<(String, ParameterValue, Json)> = Vec::new();
+        for p in req {
+            let value = ParameterValue::from(p.value.clone());
+            let name = p.name.as_str();
+            let Some(decl) = self.decls.get(name) else {
+                return Err(format!("parameter '{name}' is not declared by {}; nothing changed", self.fqn));
+            };
+            if let Some(why) = &decl.read_only {
+                return Err(format!("parameter '{name}' is read-only: {why}; nothing changed"));
+            }
+            let (v, json) = coerce(decl, name, &value)?;
+            if name == APPLY_AT {
+                let ParameterValue::Double(t) = v else { unreachable!() };
+                if t >= 0.0 {
+                    at = Some((t / self.ts).round() as u64);
+                }
+            } else if name == ALLOW_OUTSIDE_DESIGN {
+                let ParameterValue::Boolean(b) = v else { unreachable!() };
+                allow = Some(b);
+            } else {
+                changes.push((name.to_string(), v, json));
+            }
+        }
+        // The candidate values, checked as the config file is.
+        let mut owner = self.owner.clone();
+        if let (Some(b), Owner::Supervisor { allow_outside, .. }) = (allow, &mut owner) {
+            *allow_outside = b;
+        }
+        let change = if changes.is_empty() {
+            None
+        } else {
+            let mut image = match &owner {
+                Owner::Supervisor { cfg, .. } => serde_json::to_value(cfg),
+                Owner::Observer { cfg } => serde_json::to_value(cfg),
+                Owner::Controller { laws, .. } => serde_json::to_value(laws),
+                Owner::None => return Err(format!("{} has no live parameters; nothing changed", self.fqn)),
+            }
+            .map_err(|e| e.to_string())?;
+            for (name, _, json) in &changes {
+                let path = self.decls[name].key.clone().unwrap_or_default();
+                if !set_leaf(&mut image, &path, json.clone()) {
+                    return Err(format!("parameter '{name}' is not live; nothing changed"));
+                }
+            }
+            Some(candidate(&mut owner, image)?)
+        };
+        if let Some(c) = &change {
+            let Some(mb) = &self.mailbox else {
+                return Err(format!("{} does not run a loop here; nothing changed", self.fqn));
+            };
+            self.seq += 1;
+            mb.post(self.seq, at, *c)?;
+            let what: Vec<String> = changes.iter().map(|(n, v, _)| format!("{n} = {}", brief(v))).collect();
+            let when = match at {
+                Some(k) => format!("at sample {k} (t = {:.4} s)", k as f64 * self.ts),
+                None => "at the next sample".to_string(),
+            };
+            info!("{}: parameter change #{} accepted ({}), takes effect {when}", self.fqn, self.seq, what.join(", "));
+            self.waiting.insert(self.seq, what.join(", "));
+        }
+        self.owner = owner;
+        let mut out = Vec::new();
+        for (name, v, _) in changes {
+            if let Some(d) = self.decls.get_mut(&name) {
+                d.value = v.clone();
+            }
+            out.push(raw::Parameter { name, value: v.into() });
+        }
+        if let Some(b) = allow {
+            if let Some(d) = self.decls.get_mut(ALLOW_OUTSIDE_DESIGN) {
+                d.value = ParameterValue::Boolean(b);
+            }
+            out.push(raw::Parameter {
+                name: ALLOW_OUTSIDE_DESIGN.into(),
+                value: ParameterValue::Boolean(b).into(),
+            });
+        }
+        Ok(out)
+    }
+
+    /// Logs the changes the loop has applied since the last call; returns (seq, sample).
+    pub fn report_applied(&mut self) -> Vec<(u64, u64)> {
+        let Some(mb) = &self.mailbox else {
+            return Vec::new();
+        };
+        let applied = mb.take_applied();
+        for (seq, k) in &applied {
+            let what = self.waiting.remove(seq).unwrap_or_default();
+            info!(
+                "{}: parameter change #{seq} ({what}) took effect at sample {k} (t = {:.4} s)",
+                self.fqn,
+                *k as f64 * self.ts
+            );
+        }
+        applied
+    }
+
+    pub fn prefix(&self) -> &str {
+        &self.prefix
+    }
+}
+
+fn brief(v: &ParameterValue) -> String {
+    match v {
+        ParameterValue::Double(d) => format!("{d}"),
+        ParameterValue::Integer(i) => format!("{i}"),
+        ParameterValue::Boolean(b) => format!("{b}"),
+        ParameterValue::String(s) => s.clone(),
+        ParameterValue::DoubleArray(a) => format!("{a:?}"),
+        other => format!("{other:?}"),
+    }
+}
+
+/// Checks the candidate `image` of `owner` as the config file is checked, computes what the
+/// loop needs (off the loop) and stores the new typed values in `owner`.
+fn candidate(owner: &mut Owner, image: Json) -> Result<LiveChange, String> {
+    match owner {
+        Owner::Supervisor { cfg, c_basin, allow_outside } => {
+            let new: SupervisorConfig = serde_json::from_value(image).map_err(|e| e.to_string())?;
+            new.check()
+                .map_err(|e| format!("{}; nothing changed", e.under("controller.supervisor")))?;
+            if let (Some(c), false) = (*c_basin, *allow_outside) {
+                if new.thresholds.c_u > c {
+                    return Err(format!(
+                        "controller.supervisor.thresholds.c_u = {}: outside the design's verified basin of the upright catch (W_u <= {c} J): catches entered there may fail; set {ALLOW_OUTSIDE_DESIGN} to true (in the same request or before) to force; nothing changed",
+                        new.thresholds.c_u
+                    ));
+                }
+            }
+            *cfg = new;
+            Ok(LiveChange::Supervisor(new))
+        }
+        Owner::Observer { cfg } => {
+            let new: ObserverConfig = serde_json::from_value(image).map_err(|e| e.to_string())?;
+            new.check()
+                .map_err(|e| format!("{}; nothing changed", e.under("controller.observer")))?;
+            *cfg = new;
+            Ok(LiveChange::Observer(new))
+        }
+        Owner::Controller { cfg, laws, params, ts, hardware_limit } => {
+            let new: LawParams = serde_json::from_value(image).map_err(|e| e.to_string())?;
+            let mut c = cfg.clone();
+            c.catch_weights = new.catch_weights;
+            c.energy_removal_gain = new.energy_removal_gain;
+            c.validate("controller").map_err(|e| format!("{e}; nothing changed"))?;
+            let l = new.torque_limit;
+            if !(l.is_finite() && l > 0.0) {
+                return Err(format!("plant.hardware.torque_limit: {l}: expected a limit > 0 N·m; nothing changed"));
+            }
+            if l > *hardware_limit {
+                return Err(format!(
+                    "torque_limit = {l}: may only be lowered (the hardware limit is {hardware_limit} N·m); nothing changed"
+                ));
+            }
+            // The catch laws from the new weights, here (off the loop).
+            let up = Lqr::design(params, 0.0, 0.0, *ts, &new.catch_weights)
+                .map_err(|e| format!("controller.catch_weights: kappa_u: {e}; nothing changed"))?;
+            let rest = Lqr::design(params, std::f64::consts::PI, 0.0, *ts, &new.catch_weights)
+                .map_err(|e| format!("controller.catch_weights: kappa_r: {e}; nothing changed"))?;
+            *cfg = c;
+            *laws = new;
+            Ok(LiveChange::Laws {
+                energy_removal_gain: new.energy_removal_gain,
+                catch_upright: up,
+                catch_rest: rest,
+                torque_limit: l,
+            })
+        }
+        Owner::None => Err("no live parameters".into()),
+    }
+}
+
+fn describe_key(name: &str) -> String {
+    let last = name.rsplit('.').next().unwrap_or(name);
+    let d = match last {
+        "c_u" => "Supervisor: enter the upright catch when W_u < c_u [J] (rule 4)",
+        "c_u_exit" => "Supervisor: leave the upright catch when W_u > c_u_exit [J] (rule 8)",
+        "c_r" => "Supervisor: enter the rest catch when W_r < c_r [J] (rule 2)",
+        "c_r_exit" => "Supervisor: leave the rest catch when W_r > c_r_exit [J] (rule 6)",
+        "c_r_to_u" => "Supervisor: throw up when settled with W_r < c_r_to_u [J] (rule 3)",
+        "c_ur_to_r" => "Supervisor: near A_ur within c_ur_to_r [J]: throw down (rules 1, 11)",
+        "c_ru_to_r" => "Supervisor: near A_ru within c_ru_to_r [J]: throw down (rules 1, 11)",
+        "t_r_to_u" => "Supervisor: throw-up timeout [s] (rule 7)",
+        "t_ur_to_r" => "Supervisor: throw-down timeout from A_ur [s] (rule 5)",
+        "t_ru_to_r" => "Supervisor: throw-down timeout from A_ru [s] (rule 5)",
+        "t_reset" => "Supervisor: no progress for t_reset [s]: recalibrate (rule 10)",
+        "t_calib" => "Supervisor: calibration length [s] (rule 9)",
+        "energy_removal_gain" => "kappa_e: lambda of u = -lambda * dphi1 (controller.energy_removal_gain)",
+        "q" => "Catch LQR state weights diag(Q) of kappa_u and kappa_r (gains recomputed off the loop, swapped at a sample boundary)",
+        "r" => "Catch LQR input weight R of kappa_u and kappa_r (gains recomputed off the loop)",
+        "torque_limit" => "Torque limit the controller clips its laws to [N·m] (lowering only)",
+        "kind" => "Observer kind",
+        "pole" => "Finite-difference observer: filter pole omega [rad/s]",
+        "epsilon" => "High-gain observer: epsilon (error poles at lambda/epsilon)",
+        "h_p" => "High-gain observer: h_p per joint",
+        "h_v" => "High-gain observer: h_v per joint",
+        _ => "",
+    };
+    if d.is_empty() {
+        format!("controller.{name} (see docs/configuration.md)")
+    } else {
+        d.to_string()
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The services.
+
+type Srv<Req, Resp> = Server<Req, Resp>;
+
+/// The six parameter services of one node and its /parameter_events writer.
+pub struct Servers {
+    get: Srv<ri::GetParametersRequest, ri::GetParametersResponse>,
+    types: Srv<ri::GetParameterTypesRequest, ri::GetParameterTypesResponse>,
+    set: Srv<ri::SetParametersRequest, ri::SetParametersResponse>,
+    atomic: Srv<ri::SetParametersRequest, ri::SetParametersAtomicallyResponse>,
+    list: Srv<ri::ListParametersRequest, ri::ListParametersResponse>,
+    describe: Srv<ri::DescribeParametersRequest, ri::DescribeParametersResponse>,
+    events: Publisher<raw::ParameterEvent>,
+}
+
+/// QoS of service requests and replies (ROS's services default: reliable, volatile, keep
+/// last 10).
+pub fn service_qos() -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability_reliable(ros2_client::qos::WhenFull::Wait(Duration::from_millis(20)))
+        .durability(ros2_client::qos::Durability::Volatile)
+        .history(ros2_client::qos::History::KeepLast { depth: 10 })
+}
+
+/// A server of service `fqn/what` of type `pkg/srv/Type` (Enhanced mapping, as ROS 2 over Fast
+/// DDS and ros2-client's own parameter services).
+pub fn server<Req, Resp>(node: &mut Node, fqn: &str, what: &str, pkg: &str, ty: &str) -> Result<Server<Req, Resp>>
+where
+    Req: ros2_client::Message + Clone + 'static,
+    Resp: ros2_client::Message + 'static,
+{
+    let name = Name::new(fqn, what).map_err(|e| anyhow!("service name {fqn}/{what}: {e:?}"))?;
+    node.create_server(
+        ServiceMapping::Enhanced,
+        &name,
+        &ServiceTypeName::new(pkg, ty),
+        service_qos(),
+        service_qos(),
+    )
+    .map_err(|e| anyhow!("cannot create service {fqn}/{what}: {e:?}"))
+}
+
+impl Servers {
+    pub fn new(ctx: &ros2_client::Context, node: &mut Node, fqn: &str) -> Result<Self> {
+        let pkg = "rcl_interfaces";
+        let topic = ctx.get_parameter_events_topic();
+        Ok(Self {
+            get: server(node, fqn, "get_parameters", pkg, "GetParameters")?,
+            types: server(node, fqn, "get_parameter_types", pkg, "GetParameterTypes")?,
+            set: server(node, fqn, "set_parameters", pkg, "SetParameters")?,
+            atomic: server(node, fqn, "set_parameters_atomically", pkg, "SetParametersAtomically")?,
+            list: server(node, fqn, "list_parameters", pkg, "ListParameters")?,
+            describe: server(node, fqn, "describe_parameters", pkg, "DescribeParameters")?,
+            events: node
+                .create_publisher(&topic, None)
+                .map_err(|e| anyhow!("cannot publish /parameter_events: {e:?}"))?,
+        })
+    }
+
+    /// Answers every queued request; true if there was any.
+    pub fn serve(&self, p: &mut NodeParams) -> bool {
+        let mut any = false;
+        while let Some((id, req)) = take(&self.get, "get_parameters", &p.fqn) {
+            any = true;
+            let values = req.names.iter().map(|n| p.get(n).into()).collect();
+            reply(&self.get, id, ri::GetParametersResponse { values }, &p.fqn);
+        }
+        while let Some((id, req)) = take(&self.types, "get_parameter_types", &p.fqn) {
+            any = true;
+            let values = req
+                .names
+                .iter()
+                .map(|n| ParameterValue::to_parameter_type_raw(&p.get(n)))
+                .collect();
+            reply(&self.types, id, ri::GetParameterTypesResponse { values }, &p.fqn);
+        }
+        while let Some((id, req)) = take(&self.list, "list_parameters", &p.fqn) {
+            any = true;
+            let result = p.list(&req.prefixes, req.depth);
+            reply(&self.list, id, ri::ListParametersResponse { result }, &p.fqn);
+        }
+        while let Some((id, req)) = take(&self.describe, "describe_parameters", &p.fqn) {
+            any = true;
+            let values = req
+                .names
+                .iter()
+                .map(|n| match p.decls.get(n) {
+                    Some(d) => d.descriptor(n),
+                    None => raw::ParameterDescriptor {
+                        name: n.clone(),
+                        r#type: 0,
+                        description: String::new(),
+                        additional_constraints: String::new(),
+                        read_only: false,
+                        dynamic_typing: false,
+                        floating_point_range: vec![],
+                        integer_range: vec![],
+                    },
+                })
+                .collect();
+            reply(&self.describe, id, ri::DescribeParametersResponse { values }, &p.fqn);
+        }
+        while let Some((id, req)) = take(&self.set, "set_parameters", &p.fqn) {
+            any = true;
+            // Each parameter on its own (ROS semantics); `apply_at` schedules the others.
+            let at: Vec<raw::Parameter> = req.parameter.iter().filter(|q| q.name == APPLY_AT).cloned().collect();
+            let mut results = Vec::new();
+            let mut changed = Vec::new();
+            for q in &req.parameter {
+                if q.name == APPLY_AT && req.parameter.len() > 1 {
+                    results.push(raw::SetParametersResult { successful: true, reason: String::new() });
+                    continue;
+                }
+                let mut one = at.clone();
+                one.push(q.clone());
+                if q.name == APPLY_AT {
+                    one.truncate(1);
+                }
+                match p.set(&one) {
+                    Ok(c) => {
+                        changed.extend(c);
+                        results.push(raw::SetParametersResult { successful: true, reason: String::new() });
+                    }
+                    Err(reason) => {
+                        warn!("{}: set {} refused: {reason}", p.fqn, q.name);
+                        results.push(raw::SetParametersResult { successful: false, reason });
+                    }
+                }
+            }
+            reply(&self.set, id, ri::SetParametersResponse { results }, &p.fqn);
+            self.event(p, changed);
+        }
+        while let Some((id, req)) = take(&self.atomic, "set_parameters_atomically", &p.fqn) {
+            any = true;
+            let result = match p.set(&req.parameter) {
+                Ok(c) => {
+                    self.event(p, c);
+                    raw::SetParametersResult { successful: true, reason: String::new() }
+                }
+                Err(reason) => {
+                    warn!("{}: atomic set refused: {reason}", p.fqn);
+                    raw::SetParametersResult { successful: false, reason }
+                }
+            };
+            reply(&self.atomic, id, ri::SetParametersAtomicallyResponse { result }, &p.fqn);
+        }
+        any
+    }
+
+    fn event(&self, p: &NodeParams, changed: Vec<raw::Parameter>) {
+        if changed.is_empty() {
+            return;
+        }
+        let ev = raw::ParameterEvent {
+            stamp: ros2_client::builtin_interfaces::Time::now(),
+            node: p.fqn.clone(),
+            new_parameters: vec![],
+            changed_parameters: changed,
+            deleted_parameters: vec![],
+        };
+        if let Err(e) = self.events.publish(ev) {
+            warn!("{}: /parameter_events: {e:?}", p.fqn);
+        }
+    }
+
+    /// Announces every declared parameter as new (as rclcpp does when a node declares them).
+    pub fn announce(&self, p: &NodeParams) {
+        let ev = raw::ParameterEvent {
+            stamp: ros2_client::builtin_interfaces::Time::now(),
+            node: p.fqn.clone(),
+            new_parameters: p
+                .decls
+                .iter()
+                .map(|(n, d)| raw::Parameter { name: n.clone(), value: d.value.clone().into() })
+                .collect(),
+            changed_parameters: vec![],
+            deleted_parameters: vec![],
+        };
+        if let Err(e) = self.events.publish(ev) {
+            warn!("{}: /parameter_events: {e:?}", p.fqn);
+        }
+    }
+}
+
+fn take<Req: ros2_client::Message + Clone + 'static, Resp: ros2_client::Message + 'static>(
+    s: &Server<Req, Resp>,
+    what: &str,
+    fqn: &str,
+) -> Option<(ros2_client::service::RmwRequestId, Req)> {
+    match s.receive_request() {
+        Ok(r) => r,
+        Err(e) => {
+            warn!("{fqn}: {what} request: {e:?}");
+            None
+        }
+    }
+}
+
+fn reply<Req: ros2_client::Message + Clone + 'static, Resp: ros2_client::Message + 'static>(
+    s: &Server<Req, Resp>,
+    id: ros2_client::service::RmwRequestId,
+    r: Resp,
+    fqn: &str,
+) {
+    if let Err(e) = s.send_response(id, r) {
+        warn!("{fqn}: service reply: {e:?}");
+    }
+}
+
+/// Something the service thread polls besides the parameter services (lifecycle, operator
+/// services).
+pub trait Extra: Send {
+    /// Answers what is queued; true if there was anything.
+    fn poll(&mut self) -> bool;
+}
+
+/// The service thread of one process.
+pub struct ServiceThread {
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl ServiceThread {
+    pub fn start(mut nodes: Vec<(NodeParams, Servers)>, mut extras: Vec<Box<dyn Extra>>) -> Result<Self> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let s = stop.clone();
+        for (p, srv) in &nodes {
+            srv.announce(p);
+        }
+        let thread = std::thread::Builder::new()
+            .name("params".into())
+            .spawn(move || {
+                crate::rt::normal_thread();
+                while !s.load(Ordering::Relaxed) {
+                    let mut any = false;
+                    for (p, srv) in nodes.iter_mut() {
+                        any |= srv.serve(p);
+                        p.report_applied();
+                    }
+                    for e in extras.iter_mut() {
+                        any |= e.poll();
+                    }
+                    if !any {
+                        std::thread::sleep(Duration::from_millis(2));
+                    }
+                }
+                for (p, _) in nodes.iter_mut() {
+                    p.report_applied();
+                }
+            })
+            .map_err(|e| anyhow!("cannot start the parameter service thread: {e}"))?;
+        Ok(Self { stop, thread: Some(thread) })
+    }
+}
+
+impl Drop for ServiceThread {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Declares the parameters of every node of process `proc`, gives the loop nodes their
+/// mailboxes and starts the service thread.
+pub fn serve(
+    setup: &Setup,
+    proc: &crate::config::ProcessSpec,
+    ep: &mut crate::runner::Endpoints,
+    host: &mut crate::runner::Host,
+) -> Result<ServiceThread> {
+    let mut nodes = Vec::new();
+    for name in &proc.nodes {
+        let kind = setup.launch.config.node(name)?.kind;
+        let mb = if kind == NodeKind::Plant {
+            None
+        } else {
+            let mb = Arc::new(Mailbox::new(setup.lockstep()));
+            host.attach_mailbox(name, mb.clone()).then_some(mb)
+        };
+        let np = NodeParams::of(setup, name, kind, mb)?;
+        let fqn = np.fqn.clone();
+        let srv = {
+            let ctx = ep.ctx.clone();
+            let node = ep.node(name)?;
+            Servers::new(&ctx, node, &fqn)?
+        };
+        nodes.push((np, srv));
+    }
+    ServiceThread::start(nodes, Vec::new())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pendubot_core::supervisor::Thresholds;
+
+    fn p(name: &str, v: ParameterValue) -> raw::Parameter {
+        raw::Parameter { name: name.into(), value: v.into() }
+    }
+
+    fn supervisor(c_basin: Option<f64>) -> (NodeParams, Arc<Mailbox>) {
+        let mb = Arc::new(Mailbox::new(true));
+        let cfg = SupervisorConfig::default();
+        let image = serde_json::to_value(cfg).unwrap();
+        let mut out = Vec::new();
+        leaves("", &image, &mut Vec::new(), &mut out);
+        let mut decls = BTreeMap::new();
+        for (n, path, value) in out {
+            decls.insert(n.clone(), Decl { value, description: describe_key(&n), constraints: String::new(), read_only: None, float_range: None, key: Some(path) });
+        }
+        decls.insert("ts".into(), Decl::fixed(double(0.001), "", "fixed"));
+        let mut at = Decl::fixed(double(-1.0), "", "");
+        at.read_only = None;
+        decls.insert(APPLY_AT.into(), at);
+        let mut allow = Decl::fixed(ParameterValue::Boolean(false), "", "");
+        allow.read_only = None;
+        decls.insert(ALLOW_OUTSIDE_DESIGN.into(), allow);
+        let np = NodeParams {
+            fqn: "/t/supervisor".into(),
+            decls,
+            owner: Owner::Supervisor { cfg, c_basin, allow_outside: false },
+            prefix: String::new(),
+            ts: 0.001,
+            mailbox: Some(mb.clone()),
+            seq: 0,
+            waiting: BTreeMap::new(),
+        };
+        (np, mb)
+    }
+
+    fn applied_at(mb: &Mailbox, k: u64) -> Vec<LiveChange> {
+        let mut got = Vec::new();
+        mb.start_sample(k, &mut |c| got.push(*c));
+        got
+    }
+
+    #[test]
+    fn a_threshold_takes_effect_at_the_requested_sample() {
+        let (mut np, mb) = supervisor(None);
+        assert!(applied_at(&mb, 0).is_empty());
+        let changed = np
+            .set(&[p(APPLY_AT, double(0.5)), p("thresholds.c_u", double(0.05))])
+            .unwrap();
+        assert_eq!(changed.len(), 1);
+        assert_eq!(np.get("thresholds.c_u"), double(0.05));
+        for k in 1..500 {
+            assert!(applied_at(&mb, k).is_empty(), "sample {k}");
+        }
+        let got = applied_at(&mb, 500);
+        let want = SupervisorConfig { thresholds: Thresholds { c_u: 0.05, ..Default::default() }, ..Default::default() };
+        assert_eq!(got, vec![LiveChange::Supervisor(want)]);
+        assert_eq!(np.report_applied(), vec![(1, 500)]);
+        assert!(applied_at(&mb, 501).is_empty());
+    }
+
+    #[test]
+    fn without_apply_at_a_change_lands_on_the_next_sample() {
+        let (mut np, mb) = supervisor(None);
+        applied_at(&mb, 7);
+        np.set(&[p("timers.t_calib", ParameterValue::Integer(5))]).unwrap();
+        assert_eq!(np.get("timers.t_calib"), double(5.0));
+        assert_eq!(applied_at(&mb, 8).len(), 1);
+        assert_eq!(np.report_applied(), vec![(1, 8)]);
+    }
+
+    #[test]
+    fn invalid_values_are_refused_with_the_config_message_and_nothing_changes() {
+        let (mut np, mb) = supervisor(Some(0.1));
+        let e = np.set(&[p("thresholds.c_u_exit", double(0.05))]).unwrap_err();
+        assert_eq!(e, "controller.supervisor.thresholds: c_u_exit = 0.05 must exceed c_u = 0.08 (hysteresis); nothing changed");
+        let e = np.set(&[p("timers.t_reset", double(-1.0))]).unwrap_err();
+        assert_eq!(e, "controller.supervisor.timers: t_reset = -1: expected a finite duration > 0 [s]; nothing changed");
+        let e = np.set(&[p("ts", double(0.002))]).unwrap_err();
+        assert_eq!(e, "parameter 'ts' is read-only: fixed; nothing changed");
+        let e = np.set(&[p("thresholds.c_u", ParameterValue::String("x".into()))]).unwrap_err();
+        assert!(e.starts_with("parameter 'thresholds.c_u' is of type Double, got String"), "{e}");
+        let e = np.set(&[p("nope", double(1.0))]).unwrap_err();
+        assert_eq!(e, "parameter 'nope' is not declared by /t/supervisor; nothing changed");
+        // Atomic: one bad value refuses the good one too.
+        let e = np.set(&[p("thresholds.c_r", double(0.3)), p("thresholds.c_u", double(0.0))]).unwrap_err();
+        assert!(e.contains("c_u = 0: expected a finite energy > 0 [J]"), "{e}");
+        // Outside the verified basin: refused unless forced.
+        let e = np.set(&[p("thresholds.c_u", double(0.2))]).unwrap_err();
+        assert!(e.contains("outside the design's verified basin"), "{e}");
+        assert_eq!(np.get("thresholds.c_r"), double(0.2));
+        assert_eq!(np.get("thresholds.c_u"), double(0.08));
+        assert!(applied_at(&mb, 1).is_empty());
+        np.set(&[p(ALLOW_OUTSIDE_DESIGN, ParameterValue::Boolean(true)), p("thresholds.c_u", double(0.2))]).unwrap();
+        assert_eq!(applied_at(&mb, 2).len(), 1);
+    }
+
+    #[test]
+    fn a_sample_already_processed_or_out_of_order_is_refused() {
+        let (mut np, mb) = supervisor(None);
+        applied_at(&mb, 100);
+        let e = np.set(&[p(APPLY_AT, double(0.1)), p("thresholds.c_r", double(0.3))]).unwrap_err();
+        assert_eq!(e, "apply_at: sample 100 has already been processed (the node is at sample 100); nothing changed");
+        np.set(&[p(APPLY_AT, double(0.3)), p("thresholds.c_r", double(0.3))]).unwrap();
+        let e = np.set(&[p(APPLY_AT, double(0.2)), p("thresholds.c_r", double(0.4))]).unwrap_err();
+        assert!(e.starts_with("a change for sample 300 is pending"), "{e}");
+        assert_eq!(np.get("thresholds.c_r"), double(0.3));
+    }
+
+    #[test]
+    fn list_follows_rclcpp() {
+        let (np, _) = supervisor(None);
+        let all = np.list(&[], 0);
+        assert!(all.names.contains(&"thresholds.c_u".to_string()));
+        assert!(all.prefixes.contains(&"timers".to_string()));
+        let t = np.list(&["timers".into()], 0);
+        assert_eq!(t.names, ["timers.t_calib", "timers.t_r_to_u", "timers.t_reset", "timers.t_ru_to_r", "timers.t_ur_to_r"]);
+        let top = np.list(&[], 1);
+        assert_eq!(top.names, [ALLOW_OUTSIDE_DESIGN, APPLY_AT, "ts"]);
+    }
+}

@@ -1,0 +1,173 @@
+//! Issue 15: ROS 2 parameters of the running graph, changed live in lockstep.
+//!
+//! One lockstep launch whose plant waits (`startup_delay_s`) while `pendubot param` — a client
+//! of the standard rcl_interfaces services — lists, describes, gets and sets parameters:
+//! read-only and invalid values are refused with the config file's reasons and change nothing;
+//! a supervisor threshold, the observer gains and κ_e's gain are set to take effect at sample 0
+//! (`--at 0`), catch weights (LQR gains recomputed off the loop) and a lower torque limit at
+//! t = 11 s. The run's jumps must equal the offline run of the scenario edited to those values
+//! (the t = 0 changes went through the loop exactly at sample 0), and the log names the sample
+//! each change took effect at. `param dump` → `param load` round trips.
+
+mod common;
+use common::*;
+use std::process::Command;
+
+fn section<'a>(log: &'a str, tag: &str) -> &'a str {
+    let start = format!("=== {tag}\n");
+    let i = log.find(&start).unwrap_or_else(|| panic!("no section {tag} in:\n{log}")) + start.len();
+    let rest = &log[i..];
+    &rest[..rest.find("=== ").unwrap_or(rest.len())]
+}
+
+#[test]
+fn parameters_change_live_at_a_deterministic_sample() {
+    let dir = scratch_dir("params");
+    let root = repo_root().canonicalize().unwrap();
+    let design = root.join("launch-configs/designs/p1.design.yaml");
+    // The scenario as run live: the default swing-up, high-gain observer (default).
+    let base = std::fs::read_to_string(root.join("launch-configs/scenarios/swing-up-from-rest.yaml"))
+        .unwrap()
+        .replace("design: ../designs/p1.design.yaml", &format!("design: {}", design.display()));
+    let sc = dir.join("scenario.yaml");
+    std::fs::write(&sc, &base).unwrap();
+    let cfg = dir.join("launch.yaml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "name: params\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nscenario: {}\nplant: {{ startup_delay_s: 30.0 }}\n",
+            sc.display()
+        ),
+    )
+    .unwrap();
+    let exe = env!("CARGO_BIN_EXE_pendubot");
+    let c = cfg.display();
+    let d = dir.display();
+    let p = |args: &str| format!("{exe} param --config {c} {args} 2>&1; echo \"exit=$?\"");
+    let script = [
+        format!("{exe} launch {c} > {d}/launch.log 2>&1 & LAUNCH=$!"),
+        "sleep 1.5".into(),
+        "echo '=== list'".into(),
+        p("list supervisor"),
+        "echo '=== get'".into(),
+        p("get supervisor thresholds.c_r"),
+        "echo '=== describe'".into(),
+        p("describe supervisor thresholds.c_u ts"),
+        "echo '=== readonly'".into(),
+        p("set supervisor ts 0.001"),
+        "echo '=== invalid'".into(),
+        p("set supervisor thresholds.c_r_exit 0.1"),
+        "echo '=== basin'".into(),
+        p("set supervisor thresholds.c_u 5.0"),
+        "echo '=== observer_ro'".into(),
+        p("set observer observer.kind finite_difference"),
+        "echo '=== limit_up'".into(),
+        p("set catch_controller torque_limit 20.0"),
+        "echo '=== set_c_r'".into(),
+        p("set supervisor thresholds.c_r 0.15 --at 0"),
+        "echo '=== set_eps'".into(),
+        p("set observer observer.epsilon 0.02 --at 0"),
+        "echo '=== set_lambda'".into(),
+        p("set swing_controller energy_removal_gain 0.3 --at 0"),
+        "echo '=== set_weights'".into(),
+        p("set catch_controller catch_weights.q '[20.0, 5.0, 5.0, 3.0]' --at 11"),
+        "echo '=== set_limit'".into(),
+        p("set catch_controller torque_limit 8.0 --at 11.5"),
+        "echo '=== past'".into(),
+        p("set catch_controller torque_limit 7.0 --at 11.0"),
+        "echo '=== dump'".into(),
+        p(&format!("dump supervisor --output {d}/supervisor.yaml")),
+        "echo '=== load'".into(),
+        p(&format!("load supervisor {d}/supervisor.yaml")),
+        "echo '=== get2'".into(),
+        p("get supervisor thresholds.c_r"),
+        "echo '=== end'".into(),
+        "wait $LAUNCH; echo launch=$?".into(),
+    ]
+    .join("\n");
+    let out = Command::new(repo_root().join("tools/netns-run"))
+        .args(["sh", "-c", &script])
+        .current_dir(repo_root())
+        .output()
+        .expect("netns-run runs");
+    let log = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    let launch = std::fs::read_to_string(dir.join("launch.log")).unwrap_or_default();
+    let all = format!("{log}\n--- launch.log ---\n{launch}");
+    assert!(log.contains("launch=0"), "{all}");
+
+    let list = section(&log, "list");
+    for n in ["thresholds.c_u", "thresholds.c_r", "timers.t_calib", "ts", "apply_at", "plant.theta"] {
+        assert!(list.lines().any(|l| l == format!("  {n}")), "{n} not listed:\n{all}");
+    }
+    let design_c_r = {
+        let d: serde_yaml::Value = serde_yaml::from_str(&std::fs::read_to_string(&design).unwrap()).unwrap();
+        d["supervisor"]["thresholds"]["c_r"].as_f64().unwrap()
+    };
+    assert_eq!(section(&log, "get").trim(), format!("Double value is: {design_c_r:?}\nexit=0"), "{all}");
+    let desc = section(&log, "describe");
+    assert!(desc.contains("Parameter name: thresholds.c_u\n  Type: double\n"), "{all}");
+    assert!(desc.contains("Parameter name: ts\n  Type: double\n"), "{all}");
+    assert!(desc.contains("    Read only: true"), "{all}");
+    assert!(section(&log, "readonly").starts_with("Setting parameter failed: parameter 'ts' is read-only: "), "{all}");
+    assert!(section(&log, "readonly").contains("exit=1"), "{all}");
+    assert!(
+        section(&log, "invalid").contains(&format!(
+            "Setting parameter failed: controller.supervisor.thresholds: c_r_exit = 0.1 must exceed c_r = {design_c_r} (hysteresis); nothing changed"
+        )),
+        "{all}"
+    );
+    assert!(section(&log, "basin").contains("outside the design's verified basin"), "{all}");
+    assert!(section(&log, "observer_ro").contains("read-only: the observer kind is fixed"), "{all}");
+    assert!(section(&log, "limit_up").contains("may only be lowered"), "{all}");
+    for s in ["set_c_r", "set_eps", "set_lambda", "set_weights", "set_limit"] {
+        assert_eq!(section(&log, s).trim(), "Set parameter successful\nexit=0", "{s}:\n{all}");
+    }
+    assert!(section(&log, "past").contains("a change for sample 23000 is pending"), "{all}");
+    let dumped = std::fs::read_to_string(dir.join("supervisor.yaml")).unwrap();
+    assert!(dumped.starts_with("/pendubot/supervisor:\n  ros__parameters:\n"), "{dumped}");
+    assert!(dumped.contains("c_r: 0.15"), "{dumped}");
+    let load = section(&log, "load");
+    assert!(load.contains("Set parameter thresholds.c_r successful"), "{all}");
+    assert!(!load.contains("failed"), "{all}");
+    assert!(load.contains("read-only parameters left as they are"), "{all}");
+    assert_eq!(section(&log, "get2").trim(), "Double value is: 0.15\nexit=0", "{all}");
+
+    // Each change logged with the sample it took effect at.
+    for (node, what, k) in [
+        ("supervisor", "thresholds.c_r = 0.15", 0),
+        ("observer", "observer.epsilon = 0.02", 0),
+        ("swing_controller", "energy_removal_gain = 0.3", 0),
+        ("catch_controller", "catch_weights.q = [20.0, 5.0, 5.0, 3.0]", 22000),
+        ("catch_controller", "torque_limit = 8", 23000),
+    ] {
+        let want = format!("({what}) took effect at sample {k} ");
+        assert!(
+            launch.lines().any(|l| l.contains(&format!("/pendubot/{node}: parameter change #")) && l.contains(&want)),
+            "no '{want}' of {node}:\n{all}"
+        );
+    }
+    // The t = 0 changes entered the loop at sample 0: the jumps are the offline run's with
+    // those values in the scenario (the catch-weight and limit changes come after the last jump).
+    let mut edited: serde_yaml::Value = serde_yaml::from_str(&base).unwrap();
+    let d: serde_yaml::Value = serde_yaml::from_str(&std::fs::read_to_string(&design).unwrap()).unwrap();
+    let mut sup = d["supervisor"].clone();
+    sup["thresholds"]["c_r"] = serde_yaml::Value::from(0.15);
+    edited["controller"]["supervisor"] = sup;
+    edited["controller"]["energy_removal_gain"] = serde_yaml::Value::from(0.3);
+    edited["controller"]["observer"] = serde_yaml::from_str("{kind: high_gain, epsilon: 0.02}").unwrap();
+    let off_sc = dir.join("offline.yaml");
+    std::fs::write(&off_sc, serde_yaml::to_string(&edited).unwrap()).unwrap();
+    let (off, _) = pendubot_json(&["sim", off_sc.to_str().unwrap(), "--json", "--no-output"]);
+    let (unchanged, _) = pendubot_json(&["sim", sc.to_str().unwrap(), "--json", "--no-output"]);
+    let live = logged_jumps(&launch);
+    assert!(!live.is_empty(), "{all}");
+    assert_eq!(live, offline_jumps(&off), "live jumps differ from the edited offline run:\n{all}");
+    assert_ne!(
+        offline_jumps(&off),
+        offline_jumps(&unchanged),
+        "the changes make no difference to the jumps: the test would not see them"
+    );
+    if let Some(last) = live.last() {
+        assert!(last.0.parse::<f64>().unwrap() < 11.0, "a jump after the t = 11 s changes: {last:?}");
+    }
+}
