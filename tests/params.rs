@@ -58,7 +58,7 @@ fn parameters_change_live_at_a_deterministic_sample() {
         "echo '=== invalid'".into(),
         p("set supervisor thresholds.c_r_exit 0.1"),
         "echo '=== basin'".into(),
-        p("set supervisor thresholds.c_u 5.0"),
+        p("set supervisor thresholds.c_u 0.05"),
         "echo '=== observer_ro'".into(),
         p("set observer observer.kind finite_difference"),
         "echo '=== limit_up'".into(),

@@ -120,6 +120,10 @@ impl Mailbox {
             }
         };
         let mut s = guard;
+        if s.last_k.is_some_and(|l| k < l) {
+            // An old sample (real time: out of order): what is due was applied already.
+            return;
+        }
         s.last_k = Some(k);
         loop {
             let mut best: Option<usize> = None;
@@ -156,8 +160,9 @@ impl Mailbox {
         }
         // Changes carry the complete resulting values: they must take effect in request order.
         let latest = s.pending.iter().flatten().filter_map(|p| p.at).max();
+        let next = s.last_k.map_or(0, |l| l + 1);
         if let Some(l) = latest {
-            if at.is_none_or(|a| a < l) {
+            if at.unwrap_or(next) < l {
                 return Err(format!(
                     "a change for sample {l} is pending: later requests must take effect at or after it; nothing changed"
                 ));

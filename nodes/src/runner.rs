@@ -533,6 +533,12 @@ struct Hosted {
 impl Hosted {
     /// An input sample; returns the output to emit and whether it is new (not a duplicate).
     fn offer(&mut self, s: Sample, hop: Option<u64>, lockstep: bool) -> Option<(Sample, bool)> {
+        // Live parameter changes due at this sample, before anything of it is computed (a
+        // controller takes them also at samples of laws it does not serve).
+        if let Some(mb) = &self.mailbox {
+            let stage = &mut self.stage;
+            mb.start_sample(s.k(), &mut |c| stage.apply(c));
+        }
         if !self.stage.serves(&s) {
             self.run_broken = true;
             return None;
@@ -567,10 +573,6 @@ impl Hosted {
             .input(hop, k, if self.run_broken { None } else { self.last });
         self.run_broken = false;
         let t0 = Instant::now();
-        if let Some(mb) = &self.mailbox {
-            let stage = &mut self.stage;
-            mb.start_sample(k, &mut |c| stage.apply(c));
-        }
         let mut out = self.stage.step(&s)?;
         self.stats.cost.record(t0.elapsed().as_nanos() as u64);
         self.stats.processed += 1;
