@@ -13,6 +13,13 @@ mod common;
 use common::*;
 use std::process::Command;
 
+/// One graph at a time (the lifecycle test's command timeout is short).
+static ONE_GRAPH_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_GRAPH_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn section<'a>(log: &'a str, tag: &str) -> &'a str {
     let start = format!("=== {tag}\n");
     let i = log.find(&start).unwrap_or_else(|| panic!("no section {tag} in:\n{log}")) + start.len();
@@ -22,6 +29,7 @@ fn section<'a>(log: &'a str, tag: &str) -> &'a str {
 
 #[test]
 fn parameters_change_live_at_a_deterministic_sample() {
+    let _g = serial();
     let dir = scratch_dir("params");
     let root = repo_root().canonicalize().unwrap();
     let design = root.join("launch-configs/designs/p1.design.yaml");
@@ -170,4 +178,80 @@ fn parameters_change_live_at_a_deterministic_sample() {
     if let Some(last) = live.last() {
         assert!(last.0.parse::<f64>().unwrap() < 11.0, "a jump after the t = 11 s changes: {last:?}");
     }
+}
+
+/// Lifecycle of a controller: `pendubot lifecycle` (a client of the lifecycle_msgs services)
+/// reads the state, lists the transitions, is refused a transition not available, deactivates
+/// the catch controller; for the whole run it then computes nothing and every sample of its
+/// laws gets the plant's safe torque after the command timeout.
+#[test]
+fn a_deactivated_controller_sends_nothing_and_the_plant_applies_safe_torque() {
+    let _g = serial();
+    let dir = scratch_dir("lifecycle");
+    let root = repo_root().canonicalize().unwrap();
+    let cfg = dir.join("launch.yaml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "name: lifecycle\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nduration: 0.25\nscenario: {}/launch-configs/scenarios/swing-up-from-rest.yaml\nplant: {{ startup_delay_s: 12.0, command_timeout_s: 0.05, retry_interval_s: 0.01 }}\n",
+            root.display()
+        ),
+    )
+    .unwrap();
+    let exe = env!("CARGO_BIN_EXE_pendubot");
+    let c = cfg.display();
+    let d = dir.display();
+    let l = |args: &str| format!("{exe} lifecycle --config {c} {args} 2>&1; echo \"exit=$?\"");
+    let script = [
+        format!("{exe} launch {c} > {d}/launch.log 2>&1 & LAUNCH=$!"),
+        "sleep 1.5".into(),
+        "echo '=== get'".into(),
+        l("get catch_controller"),
+        "echo '=== list'".into(),
+        l("list catch_controller"),
+        "echo '=== refused'".into(),
+        l("set catch_controller configure"),
+        "echo '=== deactivate'".into(),
+        l("set catch_controller deactivate"),
+        "echo '=== get2'".into(),
+        l("get catch_controller"),
+        "echo '=== end'".into(),
+        "wait $LAUNCH; echo launch=$?".into(),
+    ]
+    .join("\n");
+    let out = Command::new(repo_root().join("tools/netns-run"))
+        .args(["sh", "-c", &script])
+        .current_dir(repo_root())
+        .output()
+        .expect("netns-run runs");
+    let log = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    let launch = std::fs::read_to_string(dir.join("launch.log")).unwrap_or_default();
+    let all = format!("{log}\n--- launch.log ---\n{launch}");
+    assert!(log.contains("launch=0"), "{all}");
+    assert_eq!(section(&log, "get").trim(), "active [3]\nexit=0", "{all}");
+    let list = section(&log, "list");
+    assert!(list.contains("- deactivate [4]\n\tStart: active\n\tGoal: inactive"), "{all}");
+    assert!(list.contains("- shutdown [7]"), "{all}");
+    assert_eq!(section(&log, "refused").trim(), "Transitioning failed\nexit=1", "{all}");
+    assert_eq!(section(&log, "deactivate").trim(), "Transitioning successful\nexit=0", "{all}");
+    assert_eq!(section(&log, "get2").trim(), "inactive [2]\nexit=0", "{all}");
+    assert!(launch.contains("/pendubot/catch_controller: lifecycle: configure: unconfigured -> inactive"), "{all}");
+    assert!(launch.contains("/pendubot/catch_controller: lifecycle: activate: inactive -> active"), "{all}");
+    assert!(launch.contains("/pendubot/catch_controller: lifecycle: deactivate: active -> inactive"), "{all}");
+    // The catch controller stepped nothing; every sample not served by the swing controller
+    // timed out to the safe torque.
+    let count = |line_has: &str, before: &str| -> u64 {
+        let line = launch
+            .lines()
+            .find(|l| l.contains(line_has))
+            .unwrap_or_else(|| panic!("no line with {line_has}:\n{all}"));
+        let head = line.split(before).next().unwrap();
+        head.rsplit(|ch: char| !ch.is_ascii_digit()).find(|t| !t.is_empty()).unwrap().parse().unwrap()
+    };
+    assert!(launch.contains("catch_controller: 0 samples,"), "{all}");
+    let swing = count("swing_controller: ", " samples, input hop");
+    let plant_line = launch.lines().find(|l| l.contains("plant: loop latency")).unwrap_or_else(|| panic!("{all}"));
+    let timeouts: u64 = plant_line.split("timeouts ").nth(1).unwrap().split(',').next().unwrap().trim().parse().unwrap();
+    assert!(timeouts > 0, "{all}");
+    assert_eq!(timeouts + swing, 500, "{all}");
 }

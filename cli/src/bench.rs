@@ -76,6 +76,11 @@ pub enum BenchWhat {
         /// Run even if the network namespace has interfaces other than loopback.
         #[arg(long)]
         allow_network: bool,
+        /// During every run, N live parameter changes of the supervisor from one client
+        /// (`pendubot param set supervisor timers.t_reset 30 --repeat N`): compare the loop
+        /// figures with a run without (docs/parameters.md).
+        #[arg(long, default_value_t = 0)]
+        param_burst: u32,
         #[arg(long)]
         json: bool,
     },
@@ -180,8 +185,11 @@ pub fn run(a: BenchArgs) -> Result<bool> {
             no_yardstick,
             priority,
             allow_network,
+            param_burst,
             json,
-        } => crate::bench_loop::run(
+        } => {
+            crate::bench_loop::set_param_burst(param_burst);
+            crate::bench_loop::run(
             &layouts,
             &rates,
             seconds,
@@ -190,7 +198,8 @@ pub fn run(a: BenchArgs) -> Result<bool> {
             load,
             allow_network,
             json,
-        ),
+        )
+        }
         BenchWhat::Observers {
             scenario,
             runs,

@@ -75,6 +75,14 @@ fn goal(layout: &str, rate: f64, load: bool) -> Option<(f64, Option<f64>)> {
 /// A child started for `--load`, stopped with SIGINT (the bag recorder finalizes its bag).
 struct LoadProcess(std::process::Child);
 
+/// `--param-burst N`: during every run a client sends N `set_parameters` requests to the
+/// supervisor (each after the previous answer), each a live change through the loop's mailbox.
+static PARAM_BURST: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+
+pub fn set_param_burst(n: u32) {
+    PARAM_BURST.store(n, std::sync::atomic::Ordering::Relaxed);
+}
+
 impl Drop for LoadProcess {
     fn drop(&mut self) {
         let _ = Command::new("kill")
@@ -126,7 +134,11 @@ pub fn run(
                 1.0 / rate,
                 scenario.display(),
                 report.display(),
-                if load { ", startup_delay_s: 1.5" } else { "" }
+                if load || PARAM_BURST.load(std::sync::atomic::Ordering::Relaxed) > 0 {
+                    ", startup_delay_s: 1.5"
+                } else {
+                    ""
+                }
             );
             if let Some(p) = priority {
                 cfg += &format!("realtime_priority: {p}\n");
@@ -170,6 +182,24 @@ pub fn run(
                         .context("starting the watch (--load)")?,
                 ));
             }
+            let burst = PARAM_BURST.load(std::sync::atomic::Ordering::Relaxed);
+            let burst_out = dir.join(format!("param-burst-{tag}.txt"));
+            if burst > 0 {
+                loaders.push(LoadProcess(
+                    // Started once the loop runs (startup delay and discovery passed).
+                    Command::new("sh")
+                        .arg("-c")
+                        .arg(format!(
+                            "sleep 4; exec '{}' param --timeout 30 --config '{}' set supervisor timers.t_reset 30.0 --repeat {burst}",
+                            exe.display(),
+                            cfg_path.display()
+                        ))
+                        .stdout(std::fs::File::create(&burst_out)?)
+                        .stderr(Stdio::null())
+                        .spawn()
+                        .context("starting the parameter burst (--param-burst)")?,
+                ));
+            }
             let mut caught = false;
             let outcome = pendubot_nodes::launch::launch_with(&cfg_path, &exe, &mut |line| {
                 if line.contains("q:") && line.contains("-> -3") {
@@ -180,6 +210,13 @@ pub fn run(
                 }
             })?;
             drop(loaders);
+            if burst > 0 {
+                let said = std::fs::read_to_string(&burst_out).unwrap_or_default();
+                tracing::info!(
+                    "bench loop: parameter burst during the {layout} run at {rate} Hz: {}",
+                    if said.trim().is_empty() { "no answer (not finished?)" } else { said.trim() }
+                );
+            }
             if !outcome.success() {
                 bail!(
                     "the {layout} graph at {rate} Hz did not run to the end: {:?}",

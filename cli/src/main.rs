@@ -9,6 +9,7 @@ mod bench_swingup;
 mod design_cmd;
 mod foxglove_cmd;
 mod inject_cmd;
+mod lifecycle_cmd;
 mod monte_carlo;
 mod param_cmd;
 mod plot;
@@ -78,6 +79,9 @@ enum Command {
     /// Parameters of any ROS 2 node on the domain, as `ros2 param`: list, get, set
     /// (live, `--at T` for a deterministic sample), describe, dump, load.
     Param(param_cmd::ParamArgs),
+    /// Lifecycle of managed ROS 2 nodes (the controllers), as `ros2 lifecycle`: get, set
+    /// TRANSITION, list.
+    Lifecycle(lifecycle_cmd::LifecycleArgs),
     /// Run one container of a launch config (`containers:` or a `layout:`'s: several nodes in
     /// one process, in-process passing between them).
     Container {
@@ -131,6 +135,7 @@ fn main() -> ExitCode {
         Command::Setpoint(a) => setpoint_cmd::run(a),
         Command::Topic(a) => topic_cmd::run(a),
         Command::Param(a) => param_cmd::run(a),
+        Command::Lifecycle(a) => lifecycle_cmd::run(a),
         Command::Plot(a) => plot_cmd::run(a),
         Command::Watch(a) => watch_cmd::run(a),
         Command::Bag(a) => bag_cmd::run(a),

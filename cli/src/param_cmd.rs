@@ -45,6 +45,11 @@ pub enum ParamCmd {
         /// request.
         #[arg(long)]
         at: Option<f64>,
+        /// Send the request this many times from this one client, each after the answer to the
+        /// previous (a burst for `docs/parameters.md`'s timing measurement); prints the
+        /// answer times.
+        #[arg(long, default_value_t = 1)]
+        repeat: u32,
     },
     /// Type, description and constraints of parameters.
     Describe { node: String, names: Vec<String> },
@@ -69,8 +74,11 @@ pub enum ParamCmd {
 
 /// A node of ours talking to the parameter services of another.
 pub struct Remote {
-    _ctx: ros2_client::Context,
+    // (Fields drop in this order: the clients, the node, then the context.)
+    /// Clients by service (made once: a new one must be discovered again).
+    clients: std::collections::HashMap<String, Box<dyn std::any::Any>>,
     node: Node,
+    _ctx: ros2_client::Context,
     pub fqn: String,
     timeout: Duration,
 }
@@ -101,6 +109,7 @@ impl Remote {
             node: node_,
             fqn: qualify(node, &c.namespace),
             timeout: Duration::from_secs_f64(timeout),
+            clients: std::collections::HashMap::new(),
         })
     }
 
@@ -112,20 +121,28 @@ impl Remote {
     {
         let name = Name::new(&self.fqn, what)
             .map_err(|e| anyhow!("service name {}/{what}: {e:?}", self.fqn))?;
-        let client: Client<Req, Resp> = self
-            .node
-            .create_client(
-                ServiceMapping::Enhanced,
-                &name,
-                &ServiceTypeName::new(pkg, ty),
-                service_qos(),
-                service_qos(),
-            )
-            .map_err(|e| anyhow!("cannot create a client of {}/{what}: {e:?}", self.fqn))?;
+        if !self.clients.contains_key(what) {
+            let client: Client<Req, Resp> = self
+                .node
+                .create_client(
+                    ServiceMapping::Enhanced,
+                    &name,
+                    &ServiceTypeName::new(pkg, ty),
+                    service_qos(),
+                    service_qos(),
+                )
+                .map_err(|e| anyhow!("cannot create a client of {}/{what}: {e:?}", self.fqn))?;
+            self.clients.insert(what.to_string(), Box::new(client));
+            // Give discovery a moment before the first request (a request sent before the
+            // server matched is lost).
+            std::thread::sleep(Duration::from_millis(300));
+        }
+        let client = self
+            .clients
+            .get(what)
+            .and_then(|c| c.downcast_ref::<Client<Req, Resp>>())
+            .ok_or_else(|| anyhow!("{}/{what}: client of another type", self.fqn))?;
         let t0 = Instant::now();
-        // Give discovery a moment before the first request (a request sent before the server
-        // matched is lost).
-        std::thread::sleep(Duration::from_millis(300));
         while t0.elapsed() < self.timeout {
             let id = client
                 .send_request(req.clone())
@@ -374,11 +391,32 @@ pub fn run(a: ParamArgs) -> Result<bool> {
                 }
             }
         }
-        ParamCmd::Set { name, value, at, .. } => {
+        ParamCmd::Set { name, value, at, repeat, .. } => {
             let p = raw::Parameter {
                 name,
                 value: parse_value(&value).into(),
             };
+            if repeat > 1 {
+                let mut times = Vec::with_capacity(repeat as usize);
+                let mut failed = 0;
+                for _ in 0..repeat {
+                    let t = Instant::now();
+                    let res = r.set(vec![p.clone()])?;
+                    times.push(t.elapsed().as_secs_f64() * 1e3);
+                    if !res.first().is_some_and(|x| x.successful) {
+                        failed += 1;
+                    }
+                }
+                let mut sorted = times.clone();
+                sorted.sort_by(|a, b| a.total_cmp(b));
+                println!(
+                    "{repeat} set_parameters calls: {} successful, answer time p50 {:.1} ms, max {:.1} ms",
+                    repeat - failed,
+                    sorted[sorted.len() / 2],
+                    sorted[sorted.len() - 1]
+                );
+                return Ok(failed == 0);
+            }
             let res = if at.is_some() {
                 let mut ps = at_param(at)?;
                 ps.push(p);

@@ -18,6 +18,7 @@ pub mod files;
 pub mod graph;
 pub mod inject;
 pub mod launch;
+pub mod lifecycle;
 pub mod logging;
 pub mod mpc_worker;
 pub mod params;

@@ -148,8 +148,10 @@ impl Mailbox {
         }
     }
 
-    /// Parameter-thread side: queues a change for sample `at` (None: the next one).
-    fn post(&self, seq: u64, at: Option<u64>, change: LiveChange) -> Result<(), String> {
+    /// Parameter-thread side: queues a change for sample `at` (None: the next one). A change
+    /// pending for the same sample is superseded (changes carry complete values): its seq is
+    /// returned.
+    fn post(&self, seq: u64, at: Option<u64>, change: LiveChange) -> Result<Option<u64>, String> {
         let mut s = self.slots.lock().map_err(|_| "the node's loop failed".to_string())?;
         if let (Some(a), Some(last)) = (at, s.last_k) {
             if a <= last {
@@ -168,13 +170,18 @@ impl Mailbox {
                 ));
             }
         }
+        if let Some(p) = s.pending.iter_mut().flatten().find(|p| p.at == at) {
+            let old = p.seq;
+            *p = Pending { seq, at, change };
+            return Ok(Some(old));
+        }
         let Some(slot) = s.pending.iter().position(|p| p.is_none()) else {
             return Err(format!(
                 "{SLOTS} changes are pending already; nothing changed"
             ));
         };
         s.pending[slot] = Some(Pending { seq, at, change });
-        Ok(())
+        Ok(None)
     }
 
     fn take_applied(&self) -> Vec<(u64, u64)> {
@@ -408,7 +415,7 @@ impl NodeParams {
     pub fn of(setup: &Setup, name: &str, kind: NodeKind, mailbox: Option<Arc<Mailbox>>) -> Result<Self> {
         let sc = &setup.scenario;
         let ns = setup.namespace();
-        let fqn = if ns == "/" { format!("/{name}") } else { format!("{ns}/{name}") };
+        let fqn = qualified(ns, name);
         let ts = sc.ts;
         let mut decls = BTreeMap::new();
         decls.insert(
@@ -635,7 +642,11 @@ impl NodeParams {
                 return Err(format!("{} does not run a loop here; nothing changed", self.fqn));
             };
             self.seq += 1;
-            mb.post(self.seq, at, *c)?;
+            if let Some(old) = mb.post(self.seq, at, *c)? {
+                if let Some(what) = self.waiting.remove(&old) {
+                    info!("{}: parameter change #{old} ({what}) superseded by #{} before it took effect (same sample)", self.fqn, self.seq);
+                }
+            }
             let what: Vec<String> = changes.iter().map(|(n, v, _)| format!("{n} = {}", brief(v))).collect();
             let when = match at {
                 Some(k) => format!("at sample {k} (t = {:.4} s)", k as f64 * self.ts),
@@ -1063,8 +1074,20 @@ pub fn serve(
     host: &mut crate::runner::Host,
 ) -> Result<ServiceThread> {
     let mut nodes = Vec::new();
+    let mut extras: Vec<Box<dyn Extra>> = Vec::new();
     for name in &proc.nodes {
         let kind = setup.launch.config.node(name)?.kind;
+        if kind == NodeKind::Controller {
+            let state = Arc::new(crate::lifecycle::Lifecycle::new());
+            if host.attach_lifecycle(name, state.clone()) {
+                let fqn = qualified(setup.namespace(), name);
+                let m = crate::lifecycle::Managed::new(ep.node(name)?, &fqn, state)?;
+                // What a lifecycle launcher does: configure, then activate.
+                m.transition(crate::lifecycle::Transition::CONFIGURE, "configure");
+                m.transition(crate::lifecycle::Transition::ACTIVATE, "activate");
+                extras.push(Box::new(m));
+            }
+        }
         let mb = if kind == NodeKind::Plant {
             None
         } else {
@@ -1080,7 +1103,15 @@ pub fn serve(
         };
         nodes.push((np, srv));
     }
-    ServiceThread::start(nodes, Vec::new())
+    ServiceThread::start(nodes, extras)
+}
+
+fn qualified(ns: &str, name: &str) -> String {
+    if ns == "/" {
+        format!("/{name}")
+    } else {
+        format!("{ns}/{name}")
+    }
 }
 
 #[cfg(test)]
@@ -1193,6 +1224,20 @@ mod tests {
         let e = np.set(&[p(APPLY_AT, double(0.2)), p("thresholds.c_r", double(0.4))]).unwrap_err();
         assert!(e.starts_with("a change for sample 300 is pending"), "{e}");
         assert_eq!(np.get("thresholds.c_r"), double(0.3));
+    }
+
+    #[test]
+    fn changes_for_the_same_sample_supersede_each_other() {
+        let (mut np, mb) = supervisor(None);
+        for i in 0..40 {
+            np.set(&[p("timers.t_reset", double(10.0 + i as f64))]).unwrap();
+        }
+        let got = applied_at(&mb, 0);
+        assert_eq!(got.len(), 1);
+        let LiveChange::Supervisor(cfg) = got[0] else { panic!("{got:?}") };
+        assert_eq!(cfg.timers.t_reset, 49.0);
+        assert_eq!(np.report_applied(), vec![(40, 0)]);
+        assert!(np.waiting.is_empty());
     }
 
     #[test]

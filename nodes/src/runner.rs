@@ -528,6 +528,8 @@ struct Hosted {
     waited_warned: bool,
     /// Live parameter changes for this node (`params`).
     mailbox: Option<std::sync::Arc<crate::params::Mailbox>>,
+    /// Managed node (`lifecycle`): steps and publishes only while active.
+    lifecycle: Option<std::sync::Arc<crate::lifecycle::Lifecycle>>,
 }
 
 impl Hosted {
@@ -538,6 +540,11 @@ impl Hosted {
         if let Some(mb) = &self.mailbox {
             let stage = &mut self.stage;
             mb.start_sample(s.k(), &mut |c| stage.apply(c));
+        }
+        if self.lifecycle.as_ref().is_some_and(|l| !l.active()) {
+            // Not active: no command (the plant applies its safe torque for these samples).
+            self.run_broken = true;
+            return None;
         }
         if !self.stage.serves(&s) {
             self.run_broken = true;
@@ -809,6 +816,7 @@ impl Host {
                 pending: None,
                 waited_warned: false,
                 mailbox: None,
+                lifecycle: None,
             });
         }
         let conv = Convert {
@@ -991,6 +999,21 @@ impl Host {
         match self.nodes.iter_mut().find(|n| n.name == name) {
             Some(n) => {
                 n.mailbox = Some(mb);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Makes hosted node `name` a managed node whose loop follows `state`.
+    pub fn attach_lifecycle(
+        &mut self,
+        name: &str,
+        state: std::sync::Arc<crate::lifecycle::Lifecycle>,
+    ) -> bool {
+        match self.nodes.iter_mut().find(|n| n.name == name) {
+            Some(n) => {
+                n.lifecycle = Some(state);
                 true
             }
             None => false,

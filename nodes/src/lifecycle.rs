@@ -1,0 +1,354 @@
+//! ROS 2 managed-node lifecycle of the controller nodes (`lifecycle_msgs`): the
+//! `change_state`, `get_state` and `get_available_transitions` services and the
+//! `transition_event` topic under the node's name, as rclcpp_lifecycle offers them
+//! (`ros2 lifecycle get/set`, `pendubot lifecycle get/set`).
+//!
+//! States: unconfigured (1) → configure → inactive (2) → activate → active (3), back with
+//! deactivate / cleanup, shutdown to finalized (4). A controller computes and publishes its
+//! torque commands only while active; when it is not, the plant gets no command for the
+//! samples of its laws and applies its safe torque (lockstep: after `command_timeout_s`; real
+//! time: the watchdog). The node configures and activates itself at start (what a lifecycle
+//! launcher does with configure → activate), announcing both on `transition_event`.
+//!
+//! The loop reads the state from one atomic per node (no lock, no allocation).
+
+use ros2_client::service::Server;
+use ros2_client::{Node, Publisher};
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::Arc;
+use tracing::{info, warn};
+
+/// `lifecycle_msgs/msg/State`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct State {
+    pub id: u8,
+    pub label: String,
+}
+
+impl State {
+    pub const UNKNOWN: u8 = 0;
+    pub const UNCONFIGURED: u8 = 1;
+    pub const INACTIVE: u8 = 2;
+    pub const ACTIVE: u8 = 3;
+    pub const FINALIZED: u8 = 4;
+    pub fn of(id: u8) -> Self {
+        Self {
+            id,
+            label: state_label(id).into(),
+        }
+    }
+}
+
+pub fn state_label(id: u8) -> &'static str {
+    match id {
+        State::UNCONFIGURED => "unconfigured",
+        State::INACTIVE => "inactive",
+        State::ACTIVE => "active",
+        State::FINALIZED => "finalized",
+        _ => "unknown",
+    }
+}
+
+/// `lifecycle_msgs/msg/Transition`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Transition {
+    pub id: u8,
+    pub label: String,
+}
+
+impl Transition {
+    pub const CONFIGURE: u8 = 1;
+    pub const CLEANUP: u8 = 2;
+    pub const ACTIVATE: u8 = 3;
+    pub const DEACTIVATE: u8 = 4;
+    pub const UNCONFIGURED_SHUTDOWN: u8 = 5;
+    pub const INACTIVE_SHUTDOWN: u8 = 6;
+    pub const ACTIVE_SHUTDOWN: u8 = 7;
+}
+
+/// `lifecycle_msgs/msg/TransitionDescription`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TransitionDescription {
+    pub transition: Transition,
+    pub start_state: State,
+    pub goal_state: State,
+}
+
+/// `lifecycle_msgs/msg/TransitionEvent`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TransitionEvent {
+    /// Nanoseconds (rclcpp stamps it with the node clock).
+    pub timestamp: u64,
+    pub transition: Transition,
+    pub start_state: State,
+    pub goal_state: State,
+}
+impl ros2_client::Message for TransitionEvent {}
+
+/// `lifecycle_msgs/srv/ChangeState` request / response.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ChangeStateRequest {
+    pub transition: Transition,
+}
+impl ros2_client::Message for ChangeStateRequest {}
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ChangeStateResponse {
+    pub success: bool,
+}
+impl ros2_client::Message for ChangeStateResponse {}
+
+/// An empty request (rosidl gives an empty structure one `uint8` member).
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Empty {
+    pub structure_needs_at_least_one_member: u8,
+}
+impl ros2_client::Message for Empty {}
+
+/// `lifecycle_msgs/srv/GetState` response.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GetStateResponse {
+    pub current_state: State,
+}
+impl ros2_client::Message for GetStateResponse {}
+
+/// `lifecycle_msgs/srv/GetAvailableTransitions` response.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GetAvailableTransitionsResponse {
+    pub available_transitions: Vec<TransitionDescription>,
+}
+impl ros2_client::Message for GetAvailableTransitionsResponse {}
+
+/// The transitions from `state`: (id, label, goal).
+pub fn transitions(state: u8) -> &'static [(u8, &'static str, u8)] {
+    match state {
+        State::UNCONFIGURED => &[
+            (Transition::CONFIGURE, "configure", State::INACTIVE),
+            (Transition::UNCONFIGURED_SHUTDOWN, "shutdown", State::FINALIZED),
+        ],
+        State::INACTIVE => &[
+            (Transition::CLEANUP, "cleanup", State::UNCONFIGURED),
+            (Transition::ACTIVATE, "activate", State::ACTIVE),
+            (Transition::INACTIVE_SHUTDOWN, "shutdown", State::FINALIZED),
+        ],
+        State::ACTIVE => &[
+            (Transition::DEACTIVATE, "deactivate", State::INACTIVE),
+            (Transition::ACTIVE_SHUTDOWN, "shutdown", State::FINALIZED),
+        ],
+        _ => &[],
+    }
+}
+
+/// The transition of `state` named by id (non-zero) or label.
+pub fn find(state: u8, id: u8, label: &str) -> Option<(u8, &'static str, u8)> {
+    transitions(state)
+        .iter()
+        .copied()
+        .find(|(i, l, _)| (id != 0 && *i == id) || (id == 0 && *l == label))
+}
+
+/// The lifecycle state of one node, shared with its loop.
+#[derive(Debug)]
+pub struct Lifecycle(AtomicU8);
+
+impl Lifecycle {
+    pub fn new() -> Self {
+        Self(AtomicU8::new(State::UNCONFIGURED))
+    }
+    #[inline]
+    pub fn active(&self) -> bool {
+        self.0.load(Ordering::Relaxed) == State::ACTIVE
+    }
+    pub fn state(&self) -> u8 {
+        self.0.load(Ordering::Relaxed)
+    }
+    fn set(&self, s: u8) {
+        self.0.store(s, Ordering::Relaxed);
+    }
+}
+
+impl Default for Lifecycle {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The lifecycle services and topic of one node.
+pub struct Managed {
+    fqn: String,
+    state: Arc<Lifecycle>,
+    change: Server<ChangeStateRequest, ChangeStateResponse>,
+    get: Server<Empty, GetStateResponse>,
+    available: Server<Empty, GetAvailableTransitionsResponse>,
+    events: Publisher<TransitionEvent>,
+}
+
+impl Managed {
+    pub fn new(node: &mut Node, fqn: &str, state: Arc<Lifecycle>) -> anyhow::Result<Self> {
+        let pkg = "lifecycle_msgs";
+        let full = format!("{fqn}/transition_event");
+        let name = ros2_client::Name::parse(&full)
+            .map_err(|e| anyhow::anyhow!("topic name {full}: {e:?}"))?;
+        let topic = node
+            .create_topic(
+                &name,
+                ros2_client::MessageTypeName::new(pkg, "TransitionEvent"),
+                &crate::dds::QosClass::Diagnostics.profile(),
+            )
+            .map_err(|e| anyhow::anyhow!("cannot create topic {full}: {e:?}"))?;
+        let events = node
+            .create_publisher(&topic, None)
+            .map_err(|e| anyhow::anyhow!("cannot publish {full}: {e:?}"))?;
+        Ok(Self {
+            fqn: fqn.into(),
+            change: crate::params::server(node, fqn, "change_state", pkg, "ChangeState")?,
+            get: crate::params::server(node, fqn, "get_state", pkg, "GetState")?,
+            available: crate::params::server(
+                node,
+                fqn,
+                "get_available_transitions",
+                pkg,
+                "GetAvailableTransitions",
+            )?,
+            events,
+            state,
+        })
+    }
+
+    /// Runs transition `id`/`label`; false if it is not available from the current state.
+    pub fn transition(&self, id: u8, label: &str) -> bool {
+        let from = self.state.state();
+        let Some((tid, tlabel, goal)) = find(from, id, label) else {
+            warn!(
+                "{}: lifecycle: no transition {} from {}",
+                self.fqn,
+                if id != 0 { id.to_string() } else { label.to_string() },
+                state_label(from)
+            );
+            return false;
+        };
+        self.state.set(goal);
+        info!(
+            "{}: lifecycle: {tlabel}: {} -> {}{}",
+            self.fqn,
+            state_label(from),
+            state_label(goal),
+            if goal == State::ACTIVE {
+                " (computing and publishing torque commands)"
+            } else if from == State::ACTIVE {
+                " (no torque commands: the plant applies its safe torque for this node's laws)"
+            } else {
+                ""
+            }
+        );
+        let ev = TransitionEvent {
+            timestamp: crate::runner::wall_nanos().max(0) as u64,
+            transition: Transition {
+                id: tid,
+                label: tlabel.into(),
+            },
+            start_state: State::of(from),
+            goal_state: State::of(goal),
+        };
+        if let Err(e) = self.events.publish(ev) {
+            warn!("{}: transition_event: {e:?}", self.fqn);
+        }
+        true
+    }
+}
+
+impl crate::params::Extra for Managed {
+    fn poll(&mut self) -> bool {
+        let mut any = false;
+        while let Ok(Some((id, req))) = self.change.receive_request() {
+            any = true;
+            let ok = self.transition(req.transition.id, &req.transition.label);
+            if let Err(e) = self.change.send_response(id, ChangeStateResponse { success: ok }) {
+                warn!("{}: change_state reply: {e:?}", self.fqn);
+            }
+        }
+        while let Ok(Some((id, _))) = self.get.receive_request() {
+            any = true;
+            let r = GetStateResponse {
+                current_state: State::of(self.state.state()),
+            };
+            if let Err(e) = self.get.send_response(id, r) {
+                warn!("{}: get_state reply: {e:?}", self.fqn);
+            }
+        }
+        while let Ok(Some((id, _))) = self.available.receive_request() {
+            any = true;
+            let from = self.state.state();
+            let r = GetAvailableTransitionsResponse {
+                available_transitions: transitions(from)
+                    .iter()
+                    .map(|(i, l, g)| TransitionDescription {
+                        transition: Transition {
+                            id: *i,
+                            label: (*l).into(),
+                        },
+                        start_state: State::of(from),
+                        goal_state: State::of(*g),
+                    })
+                    .collect(),
+            };
+            if let Err(e) = self.available.send_response(id, r) {
+                warn!("{}: get_available_transitions reply: {e:?}", self.fqn);
+            }
+        }
+        any
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cdr<T: Serialize>(v: &T) -> Vec<u8> {
+        let mut out = Vec::new();
+        cdr_encoding::to_writer::<T, byteorder::LittleEndian, _>(&mut out, v).unwrap();
+        out
+    }
+
+    #[test]
+    fn the_state_machine_follows_rclcpp_lifecycle() {
+        assert_eq!(find(State::UNCONFIGURED, 0, "configure"), Some((1, "configure", 2)));
+        assert_eq!(find(State::INACTIVE, 3, ""), Some((3, "activate", 3)));
+        assert_eq!(find(State::ACTIVE, 0, "deactivate"), Some((4, "deactivate", 2)));
+        assert_eq!(find(State::ACTIVE, 0, "configure"), None);
+        assert_eq!(find(State::FINALIZED, 0, "activate"), None);
+    }
+
+    #[test]
+    fn cdr_layouts_follow_the_msg_field_order() {
+        // ChangeState request: Transition {uint8 id, string label}.
+        let req = ChangeStateRequest {
+            transition: Transition {
+                id: 4,
+                label: "deactivate".into(),
+            },
+        };
+        let mut want = vec![4u8, 0, 0, 0, 11, 0, 0, 0];
+        want.extend_from_slice(b"deactivate\0");
+        assert_eq!(cdr(&req), want);
+        assert_eq!(cdr(&Empty::default()), vec![0u8]);
+        let st = GetStateResponse {
+            current_state: State::of(State::ACTIVE),
+        };
+        let mut want = vec![3u8, 0, 0, 0, 7, 0, 0, 0];
+        want.extend_from_slice(b"active\0");
+        assert_eq!(cdr(&st), want);
+        // TransitionEvent: uint64 timestamp first (8-aligned), then the three structs.
+        let ev = TransitionEvent {
+            timestamp: 5,
+            transition: Transition {
+                id: 3,
+                label: "activate".into(),
+            },
+            start_state: State::of(2),
+            goal_state: State::of(3),
+        };
+        let bytes = cdr(&ev);
+        assert_eq!(&bytes[..9], &[5, 0, 0, 0, 0, 0, 0, 0, 3]);
+    }
+}
