@@ -255,3 +255,84 @@ fn a_deactivated_controller_sends_nothing_and_the_plant_applies_safe_torque() {
     assert!(timeouts > 0, "{all}");
     assert_eq!(timeouts + swing, 500, "{all}");
 }
+
+/// The Python interpreter with Cyclone DDS's bindings (`pip install cyclonedds`, tools/test),
+/// if any.
+fn cyclone_python() -> Option<String> {
+    let candidates = [
+        std::env::var("PENDUBOT_PYTHON").ok(),
+        Some(repo_root().join("target/test-venv/bin/python").to_string_lossy().to_string()),
+        Some("python3".to_string()),
+    ];
+    candidates.into_iter().flatten().find(|py| {
+        Command::new(py)
+            .args(["-c", "import cyclonedds"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    })
+}
+
+/// Issue 15's goal: an independent DDS implementation (Cyclone DDS through its Python bindings,
+/// not our code) with the exact ROS 2 service names and types lists, gets and sets a supervisor
+/// threshold (an invalid one refused with the config file's reason) and deactivates the catch
+/// controller; the graph reacts as documented (the change logged at its sample, the catch laws'
+/// samples at the safe torque).
+#[test]
+fn an_independent_dds_peer_uses_the_ros2_services() {
+    let Some(py) = cyclone_python() else {
+        println!("SKIPPED: no Python with cyclonedds (pip install cyclonedds; tools/test installs it)");
+        return;
+    };
+    let _g = serial();
+    let dir = scratch_dir("peer");
+    let root = repo_root().canonicalize().unwrap();
+    let cfg = dir.join("launch.yaml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "name: peer\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nduration: 0.25\nscenario: {}/launch-configs/scenarios/swing-up-from-rest.yaml\nplant: {{ startup_delay_s: 15.0, command_timeout_s: 0.05, retry_interval_s: 0.01 }}\n",
+            root.display()
+        ),
+    )
+    .unwrap();
+    let exe = env!("CARGO_BIN_EXE_pendubot");
+    // Cyclone on loopback: no multicast there, unicast discovery to 127.0.0.1.
+    let uri = "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\"/></Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>30</MaxAutoParticipantIndex><Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery></Domain></CycloneDDS>";
+    let script = format!(
+        "{exe} launch {c} > {d}/launch.log 2>&1 & L=$!\nsleep 2\nCYCLONEDDS_URI='{uri}' timeout 60 {py} {peer} /pendubot > {d}/peer.json 2> {d}/peer.err; echo peer=$?\nwait $L; echo launch=$?\n",
+        c = cfg.display(),
+        d = dir.display(),
+        peer = root.join("tests/ros2_service_peer.py").display()
+    );
+    let out = Command::new(repo_root().join("tools/netns-run"))
+        .args(["sh", "-c", &script])
+        .current_dir(repo_root())
+        .output()
+        .expect("netns-run runs");
+    let log = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    let launch = std::fs::read_to_string(dir.join("launch.log")).unwrap_or_default();
+    let peer = std::fs::read_to_string(dir.join("peer.json")).unwrap_or_default();
+    let err = std::fs::read_to_string(dir.join("peer.err")).unwrap_or_default();
+    let all = format!("{log}\n--- peer ---\n{peer}{err}\n--- launch.log ---\n{launch}");
+    assert!(log.contains("peer=0") && log.contains("launch=0"), "{all}");
+    let v: serde_json::Value = serde_json::from_str(&peer).unwrap_or_else(|e| panic!("{e}: {all}"));
+    let names: Vec<&str> = v["list"].as_array().unwrap().iter().map(|n| n.as_str().unwrap()).collect();
+    assert!(names.contains(&"thresholds.c_r") && names.contains(&"timers.t_calib"), "{all}");
+    assert_eq!(v["get_c_r"], 0.2, "{all}");
+    assert_eq!(v["set"][0], serde_json::json!([true, ""]), "{all}");
+    assert_eq!(
+        v["set"][1],
+        serde_json::json!([false, "controller.supervisor.thresholds: c_r_exit = 0.1 must exceed c_r = 0.15 (hysteresis); nothing changed"]),
+        "{all}"
+    );
+    assert_eq!(v["get_c_r_after"], 0.15, "{all}");
+    assert_eq!(v["deactivate"], true, "{all}");
+    assert!(launch.contains("/pendubot/supervisor: parameter change #1 (thresholds.c_r = 0.15) took effect at sample 0"), "{all}");
+    assert!(launch.contains("/pendubot/catch_controller: lifecycle: deactivate: active -> inactive"), "{all}");
+    assert!(launch.contains("catch_controller: 0 samples,"), "{all}");
+    let plant_line = launch.lines().find(|l| l.contains("plant: loop latency")).unwrap_or_else(|| panic!("{all}"));
+    let timeouts: u64 = plant_line.split("timeouts ").nth(1).unwrap().split(',').next().unwrap().trim().parse().unwrap();
+    let commands: u64 = plant_line.split("commands ").nth(1).unwrap().split(',').next().unwrap().trim().parse().unwrap();
+    assert!(timeouts > 0, "{all}");
+    assert_eq!(timeouts + commands, 500, "{all}");
+}
