@@ -197,6 +197,9 @@ pub trait Stage: Send {
     fn label(&self) -> String {
         String::new()
     }
+    /// A live parameter change, at the start of the sample it takes effect at (computed and
+    /// checked off the loop by `params`; must not allocate).
+    fn apply(&mut self, _c: &crate::params::LiveChange) {}
 }
 
 /// Per-node statistics (reported on /diagnostics at 1 Hz and at exit).
@@ -598,6 +601,10 @@ struct Hosted {
     last_out: Option<(u64, Instant)>,
     /// Redundant copies of inputs left unanswered.
     copies_dropped: u64,
+    /// Live parameter changes for this node (`params`).
+    mailbox: Option<std::sync::Arc<crate::params::Mailbox>>,
+    /// Managed node (`lifecycle`): steps and publishes only while active.
+    lifecycle: Option<std::sync::Arc<crate::lifecycle::Lifecycle>>,
 }
 
 impl Hosted {
@@ -606,6 +613,11 @@ impl Hosted {
     /// Only a new sample is shown to the stage (`serves`): a late duplicate of an older sample
     /// must not end a controller's stretch (that would restart its law: not the offline run).
     fn offer(&mut self, s: Sample, hop: Option<u64>, lockstep: bool) -> Option<(Sample, bool)> {
+        if self.lifecycle.as_ref().is_some_and(|l| !l.active()) {
+            // Not active: no command (the plant applies its safe torque for these samples).
+            self.run_broken = true;
+            return None;
+        }
         let k = s.k();
         if lockstep && self.first_seen.is_none() {
             self.first_seen = Some(k);
@@ -625,6 +637,12 @@ impl Hosted {
             }
             Step::Old => None,
             Step::New => {
+                // Live parameter changes due at this sample, before anything of it is computed
+                // (a controller takes them also at samples of laws it does not serve).
+                if let Some(mb) = &self.mailbox {
+                    let stage = &mut self.stage;
+                    mb.start_sample(k, &mut |c| stage.apply(c));
+                }
                 if !self.stage.serves(&s) {
                     self.run_broken = true;
                     return None;
@@ -936,6 +954,8 @@ impl Host {
                 first_seen: None,
                 last_out: None,
                 copies_dropped: 0,
+                mailbox: None,
+                lifecycle: None,
             });
         }
         let conv = Convert {
@@ -1164,6 +1184,32 @@ impl Host {
                     return;
                 }
             }
+        }
+    }
+
+    /// Hands live parameter changes of hosted node `name` to its loop through `mb`.
+    pub fn attach_mailbox(&mut self, name: &str, mb: std::sync::Arc<crate::params::Mailbox>) -> bool {
+        match self.nodes.iter_mut().find(|n| n.name == name) {
+            Some(n) => {
+                n.mailbox = Some(mb);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Makes hosted node `name` a managed node whose loop follows `state`.
+    pub fn attach_lifecycle(
+        &mut self,
+        name: &str,
+        state: std::sync::Arc<crate::lifecycle::Lifecycle>,
+    ) -> bool {
+        match self.nodes.iter_mut().find(|n| n.name == name) {
+            Some(n) => {
+                n.lifecycle = Some(state);
+                true
+            }
+            None => false,
         }
     }
 
@@ -1448,6 +1494,12 @@ impl Stage for ObserverNode {
             self.stage.observer_name().to_string()
         }
     }
+    fn apply(&mut self, c: &crate::params::LiveChange) {
+        if let crate::params::LiveChange::Observer(cfg) = c {
+            // (Only kinds that retune are accepted by `params`.)
+            let _ = self.stage.retune(cfg);
+        }
+    }
 }
 
 /// Supervisor node: state_estimate → supervisor/status (+ supervisor/jumps, printed as they happen).
@@ -1521,6 +1573,11 @@ impl Stage for SupervisorNode {
             d,
             last_jump: self.last_jump,
         })
+    }
+    fn apply(&mut self, c: &crate::params::LiveChange) {
+        if let crate::params::LiveChange::Supervisor(cfg) = c {
+            self.stage.supervisor.cfg = *cfg;
+        }
     }
     fn finish(&self) {
         let s = &self.stage.supervisor;
@@ -1637,6 +1694,21 @@ impl Stage for ControllerNode {
     fn wants_setpoints(&self) -> bool {
         self.laws.contains(&Law::Mpc)
     }
+    fn apply(&mut self, c: &crate::params::LiveChange) {
+        if let crate::params::LiveChange::Laws {
+            energy_removal_gain,
+            catch_upright,
+            catch_rest,
+            torque_limit,
+        } = *c
+        {
+            let laws = &mut self.stage.laws;
+            laws.energy_removal_gain = energy_removal_gain;
+            laws.catch_upright = catch_upright;
+            laws.catch_rest = catch_rest;
+            self.stage.set_torque_limit(torque_limit);
+        }
+    }
     fn finish(&self) {
         if let Some(w) = self.worker.as_ref() {
             info!("{}: MPC worker: {} plans taken", self.name, w.plans_taken);
@@ -1697,6 +1769,9 @@ pub fn run_process(setup: &Setup, proc: &ProcessSpec, stop: &AtomicBool) -> Resu
         &proc.name,
     )?);
     let mut host = Host::new(setup, proc, &mut ep)?;
+    // Parameters (and the lifecycle and operator services) of every hosted node, served from
+    // a thread of their own.
+    let services = crate::params::serve(setup, proc, &mut ep, &mut host)?;
     if proc.container {
         info!(
             "container {}: {} in one process ({} layout), in-process passing between them",
@@ -1717,6 +1792,7 @@ pub fn run_process(setup: &Setup, proc: &ProcessSpec, stop: &AtomicBool) -> Resu
             true
         }
     };
+    drop(services);
     host.finish();
     // Drop order: /rosout (publishes what is queued), endpoints, nodes, context (disposes the
     // participant).
