@@ -906,14 +906,7 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
                     setup.clock.t(k)
                 );
                 report.retry_s = timer.interval(0).as_secs_f64();
-                let snap = PlantSnap::of(
-                    report,
-                    safety,
-                    driver.time(),
-                    setup.clock.ts,
-                    host.layout,
-                    false,
-                );
+                let snap = PlantSnap::of(report, safety, driver.time(), host, setup.clock.ts, false);
                 host.plant_diagnostics(snap, false);
                 next_report = now + STALL_REPORT;
             }
