@@ -23,11 +23,17 @@ controller:
   # upright catch (r = 30: smaller gains tolerate more delay and velocity noise), softer
   # tracking of the throws (they meet a wrong model), and a wider catch region than the design's
   # proposal (c_u 0.015 / c_u_exit 0.1), which the saturated LQR holds in these trials.
+  # The catch at rest is entered early (c_r 3.0) and the throw up starts before the arm is fully
+  # at rest (c_r_to_u 0.3): a retry after a lost catch fits in the 10 s more often (H6).
   catch_weights: { q: [13.0, 5.0, 5.0, 3.0], r: 30.0 }
   energy_removal_gain: 0.2
   throw_mode: tracking
+  # The estimate is predicted 20 ms forward with the nominal model and the applied torques (H6):
+  # the benchmark's delays are 0…40 ms, so the prediction is off by at most 20 ms either way,
+  # inside what the catch and the throws tolerate (without it the catch fails beyond 28 ms).
+  delay_compensation: 0.02
   tracking_weights: { q: [100.0, 1.0, 100.0, 1.0], r: 1.0 }
   supervisor:
-    thresholds: { c_u: 0.04, c_u_exit: 0.5, c_r: 0.2, c_r_exit: 2.0, c_r_to_u: 0.01, c_ur_to_r: 0.1, c_ru_to_r: 0.1 }
+    thresholds: { c_u: 0.04, c_u_exit: 0.5, c_r: 3.0, c_r_exit: 6.0, c_r_to_u: 0.3, c_ur_to_r: 0.1, c_ru_to_r: 0.1 }
     timers: { t_r_to_u: 1.97, t_ur_to_r: 2.0, t_ru_to_r: 2.0, t_reset: 8.0, t_calib: 7.0 }
   design: ../designs/realaigym-pendubot.design.yaml

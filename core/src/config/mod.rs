@@ -243,6 +243,9 @@ pub struct ControllerConfig {
     /// law [`NmpcConfig::catch_upright`], in the unified mode (`setpoints`) seed 004's
     /// [`NmpcConfig::default`].
     pub nmpc: Option<NmpcConfig>,
+    /// Known measurement delay [s] the estimate is predicted over with the nominal model and
+    /// the applied torques (rounded to whole samples); 0 (default): no prediction.
+    pub delay_compensation: f64,
 }
 
 impl Default for ControllerConfig {
@@ -260,6 +263,7 @@ impl Default for ControllerConfig {
             design: None,
             catch_law: CatchLaw::default(),
             nmpc: None,
+            delay_compensation: 0.0,
         }
     }
 }
@@ -305,6 +309,13 @@ impl ControllerConfig {
         }
         if let Some(n) = &self.nmpc {
             n.validate(&format!("{prefix}.nmpc"))?;
+        }
+        let d = self.delay_compensation;
+        if !(d.is_finite() && (0.0..=0.5).contains(&d)) {
+            return Err(err(
+                format!("{prefix}.delay_compensation"),
+                format!("{d}: expected a delay of 0 ..= 0.5 s"),
+            ));
         }
         Ok(())
     }

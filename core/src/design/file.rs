@@ -510,6 +510,10 @@ impl Design {
             .observer
             .build_with(&params, scenario.ts, self.observer_velocity_limit);
         let mut stack = ControlStack::new(params, scenario.ts, limit, observer, supervisor, laws);
+        let steps = (c.delay_compensation / scenario.ts).round() as usize;
+        stack
+            .estimator
+            .set_predictor(crate::stages::DelayPredictor::new(params, scenario.ts, steps));
         if scenario.unified() {
             let schedule = scenario.setpoint_schedule()?;
             let first = schedule

@@ -127,6 +127,8 @@ pub fn build(scenario: &Scenario, mut stack: ControlStack) -> Run {
         scenario.seed,
     );
     let ts = scenario.ts;
+    // The delay predictor stays outermost, after any feed wrapping of the observer.
+    let predictor = stack.estimator.take_predictor();
     let velocity_cell = if pc.sensing.measured_velocity {
         let cell = Arc::new(VelocityCell::default());
         stack.estimator = EstimatorStage::new(Box::new(MeasuredVelocity::new(cell.clone())), ts);
@@ -145,6 +147,7 @@ pub fn build(scenario: &Scenario, mut stack: ControlStack) -> Run {
         }
         None
     };
+    stack.estimator.set_predictor(predictor);
     Run {
         velocity_cell,
         plant,

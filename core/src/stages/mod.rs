@@ -25,6 +25,51 @@ pub struct EstimatorStage {
     offsets: AngleOffsets,
     ts: f64,
     started: bool,
+    predictor: Option<DelayPredictor>,
+}
+
+/// Forward prediction of the estimate over a known measurement delay of `n` samples
+/// (`controller.delay_compensation`): the estimate of the delayed measurement is integrated
+/// with the nominal model (RK4 at Ts) over the torques applied since, oldest first, so the
+/// laws and the supervisor see the present state. Allocation-free per sample (the torque
+/// ring is allocated once).
+#[derive(Debug, Clone)]
+pub struct DelayPredictor {
+    params: Params,
+    ts: f64,
+    /// The torques applied over the last n samples; `head` is the oldest.
+    torques: Vec<f64>,
+    head: usize,
+}
+
+impl DelayPredictor {
+    /// `None` for `steps == 0` (nothing to predict).
+    pub fn new(params: Params, ts: f64, steps: usize) -> Option<Self> {
+        (steps > 0).then(|| Self {
+            params,
+            ts,
+            torques: vec![0.0; steps],
+            head: 0,
+        })
+    }
+    /// The prediction horizon n [samples].
+    pub fn steps(&self) -> usize {
+        self.torques.len()
+    }
+    /// Records `u_prev` (the torque applied over the previous sample) and returns `x`
+    /// integrated over the last n applied torques.
+    #[inline]
+    pub fn predict(&mut self, x: &State, u_prev: f64) -> State {
+        let n = self.torques.len();
+        self.torques[self.head] = if u_prev.is_finite() { u_prev } else { 0.0 };
+        self.head = (self.head + 1) % n;
+        let mut x = *x;
+        for i in 0..n {
+            let u = self.torques[(self.head + i) % n];
+            x = crate::model::integrate::rk4_step(&self.params, &x, u, [0.0, 0.0], self.ts);
+        }
+        x
+    }
 }
 
 impl EstimatorStage {
@@ -34,7 +79,19 @@ impl EstimatorStage {
             offsets: AngleOffsets::default(),
             ts,
             started: false,
+            predictor: None,
         }
+    }
+    /// Predict the estimate forward over a known measurement delay ([`DelayPredictor`]).
+    pub fn set_predictor(&mut self, predictor: Option<DelayPredictor>) {
+        self.predictor = predictor;
+    }
+    /// Takes the predictor out (to move it onto another stage wrapping this one's observer).
+    pub fn take_predictor(&mut self) -> Option<DelayPredictor> {
+        self.predictor.take()
+    }
+    pub fn predictor(&self) -> Option<&DelayPredictor> {
+        self.predictor.as_ref()
     }
     pub fn observer_name(&self) -> &'static str {
         self.observer.name()
@@ -50,12 +107,17 @@ impl EstimatorStage {
     #[inline]
     pub fn step(&mut self, raw: [f64; 2], u_prev: f64) -> State {
         let y = self.offsets.apply(raw);
-        if !self.started {
+        let (x, u) = if !self.started {
             self.observer.reset(y);
             self.started = true;
-            return self.observer.update(y, 0.0);
+            (self.observer.update(y, 0.0), 0.0)
+        } else {
+            (self.observer.update(y, u_prev), u_prev)
+        };
+        match &mut self.predictor {
+            Some(p) => p.predict(&x, u),
+            None => x,
         }
-        self.observer.update(y, u_prev)
     }
     /// New cumulative offsets from the supervisor (rule 9): the observer's stored angles move
     /// with them, so the velocity estimate does not jump.
@@ -252,5 +314,74 @@ impl ControllerStage {
         }
         let raw = self.laws.torque(d.law, d.steps_in_mode as usize, &d.x_hat);
         crate::laws::finite_within(raw, self.torque_limit)
+    }
+}
+
+#[cfg(test)]
+mod predictor_tests {
+    use super::DelayPredictor;
+    use crate::model::integrate::rk4_step;
+    use crate::model::Params;
+
+    #[test]
+    fn no_steps_no_predictor() {
+        assert!(DelayPredictor::new(Params::p1(), 0.002, 0).is_none());
+        assert_eq!(DelayPredictor::new(Params::p1(), 0.002, 10).map(|p| p.steps()), Some(10));
+    }
+
+    #[test]
+    fn integrates_the_last_n_applied_torques_oldest_first() {
+        let (p, ts) = (Params::p1(), 0.002);
+        let mut pred = DelayPredictor::new(p, ts, 3).unwrap();
+        let x = [3.0, 0.5, 0.2, -1.0];
+        // The ring starts with zero torques.
+        let first = pred.predict(&x, 1.0);
+        let want = rk4_step(&p, &rk4_step(&p, &rk4_step(&p, &x, 0.0, [0.0; 2], ts), 0.0, [0.0; 2], ts), 1.0, [0.0; 2], ts);
+        assert_eq!(first, want);
+        pred.predict(&x, 2.0);
+        pred.predict(&x, 3.0);
+        let got = pred.predict(&x, 4.0);
+        let want = rk4_step(&p, &rk4_step(&p, &rk4_step(&p, &x, 2.0, [0.0; 2], ts), 3.0, [0.0; 2], ts), 4.0, [0.0; 2], ts);
+        assert_eq!(got, want);
+        // A non-finite torque is recorded as no torque.
+        let got = pred.predict(&x, f64::NAN);
+        let want = rk4_step(&p, &rk4_step(&p, &rk4_step(&p, &x, 3.0, [0.0; 2], ts), 4.0, [0.0; 2], ts), 0.0, [0.0; 2], ts);
+        assert_eq!(got, want);
+    }
+
+    #[test]
+    fn predicting_a_delayed_state_recovers_the_present_one() {
+        // The state measured n samples late, predicted over the torques applied since, is the
+        // present state of the (nominal) plant.
+        let (p, ts, n) = (Params::p1(), 0.002, 10);
+        let mut pred = DelayPredictor::new(p, ts, n).unwrap();
+        let mut traj = vec![[2.5, 0.0, 0.3, 0.0]];
+        let mut u_prev = 0.0;
+        for k in 0..200 {
+            let late = traj[traj.len().saturating_sub(n + 1)];
+            let x_hat = pred.predict(&late, u_prev);
+            if k > n {
+                let now = *traj.last().unwrap();
+                for i in 0..4 {
+                    assert!((x_hat[i] - now[i]).abs() < 1e-12, "k {k}: {x_hat:?} vs {now:?}");
+                }
+            }
+            let u = (k as f64 * 0.05).sin();
+            traj.push(rk4_step(&p, traj.last().unwrap(), u, [0.0; 2], ts));
+            u_prev = u;
+        }
+    }
+
+    #[test]
+    fn delay_compensation_key_is_validated() {
+        use crate::config::ControllerConfig;
+        for bad in [-0.001, 0.6, f64::NAN, f64::INFINITY] {
+            let c = ControllerConfig { delay_compensation: bad, ..ControllerConfig::default() };
+            let e = c.validate("controller").unwrap_err();
+            assert_eq!(e.path, "controller.delay_compensation", "{bad}");
+        }
+        let c = ControllerConfig { delay_compensation: 0.02, ..ControllerConfig::default() };
+        assert!(c.validate("controller").is_ok());
+        assert_eq!(ControllerConfig::default().delay_compensation, 0.0);
     }
 }
