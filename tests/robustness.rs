@@ -97,7 +97,10 @@ fn reduced_protocol_on_the_benchmark_pendubot() {
     assert_eq!(get("torque_noise"), 1.0);
     assert_eq!(get("torque_response"), 1.0);
     assert!(get("model") >= 0.6, "model {}", get("model"));
-    assert!(measured.2 >= 0.6, "overall {}", measured.2);
+    // The 20 ms prediction of the estimate (controller.delay_compensation) holds every delay
+    // level of the measured feed (0.799 overall measured here).
+    assert_eq!(get("delay"), 1.0);
+    assert!(measured.2 >= 0.75, "overall {}", measured.2);
     // Seeded: the same command gives the same scores and the same failed runs.
     let (again, _) = pendubot_json(&args);
     assert_eq!(scores(&again), s);
