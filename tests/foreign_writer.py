@@ -72,6 +72,8 @@ class TorqueCommand(IdlStruct, typename="pendubot_msgs::msg::dds_::TorqueCommand
     torque: float64
     source: str
     law: str
+    # Predicted next torques (used by the driver for missing samples): attacked too.
+    horizon: sequence[float64]
 
 
 @final
@@ -163,11 +165,11 @@ def main():
         if mode == "attack":
             v = i % 7
             if v < 5:
-                m = TorqueCommand(Header(Time(0, 0), ""), k, values[v], "intruder", "")
+                m = TorqueCommand(Header(Time(0, 0), ""), k, values[v], "intruder", "", [values[v]] * 32)
             elif v == 5:
-                m = TorqueCommand(Header(Time(0, 0), ""), max(k - 50, 0), 9.0, "intruder", "")
+                m = TorqueCommand(Header(Time(0, 0), ""), max(k - 50, 0), 9.0, "intruder", "", [9.0] * 32)
             else:
-                m = TorqueCommand(Header(Time(0, 0), ""), k, -9.0, "catch_controller", "kappa_u")
+                m = TorqueCommand(Header(Time(0, 0), ""), k, -9.0, "catch_controller", "kappa_u", [-9.0] * 32)
             writer.write(m)
             sent += 1
         elif mode == "malformed":

@@ -539,9 +539,11 @@ fn kill_during_run(
         .iter()
         .position(|l| l.contains(failed))
         .unwrap_or_else(|| panic!("the launcher did not see the kill:\n{log}"));
-    let line = lines[..failed_at]
+    // The plant's watchdog line and the launcher's line come from different processes: either
+    // may print first (the watchdog fires only after the killed node's horizon is used up).
+    let _ = failed_at;
+    let line = lines
         .iter()
-        .rev()
         .find(|l| l.contains("watchdog: at tick") && !l.contains("answers sample none"))
         .unwrap_or_else(|| panic!("no watchdog report before the failure:\n{log}"));
     let num = |after: &str, end: char| -> u64 {

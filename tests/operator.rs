@@ -19,7 +19,7 @@ fn experiment_3_live_with_inject_record_watch_and_plot() {
     std::fs::write(
         &cfg,
         format!(
-            "name: exp3-live\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nscenario: {}/launch-configs/scenarios/seed002-exp3-live.yaml\nplant: {{ startup_delay_s: 2.5 }}\n",
+            "name: exp3-live\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nscenario: {}/launch-configs/scenarios/seed002-exp3-live.yaml\nplant: {{ startup_delay_s: 2.5, lockstep_copies: 1 }}\n",
             root.display()
         ),
     )
