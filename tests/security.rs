@@ -1,9 +1,11 @@
 //! DDS Security (issue 11): keystores made by `pendubot security`, start-up refusals (enforce),
 //! least-privilege permissions, and a secured graph.
 //!
-//! The secured graph runs in the `single` layout (one participant): with RustDDS 0.15.1 two or
-//! more secured participants on one host do not complete their handshakes and key exchange
-//! (docs/security.md says so plainly), so the distributed secured graph is not tested here.
+//! The secured graph runs in the `single` layout (one participant) and in the distributed
+//! layout (five secured participants plus a secured `topic echo` with the tools' enclave).
+//! The distributed graph needs the governance `generate-artifacts` writes (submessage
+//! protection, payload protection NONE): RustDDS 0.15.1's payload protection fails between
+//! two or more secured participants (docs/security.md).
 //! An unauthenticated Cyclone DDS participant ($PENDUBOT_PYTHON with cyclonedds, else SKIPPED)
 //! sees none of the secured graph's data and its commands reach nothing.
 //!
@@ -38,6 +40,11 @@ fn pendubot_ok(args: &[&str]) -> String {
 /// A keystore for a secured `single`-layout lockstep launch in a scratch dir (`extra` appended
 /// to the config), and the config path.
 fn secured(tag: &str, extra: &str, enforce: bool) -> (PathBuf, PathBuf) {
+    secured_in(tag, "single", extra, enforce)
+}
+
+/// `secured` in another layout.
+fn secured_in(tag: &str, layout: &str, extra: &str, enforce: bool) -> (PathBuf, PathBuf) {
     let dir = scratch_dir(&format!("sec-{tag}"));
     let root = repo_root().canonicalize().unwrap();
     let ks = dir.join("keystore");
@@ -45,7 +52,7 @@ fn secured(tag: &str, extra: &str, enforce: bool) -> (PathBuf, PathBuf) {
     std::fs::write(
         &cfg,
         format!(
-            "name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nlayout: single\nscenario: {}/launch-configs/scenarios/swing-up-from-rest.yaml\nsecurity: {{ keystore: keystore, enforce: {enforce} }}\n{extra}",
+            "name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nlayout: {layout}\nscenario: {}/launch-configs/scenarios/swing-up-from-rest.yaml\nsecurity: {{ keystore: keystore, enforce: {enforce} }}\n{extra}",
             root.display()
         ),
     )
@@ -251,4 +258,42 @@ fn secured_lockstep_graph_equals_offline_and_an_unauthenticated_participant_sees
             assert_eq!(v["matched_readers"], 0, "{v}");
         }
     }
+}
+
+/// The secured distributed lockstep graph (five secured participants, one enclave each) equals
+/// the offline run, and a secured `topic echo` with the tools' enclave (a sixth participant)
+/// receives joint_states from it.
+#[test]
+fn secured_distributed_lockstep_graph_equals_offline_and_a_secured_echo_sees_data() {
+    let (_ks, cfg) = secured_in("dist", "distributed", "", true);
+    let dir = cfg.parent().unwrap().to_path_buf();
+    let log_path = dir.join("launch.log");
+    let echo_path = dir.join("echo.txt");
+    let exe = env!("CARGO_BIN_EXE_pendubot");
+    let script = format!(
+        "{exe} launch {cfg} > {log} 2>&1 &\nL=$!\nsleep 2\ntimeout 60 {exe} topic echo /pendubot/joint_states --once --config {cfg} --enclave /pendubot/tools > {echo} 2>&1\necho \"echo exit $?\" >> {echo}\nwait $L\n",
+        cfg = cfg.display(),
+        log = log_path.display(),
+        echo = echo_path.display()
+    );
+    let out = Command::new(repo_root().join("tools/netns-run"))
+        .args(["bash", "-c", &script])
+        .current_dir(repo_root())
+        .output()
+        .unwrap();
+    let log = std::fs::read_to_string(&log_path).unwrap_or_default();
+    let echo = std::fs::read_to_string(&echo_path).unwrap_or_default();
+    assert!(out.status.success(), "secured distributed launch failed:\n{log}");
+    for p in ["plant", "observer", "swing_controller", "catch_controller", "supervisor"] {
+        assert!(log.contains(&format!("DDS Security on: enclave /pendubot/{p}")), "{p}:\n{log}");
+    }
+    let off = pendubot_json(&["sim", "launch-configs/scenarios/swing-up-from-rest.yaml", "--json", "--no-output"]).0;
+    assert_eq!(logged_jumps(&log), offline_jumps(&off), "{log}");
+    let final_line = log.lines().find(|l| l.contains("plant: final true state")).unwrap_or_else(|| panic!("{log}"));
+    let foff: Vec<String> = off["final_state"].as_array().unwrap().iter().map(|v| format!("{}", v.as_f64().unwrap())).collect();
+    assert!(final_line.contains(&format!("[{}]", foff.join(", "))), "{final_line} vs {foff:?}");
+    assert!(echo.contains("DDS Security on: enclave /pendubot/tools"), "{echo}");
+    assert!(echo.contains("echo exit 0"), "the secured echo got no sample:\n{echo}");
+    assert!(echo.contains("name:\n- shoulder\n- elbow"), "{echo}");
+    assert!(echo.contains("position:"), "{echo}");
 }

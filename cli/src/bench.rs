@@ -70,6 +70,11 @@ pub enum BenchWhat {
         /// Skip the yardsticks.
         #[arg(long)]
         no_yardstick: bool,
+        /// Also run every layout and rate under DDS Security (governance protection `encrypt`
+        /// or `sign`, a fresh keystore from `security generate-artifacts`), each secured run
+        /// right after its unsecured twin, printed side by side.
+        #[arg(long)]
+        security: Option<String>,
         /// Run the graph's nodes with SCHED_FIFO at this priority (needs CAP_SYS_NICE).
         #[arg(long)]
         priority: Option<u8>,
@@ -178,6 +183,7 @@ pub fn run(a: BenchArgs) -> Result<bool> {
             rates,
             seconds,
             no_yardstick,
+            security,
             priority,
             allow_network,
             json,
@@ -189,6 +195,7 @@ pub fn run(a: BenchArgs) -> Result<bool> {
             priority,
             load,
             allow_network,
+            security.as_deref(),
             json,
         ),
         BenchWhat::Observers {

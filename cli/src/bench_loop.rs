@@ -36,6 +36,8 @@ struct RateResult {
     layout: String,
     rate_hz: f64,
     load: bool,
+    /// DDS Security protection of the run (`encrypt`/`sign`), `None` unsecured.
+    security: Option<String>,
     caught: bool,
     loop_latency: serde_json::Value,
     missed_deadline_rate: f64,
@@ -93,8 +95,14 @@ pub fn run(
     priority: Option<u8>,
     load: bool,
     allow_network: bool,
+    security: Option<&str>,
     json: bool,
 ) -> Result<bool> {
+    if let Some(p) = security {
+        if p != "encrypt" && p != "sign" {
+            bail!("--security {p:?}: expected encrypt or sign");
+        }
+    }
     if !allow_network && !only_loopback() {
         bail!("bench loop starts DDS participants: run it in a private network namespace, e.g. `tools/netns-run target/release/pendubot bench loop` (or pass --allow-network)");
     }
@@ -117,8 +125,10 @@ pub fn run(
     let mut results = Vec::new();
     let mut yards_by_rate: Vec<(f64, Vec<Yardstick>)> = Vec::new();
     for &rate in rates {
+        let variants: Vec<Option<&str>> = std::iter::once(None).chain(security.map(Some)).collect();
         for layout in layouts {
-            let tag = format!("{layout}-{rate}");
+          for &sec in &variants {
+            let tag = format!("{layout}-{rate}{}", sec.map_or(String::new(), |p| format!("-sec-{p}")));
             let report = dir.join(format!("report-{tag}.json"));
             let _ = std::fs::remove_file(&report);
             let mut cfg = format!(
@@ -135,6 +145,28 @@ pub fn run(
                 cfg += &format!("design: {}\n", d.display());
             }
             let cfg_path = dir.join(format!("launch-{tag}.yaml"));
+            if let Some(p) = sec {
+                // A fresh keystore for this graph (one enclave per process, governance with
+                // protection `p`), made by the same binary.
+                let ks = dir.join(format!("keystore-{tag}"));
+                let _ = std::fs::remove_dir_all(&ks);
+                cfg += &format!("security: {{ keystore: {}, enforce: true }}\n", ks.display());
+                std::fs::write(&cfg_path, &cfg)?;
+                let out = Command::new(&exe)
+                    .args(["security", "generate-artifacts"])
+                    .arg(&ks)
+                    .arg("--config")
+                    .arg(&cfg_path)
+                    .args(["--protection", p])
+                    .output()
+                    .context("running security generate-artifacts")?;
+                if !out.status.success() {
+                    bail!(
+                        "security generate-artifacts for {tag} failed: {}",
+                        String::from_utf8_lossy(&out.stderr)
+                    );
+                }
+            }
             std::fs::write(&cfg_path, cfg)?;
             tracing::info!(
                 "bench loop: {layout} layout at {rate} Hz for {seconds} s{} ...",
@@ -195,11 +227,13 @@ pub fn run(
                 layout: layout.clone(),
                 rate_hz: rate,
                 load,
+                security: sec.map(str::to_string),
                 caught,
                 loop_latency,
                 missed_deadline_rate: missed / samples,
                 yardsticks: vec![],
             });
+          }
         }
         let mut yards = Vec::new();
         if yardstick {
@@ -256,7 +290,10 @@ pub fn run(
             }
             println!(
                 "{:<12} {:>7}  {:>8} {:>8} {:>8} {:>8}  {:>7} {:>7.3}% {:>8}  {:>6}  {:>6}",
-                r.layout,
+                match &r.security {
+                    Some(p) => format!("{}+{}", r.layout, p),
+                    None => r.layout.clone(),
+                },
                 r.rate_hz,
                 f("latency_p50_us"),
                 f("latency_p99_us"),

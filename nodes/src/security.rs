@@ -281,7 +281,16 @@ impl Protection {
 
 /// The governance document: authentication required (no unauthenticated participants), join
 /// access control, discovery and liveliness encrypted, RTPS messages signed, every topic with
-/// read and write access control and `protection` of data and metadata.
+/// read and write access control and `protection` of the whole DATA submessage (metadata
+/// protection, which covers the serialized payload too).
+///
+/// `data_protection_kind` (the separate payload transform) is NONE on purpose: RustDDS 0.15.1's
+/// payload protection does not work between two or more secured participants (receivers
+/// log `Could not find decode key materials` / ring `Unspecified` for the payloads and the
+/// distributed graph stalls; bisected in docs/security.md), while submessage (metadata)
+/// protection with ENCRYPT still encrypts and authenticates every sample's payload on the
+/// wire. ROS 2's default governance sets both; a Fast DDS/Cyclone peer interoperates with
+/// either.
 pub fn governance_xml(protection: Protection) -> String {
     let k = protection.kind();
     format!(
@@ -308,7 +317,7 @@ pub fn governance_xml(protection: Protection) -> String {
           <enable_read_access_control>true</enable_read_access_control>
           <enable_write_access_control>true</enable_write_access_control>
           <metadata_protection_kind>{k}</metadata_protection_kind>
-          <data_protection_kind>{k}</data_protection_kind>
+          <data_protection_kind>NONE</data_protection_kind>
         </topic_rule>
       </topic_access_rules>
     </domain_rule>
@@ -844,10 +853,14 @@ mod tests {
 
     #[test]
     fn governance_protects_data_as_asked() {
-        assert!(governance_xml(Protection::Encrypt)
-            .contains("<data_protection_kind>ENCRYPT</data_protection_kind>"));
+        let enc = governance_xml(Protection::Encrypt);
+        assert!(enc.contains("<metadata_protection_kind>ENCRYPT</metadata_protection_kind>"));
+        // Payload protection is off (RustDDS multi-participant bug); the submessage
+        // protection above covers the payload.
+        assert!(enc.contains("<data_protection_kind>NONE</data_protection_kind>"));
         let sign = governance_xml(Protection::Sign);
-        assert!(sign.contains("<data_protection_kind>SIGN</data_protection_kind>"));
+        assert!(sign.contains("<metadata_protection_kind>SIGN</metadata_protection_kind>"));
+        assert!(sign.contains("<data_protection_kind>NONE</data_protection_kind>"));
         assert!(sign.contains("<allow_unauthenticated_participants>false"));
     }
 }
