@@ -124,12 +124,16 @@ fn generate_artifacts_lays_out_an_sros2_keystore_with_least_privilege_permission
     assert!(perms("/pendubot/plant").contains("<default>DENY</default>"));
     let gov = std::fs::read_to_string(ks.join("enclaves/governance.xml")).unwrap();
     assert!(gov.contains("<allow_unauthenticated_participants>false"));
-    assert!(gov.contains("<data_protection_kind>ENCRYPT"));
+    // The DATA submessage (payload included) is protected; the separate payload transform is
+    // off (RustDDS 0.15.1 payload protection fails between secured participants).
+    assert!(gov.contains("<metadata_protection_kind>ENCRYPT"));
+    assert!(gov.contains("<data_protection_kind>NONE"));
     assert!(out.contains("/pendubot/plant: publish"), "{out}");
     // Signed instead of encrypted.
     pendubot_ok(&["security", "set-governance", ks.to_str().unwrap(), "--protection", "sign"]);
     let gov = std::fs::read_to_string(ks.join("enclaves/governance.xml")).unwrap();
-    assert!(gov.contains("<data_protection_kind>SIGN"));
+    assert!(gov.contains("<metadata_protection_kind>SIGN"));
+    assert!(gov.contains("<data_protection_kind>NONE"));
     pendubot_ok(&["security", "check", ks.to_str().unwrap(), "/pendubot/plant"]);
 }
 
@@ -262,7 +266,8 @@ fn secured_lockstep_graph_equals_offline_and_an_unauthenticated_participant_sees
 
 /// The secured distributed lockstep graph (five secured participants, one enclave each) equals
 /// the offline run, and a secured `topic echo` with the tools' enclave (a sixth participant)
-/// receives joint_states from it.
+/// receives joint_states from it (`--wait 8`: six secured participants take a few seconds to
+/// authenticate each other and exchange keys on a loaded machine).
 #[test]
 fn secured_distributed_lockstep_graph_equals_offline_and_a_secured_echo_sees_data() {
     let (_ks, cfg) = secured_in("dist", "distributed", "", true);
@@ -271,7 +276,7 @@ fn secured_distributed_lockstep_graph_equals_offline_and_a_secured_echo_sees_dat
     let echo_path = dir.join("echo.txt");
     let exe = env!("CARGO_BIN_EXE_pendubot");
     let script = format!(
-        "{exe} launch {cfg} > {log} 2>&1 &\nL=$!\nsleep 2\ntimeout 60 {exe} topic echo /pendubot/joint_states --once --config {cfg} --enclave /pendubot/tools > {echo} 2>&1\necho \"echo exit $?\" >> {echo}\nwait $L\n",
+        "{exe} launch {cfg} > {log} 2>&1 &\nL=$!\nsleep 2\ntimeout 60 {exe} topic echo /pendubot/joint_states --once --wait 8 --config {cfg} --enclave /pendubot/tools > {echo} 2>&1\necho \"echo exit $?\" >> {echo}\nwait $L\n",
         cfg = cfg.display(),
         log = log_path.display(),
         echo = echo_path.display()

@@ -399,6 +399,28 @@ pub fn run(
     {
         return Ok(false);
     }
+    // Lockstep with the writer filter: sample 0 only once every controller node's discovery
+    // data has arrived, so the run does not depend on how late it is (see
+    // WriterFilter::all_controllers_announced). Bounded by plant.startup_timeout_s.
+    if setup.lockstep() {
+        if let Some(f) = pl.host.filter.as_mut() {
+            let deadline = std::time::Instant::now() + Duration::from_secs_f64(p.startup_timeout_s);
+            while !f.all_controllers_announced() {
+                if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    return Ok(false);
+                }
+                if std::time::Instant::now() >= deadline {
+                    warn!(
+                        "{name}: no ros_discovery_info from controller node(s) {:?} within {:.1} s (plant.startup_timeout_s): starting anyway, their commands are dropped until it arrives",
+                        f.unannounced(),
+                        p.startup_timeout_s
+                    );
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+    }
     if p.startup_delay_s > 0.0 {
         std::thread::sleep(Duration::from_secs_f64(p.startup_delay_s));
     }

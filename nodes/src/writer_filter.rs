@@ -48,6 +48,8 @@ pub struct WriterFilter {
     /// Per participant: the writer GIDs of our controller nodes it announced.
     announced: Vec<([u8; 16], Vec<[u8; 16]>)>,
     trusted: Vec<[u8; 16]>,
+    /// Controller nodes seen in some participant's announcement.
+    seen: Vec<String>,
     /// Writers whose commands were dropped, with the count dropped from each.
     rejected: Vec<([u8; 16], u64)>,
     rejected_overflow: u64,
@@ -89,6 +91,7 @@ impl WriterFilter {
             discovery,
             announced: Vec::new(),
             trusted: Vec::new(),
+            seen: Vec::new(),
             rejected: Vec::new(),
             rejected_overflow: 0,
         })
@@ -107,6 +110,14 @@ impl WriterFilter {
                 }
             };
             let p = info.gid.data;
+            for n in &info.node_entities_info_seq {
+                if n.node_namespace.trim_end_matches('/') == self.namespace
+                    && self.controllers.iter().any(|c| *c == n.node_name)
+                    && !self.seen.contains(&n.node_name)
+                {
+                    self.seen.push(n.node_name.clone());
+                }
+            }
             let ours: Vec<[u8; 16]> = info
                 .node_entities_info_seq
                 .iter()
@@ -132,6 +143,22 @@ impl WriterFilter {
                 .collect();
         }
         changed
+    }
+
+    /// Whether every controller node of the launch config has been announced on
+    /// `ros_discovery_info` (reads what arrived first). The lockstep plant waits for this
+    /// before sample 0, so that a controller's first commands are not dropped only because
+    /// its discovery data is late (under DDS Security it can be: RustDDS's first sends to a
+    /// just-matched reader fail until the key exchange is done, and the resend waits for the
+    /// next heartbeat).
+    pub fn all_controllers_announced(&mut self) -> bool {
+        self.refresh();
+        self.controllers.iter().all(|c| self.seen.contains(c))
+    }
+
+    /// The controller nodes not announced yet.
+    pub fn unannounced(&self) -> Vec<String> {
+        self.controllers.iter().filter(|c| !self.seen.contains(c)).cloned().collect()
     }
 
     /// Whether a command of `writer` may reach the driver; a refused one is counted.
