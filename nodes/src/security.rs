@@ -165,8 +165,8 @@ pub fn dds_topic(ros: &str) -> String {
 }
 
 /// What every participant of ours needs: discovery info, /rosout, /parameter_events,
-/// /diagnostics, /clock, and the parameter services of its nodes (`rq/<ns>/<node>/...Request`
-/// in, `rr/...Reply` out).
+/// /diagnostics, /clock, the parameter and lifecycle services of its nodes
+/// (`rq/<ns>/<node>/...Request` in, `rr/...Reply` out) and their `transition_event`.
 fn infrastructure(p: &mut Policy, ns: &str, nodes: &[String]) {
     let mut publish = vec![
         "ros_discovery_info".to_string(),
@@ -182,6 +182,8 @@ fn infrastructure(p: &mut Policy, ns: &str, nodes: &[String]) {
     for n in nodes {
         publish.push(format!("rr{ns}/{n}/*"));
         subscribe.push(format!("rq{ns}/{n}/*"));
+        // Managed nodes (docs/parameters.md) announce their lifecycle transitions.
+        publish.push(format!("rt{ns}/{n}/transition_event"));
     }
     p.add(&publish, &subscribe);
 }

@@ -74,7 +74,10 @@ impl WriterFilter {
         let qos = ros2_client::QosProfile::subscription_default()
             .reliability_reliable(ros2_client::qos::WhenFull::Wait(std::time::Duration::ZERO))
             .durability(ros2_client::qos::Durability::TransientLocal)
-            .history(ros2_client::qos::History::KeepLast { depth: 64 });
+            // Keep all: the topic has one instance, so a bounded history shared by every
+            // participant (tools that come and go publish here too) could push out a
+            // controller's announcement of its torque writers before it is read.
+            .history(ros2_client::qos::History::KeepAll);
         let topic = ctx
             .create_topic(
                 "ros_discovery_info".to_string(),
