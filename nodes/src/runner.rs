@@ -679,10 +679,11 @@ impl Hosted {
 
     fn process(&mut self, s: Sample, hop: Option<u64>) -> Option<(Sample, bool)> {
         let k = s.k();
-        if self.lockstep && self.last.is_none() && k > 0 && self.first_seen == Some(k) {
-            // Its first input was stepped at once: the samples before it were stepped by a
-            // process that is gone (a controller that joins late but serves later samples
-            // only, or a late discovery, is not this).
+        if self.lockstep && self.last.is_none() && k > 0 && self.first_seen.is_some_and(|f| f > 0) {
+            // Its first step, and the first input it was offered, came after sample 0: the
+            // samples before were stepped by a process that is gone (the lockstep plant starts
+            // only when the graph answers sample 0, so a node of the launch that was there from
+            // the start was offered sample 0, even a controller that serves later samples only).
             warn!(
                 "{}: the first input sample is {k}: this node joined a lockstep run under way (restarted) and starts from a fresh state: from here the run is no longer the offline run",
                 self.name

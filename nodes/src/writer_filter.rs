@@ -47,6 +47,11 @@ pub struct WriterFilter {
     discovery: Subscription<ParticipantEntitiesInfoMsg>,
     /// Per participant: the writer GIDs of our controller nodes it announced.
     announced: Vec<([u8; 16], Vec<[u8; 16]>)>,
+    /// GUID prefixes of the participants (processes) whose latest announcement names one of
+    /// our controller nodes: a writer of such a participant is one of ours even when the
+    /// announcement listing that very writer has not been read (ros2-client re-announces the
+    /// whole participant on every entity change; one of those can arrive after the commands).
+    hosts: Vec<[u8; 12]>,
     trusted: Vec<[u8; 16]>,
     /// Controller nodes seen in some participant's announcement.
     seen: Vec<String>,
@@ -93,6 +98,7 @@ impl WriterFilter {
             controllers,
             discovery,
             announced: Vec::new(),
+            hosts: Vec::new(),
             trusted: Vec::new(),
             seen: Vec::new(),
             rejected: Vec::new(),
@@ -132,6 +138,16 @@ impl WriterFilter {
                 // Only writers of the announcing participant itself.
                 .filter(|w| w[..12] == p[..12])
                 .collect();
+            let mut prefix = [0u8; 12];
+            prefix.copy_from_slice(&p[..12]);
+            let hosts_controller = info.node_entities_info_seq.iter().any(|n| {
+                n.node_namespace.trim_end_matches('/') == self.namespace
+                    && self.controllers.iter().any(|c| *c == n.node_name)
+            });
+            self.hosts.retain(|h| *h != prefix);
+            if hosts_controller {
+                self.hosts.push(prefix);
+            }
             match self.announced.iter_mut().find(|(g, _)| *g == p) {
                 Some((_, w)) => *w = ours,
                 None => self.announced.push((p, ours)),
@@ -146,6 +162,11 @@ impl WriterFilter {
                 .collect();
         }
         changed
+    }
+
+    /// A writer announced by one of our controller nodes, or of a participant that hosts one.
+    fn known(&self, writer: &[u8; 16]) -> bool {
+        self.trusted.contains(writer) || self.hosts.iter().any(|h| h[..] == writer[..12])
     }
 
     /// Whether every controller node of the launch config has been announced on
@@ -166,10 +187,10 @@ impl WriterFilter {
 
     /// Whether a command of `writer` may reach the driver; a refused one is counted.
     pub fn admit(&mut self, writer: [u8; 16]) -> bool {
-        if self.trusted.contains(&writer) {
+        if self.known(&writer) {
             return true;
         }
-        if self.refresh() && self.trusted.contains(&writer) {
+        if self.refresh() && self.known(&writer) {
             return true;
         }
         match self.rejected.iter().position(|(w, _)| *w == writer) {
