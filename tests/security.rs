@@ -302,3 +302,74 @@ fn secured_distributed_lockstep_graph_equals_offline_and_a_secured_echo_sees_dat
     assert!(echo.contains("name:\n- shoulder\n- elbow"), "{echo}");
     assert!(echo.contains("position:"), "{echo}");
 }
+
+/// The experiment on the secured distributed graph: an unauthenticated participant
+/// sends NaN, ±∞, ±1e6, stale and forged-`source` torque commands while another listens, and
+/// the launch records its own bag with the tools' enclave. The run equals the offline run, the
+/// intruders match none of our readers and see no data, and the bag holds every sample.
+#[test]
+fn secured_distributed_graph_ignores_an_unauthenticated_attacker_and_records_every_sample() {
+    let py = std::env::var("PENDUBOT_PYTHON").ok().filter(|p| {
+        Command::new(p)
+            .args(["-c", "import cyclonedds"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    });
+    let (_ks, cfg) = secured_in("attack", "distributed", "", true);
+    let dir = cfg.parent().unwrap().to_path_buf();
+    let (log_path, bag) = (dir.join("launch.log"), dir.join("bag"));
+    let exe = env!("CARGO_BIN_EXE_pendubot");
+    let peer = repo_root().join("tests/foreign_writer.py");
+    let peers = match &py {
+        Some(py) => format!(
+            "sleep 4\n{py} {peer} attack 10 > {d}/attack.json 2>{d}/attack.err &\n{py} {peer} listen 10 > {d}/listen.json 2>{d}/listen.err &\n",
+            peer = peer.display(),
+            d = dir.display()
+        ),
+        None => {
+            eprintln!("SKIPPED the unauthenticated peers: no cyclonedds at $PENDUBOT_PYTHON");
+            String::new()
+        }
+    };
+    let script = format!(
+        "{exe} launch {cfg} --record {bag} > {log} 2>&1 &\nL=$!\n{peers}wait $L\nS=$?\nwait\nexit $S\n",
+        cfg = cfg.display(),
+        bag = bag.display(),
+        log = log_path.display(),
+    );
+    let out = Command::new(repo_root().join("tools/netns-run"))
+        .args(["bash", "-c", &script])
+        .current_dir(repo_root())
+        .output()
+        .unwrap();
+    let log = std::fs::read_to_string(&log_path).unwrap_or_default();
+    assert!(out.status.success(), "secured distributed launch failed:\n{log}");
+    let off = pendubot_json(&["sim", "launch-configs/scenarios/swing-up-from-rest.yaml", "--json", "--no-output"]).0;
+    assert_eq!(logged_jumps(&log), offline_jumps(&off), "{log}");
+    let final_line = log.lines().find(|l| l.contains("plant: final true state")).unwrap_or_else(|| panic!("{log}"));
+    let foff: Vec<String> = off["final_state"].as_array().unwrap().iter().map(|v| format!("{}", v.as_f64().unwrap())).collect();
+    assert!(final_line.contains(&format!("[{}]", foff.join(", "))), "{final_line} vs {foff:?}");
+    let summary = log.lines().find(|l| l.contains("plant: loop latency")).unwrap_or_else(|| panic!("{log}"));
+    for clean in ["saturated 0", "non-finite rejected 0", "safe-torque samples 0", "timeouts 0"] {
+        assert!(summary.contains(clean), "{clean}: {summary}");
+    }
+    // The bag, recorded with the tools' enclave, holds every loop sample.
+    let samples = off["steps"].as_u64().unwrap();
+    let info = pendubot_ok(&["bag", "info", bag.to_str().unwrap()]);
+    for topic in ["joint_states", "state_estimate", "supervisor/status", "torque_command"] {
+        let want = format!("/pendubot/{topic}: samples 0..{} ({samples} held)", samples - 1);
+        assert!(info.contains(&want), "{want}:\n{info}");
+    }
+    if py.is_some() {
+        let read = |f: &str| -> serde_json::Value {
+            let t = std::fs::read_to_string(dir.join(f)).unwrap_or_default();
+            serde_json::from_str(t.trim()).unwrap_or_else(|e| panic!("{f}: {e}: {t}"))
+        };
+        let (attack, listen) = (read("attack.json"), read("listen.json"));
+        assert!(attack["sent"].as_u64().unwrap() > 1000, "{attack}");
+        assert_eq!(attack["matched_readers"].as_u64(), Some(0), "{attack}");
+        assert_eq!(attack["status_seen"].as_u64(), Some(0), "{attack}");
+        assert_eq!(listen["joint_states_seen"].as_u64(), Some(0), "{listen}");
+        assert_eq!(listen["status_seen"].as_u64(), Some(0), "{listen}");
+    }
+}
