@@ -100,11 +100,16 @@ struct ClientState {
     skipped: u64,
 }
 
-/// Per-client limiter: at most one sample per `min_gap_ns` (0: every sample).
+/// Per-client limiter: at most one sample per `min_gap_ns` (0: every sample, in arrival order:
+/// e.g. /rosout of several processes), in source-time order. A sample older than the last one sent is a late copy (lockstep sends every loop sample
+/// from two writers, `plant.lockstep_copies`) and is skipped; only a jump back of more than 1 s
+/// (a new run on the same topic) starts over.
 fn due(c: &mut ClientState, t_ns: i64, min_gap_ns: i64) -> bool {
-    let ok = c
-        .last_sent_ns
-        .is_none_or(|l| t_ns - l >= min_gap_ns || t_ns < l);
+    const NEW_RUN_NS: i64 = 1_000_000_000;
+    let ok = min_gap_ns == 0
+        || c
+            .last_sent_ns
+            .is_none_or(|l| t_ns - l >= min_gap_ns || t_ns < l - NEW_RUN_NS);
     if ok {
         c.last_sent_ns = Some(t_ns);
         c.sent += 1;
