@@ -67,6 +67,26 @@ fn secured_in(tag: &str, layout: &str, extra: &str, enforce: bool) -> (PathBuf, 
     (ks, cfg)
 }
 
+/// Runs a bash script inside a private network namespace; its exit and the log it wrote.
+fn netns_script(script: &str, log_path: &Path) -> (Output, String) {
+    let out = Command::new(repo_root().join("tools/netns-run"))
+        .args(["bash", "-c", script])
+        .current_dir(repo_root())
+        .output()
+        .unwrap();
+    (out, std::fs::read_to_string(log_path).unwrap_or_default())
+}
+
+/// The launch log's jumps and final state equal the offline run of the scenario (returned).
+fn assert_equals_offline(log: &str) -> serde_json::Value {
+    let off = pendubot_json(&["sim", "launch-configs/scenarios/swing-up-from-rest.yaml", "--json", "--no-output"]).0;
+    assert_eq!(logged_jumps(log), offline_jumps(&off), "{log}");
+    let final_line = log.lines().find(|l| l.contains("plant: final true state")).unwrap_or_else(|| panic!("{log}"));
+    let foff: Vec<String> = off["final_state"].as_array().unwrap().iter().map(|v| format!("{}", v.as_f64().unwrap())).collect();
+    assert!(final_line.contains(&format!("[{}]", foff.join(", "))), "{final_line} vs {foff:?}");
+    off
+}
+
 fn enclave(ks: &Path, name: &str) -> PathBuf {
     ks.join("enclaves").join(name.trim_start_matches('/'))
 }
@@ -240,19 +260,10 @@ fn secured_lockstep_graph_equals_offline_and_an_unauthenticated_participant_sees
         println!("SKIPPED the unauthenticated participant: PENDUBOT_PYTHON with cyclonedds is not set up (run tools/test)");
     }
     script += "wait $L\nrc=$?\nwait\nexit $rc\n";
-    let out = Command::new(repo_root().join("tools/netns-run"))
-        .args(["bash", "-c", &script])
-        .current_dir(repo_root())
-        .output()
-        .unwrap();
-    let log = std::fs::read_to_string(&log_path).unwrap_or_default();
+    let (out, log) = netns_script(&script, &log_path);
     assert!(out.status.success(), "secured launch failed:\n{log}");
     assert!(log.contains("DDS Security on: enclave /pendubot/graph"), "{log}");
-    let off = pendubot_json(&["sim", "launch-configs/scenarios/swing-up-from-rest.yaml", "--json", "--no-output"]).0;
-    assert_eq!(logged_jumps(&log), offline_jumps(&off), "{log}");
-    let final_line = log.lines().find(|l| l.contains("plant: final true state")).unwrap_or_else(|| panic!("{log}"));
-    let foff: Vec<String> = off["final_state"].as_array().unwrap().iter().map(|v| format!("{}", v.as_f64().unwrap())).collect();
-    assert!(final_line.contains(&format!("[{}]", foff.join(", "))), "{final_line} vs {foff:?}");
+    assert_equals_offline(&log);
     if py.is_some() {
         for m in ["attack", "listen"] {
             let text = std::fs::read_to_string(dir.join(format!("peer-{m}.json"))).unwrap();
@@ -281,22 +292,13 @@ fn secured_distributed_lockstep_graph_equals_offline_and_a_secured_echo_sees_dat
         log = log_path.display(),
         echo = echo_path.display()
     );
-    let out = Command::new(repo_root().join("tools/netns-run"))
-        .args(["bash", "-c", &script])
-        .current_dir(repo_root())
-        .output()
-        .unwrap();
-    let log = std::fs::read_to_string(&log_path).unwrap_or_default();
+    let (out, log) = netns_script(&script, &log_path);
     let echo = std::fs::read_to_string(&echo_path).unwrap_or_default();
     assert!(out.status.success(), "secured distributed launch failed:\n{log}");
     for p in ["plant", "observer", "swing_controller", "catch_controller", "supervisor"] {
         assert!(log.contains(&format!("DDS Security on: enclave /pendubot/{p}")), "{p}:\n{log}");
     }
-    let off = pendubot_json(&["sim", "launch-configs/scenarios/swing-up-from-rest.yaml", "--json", "--no-output"]).0;
-    assert_eq!(logged_jumps(&log), offline_jumps(&off), "{log}");
-    let final_line = log.lines().find(|l| l.contains("plant: final true state")).unwrap_or_else(|| panic!("{log}"));
-    let foff: Vec<String> = off["final_state"].as_array().unwrap().iter().map(|v| format!("{}", v.as_f64().unwrap())).collect();
-    assert!(final_line.contains(&format!("[{}]", foff.join(", "))), "{final_line} vs {foff:?}");
+    assert_equals_offline(&log);
     assert!(echo.contains("DDS Security on: enclave /pendubot/tools"), "{echo}");
     assert!(echo.contains("echo exit 0"), "the secured echo got no sample:\n{echo}");
     assert!(echo.contains("name:\n- shoulder\n- elbow"), "{echo}");
@@ -337,18 +339,9 @@ fn secured_distributed_graph_ignores_an_unauthenticated_attacker_and_records_eve
         bag = bag.display(),
         log = log_path.display(),
     );
-    let out = Command::new(repo_root().join("tools/netns-run"))
-        .args(["bash", "-c", &script])
-        .current_dir(repo_root())
-        .output()
-        .unwrap();
-    let log = std::fs::read_to_string(&log_path).unwrap_or_default();
+    let (out, log) = netns_script(&script, &log_path);
     assert!(out.status.success(), "secured distributed launch failed:\n{log}");
-    let off = pendubot_json(&["sim", "launch-configs/scenarios/swing-up-from-rest.yaml", "--json", "--no-output"]).0;
-    assert_eq!(logged_jumps(&log), offline_jumps(&off), "{log}");
-    let final_line = log.lines().find(|l| l.contains("plant: final true state")).unwrap_or_else(|| panic!("{log}"));
-    let foff: Vec<String> = off["final_state"].as_array().unwrap().iter().map(|v| format!("{}", v.as_f64().unwrap())).collect();
-    assert!(final_line.contains(&format!("[{}]", foff.join(", "))), "{final_line} vs {foff:?}");
+    let off = assert_equals_offline(&log);
     let summary = log.lines().find(|l| l.contains("plant: loop latency")).unwrap_or_else(|| panic!("{log}"));
     for clean in ["saturated 0", "non-finite rejected 0", "safe-torque samples 0", "timeouts 0"] {
         assert!(summary.contains(clean), "{clean}: {summary}");
