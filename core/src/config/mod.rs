@@ -7,7 +7,7 @@ use crate::laws::lqr::LqrWeights;
 use crate::laws::mpc::CatchLaw;
 use crate::laws::throw::ThrowMode;
 use crate::model::{Link, Params, ShoulderFriction, State};
-use crate::mpc::{NmpcConfig, Setpoint, Target};
+use crate::mpc::{NmpcChange, NmpcConfig, Setpoint, Target};
 use crate::observers::ObserverConfig;
 use crate::plant::effects::LinkSplit;
 use crate::plant::{Actuator, Disturbance, Mismatch, RandomPulses, RigConfig, Sensing};
@@ -243,6 +243,12 @@ pub struct ControllerConfig {
     /// law [`NmpcConfig::catch_upright`], in the unified mode (`setpoints`) seed 004's
     /// [`NmpcConfig::default`].
     pub nmpc: Option<NmpcConfig>,
+    /// Changes of the NMPC's live parameters (horizon, weights, switch radii, first guess) at
+    /// given sim times, in increasing order: each takes effect at the sample round(at / Ts),
+    /// exactly as `pendubot param set mpc_controller nmpc.… --at T` does on the running graph
+    /// (the offline twin of a live change; docs/parameters.md).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub nmpc_changes: Vec<NmpcChange>,
     /// Known measurement delay [s] the estimate is predicted over with the nominal model and
     /// the applied torques (rounded to whole samples); 0 (default): no prediction.
     pub delay_compensation: f64,
@@ -263,6 +269,7 @@ impl Default for ControllerConfig {
             design: None,
             catch_law: CatchLaw::default(),
             nmpc: None,
+            nmpc_changes: Vec::new(),
             delay_compensation: 0.0,
         }
     }
@@ -392,6 +399,7 @@ impl Scenario {
                 .map_err(|e| e.under(&format!("disturbances[{i}]")))?;
         }
         self.setpoint_schedule()?;
+        self.nmpc_schedule()?;
         if let Some(r) = &self.random_pulses {
             r.check(self.duration)
                 .map_err(|e| e.under("random_pulses"))?;
@@ -402,6 +410,61 @@ impl Scenario {
     /// Unified mode: the NMPC alone, tracking [`Scenario::setpoints`].
     pub fn unified(&self) -> bool {
         !self.setpoints.is_empty()
+    }
+
+    /// The NMPC configuration of the run before any `controller.nmpc_changes` (the unified
+    /// mode's default is seed 004's, the catch's [`NmpcConfig::catch_upright`]), its torque
+    /// limit capped by the hardware's; None if the scenario does not use the NMPC.
+    pub fn nmpc_config(&self) -> Option<NmpcConfig> {
+        let c = &self.controller;
+        let mut cfg = if self.unified() {
+            c.nmpc.unwrap_or_default()
+        } else if c.catch_law == CatchLaw::Nmpc {
+            c.nmpc.unwrap_or_else(NmpcConfig::catch_upright)
+        } else {
+            return None;
+        };
+        let limit = self.plant.hardware.torque_limit;
+        if limit.is_finite() && limit > 0.0 {
+            cfg.torque_limit = cfg.torque_limit.min(limit);
+            cfg.initial_push = cfg.initial_push.clamp(-cfg.torque_limit, cfg.torque_limit);
+        }
+        Some(cfg)
+    }
+
+    /// `controller.nmpc_changes` resolved: (sample, configuration from that sample on), each
+    /// configuration checked as `controller.nmpc` is.
+    pub fn nmpc_schedule(&self) -> Result<Vec<(u64, NmpcConfig)>, ConfigError> {
+        let changes = &self.controller.nmpc_changes;
+        if changes.is_empty() {
+            return Ok(Vec::new());
+        }
+        let Some(mut cfg) = self.nmpc_config() else {
+            return Err(err(
+                "controller.nmpc_changes".to_string(),
+                "the scenario does not use the NMPC (no setpoints, catch_law is not nmpc)",
+            ));
+        };
+        let mut out = Vec::with_capacity(changes.len());
+        let mut last: Option<u64> = None;
+        for (i, ch) in changes.iter().enumerate() {
+            let prefix = format!("controller.nmpc_changes[{i}]");
+            if !(ch.at.is_finite() && ch.at >= 0.0) {
+                return Err(err(format!("{prefix}.at"), format!("{}: expected a time >= 0 [s]", ch.at)));
+            }
+            let k = (ch.at / self.ts).round() as u64;
+            if last.is_some_and(|l| k <= l) {
+                return Err(err(
+                    format!("{prefix}.at"),
+                    format!("{}: expected a sample after the previous change's", ch.at),
+                ));
+            }
+            last = Some(k);
+            cfg = ch.apply(&cfg);
+            cfg.validate(&prefix)?;
+            out.push((k, cfg));
+        }
+        Ok(out)
     }
 
     /// The resolved setpoint schedule (checked: finite, non-negative, increasing times;

@@ -223,6 +223,17 @@ impl MpcSolver {
     pub fn stats(&self) -> Option<NmpcStats> {
         self.nmpc.as_ref().map(|n| n.stats())
     }
+
+    /// Live reconfiguration (issue 15): `fresh` (built elsewhere for the new configuration,
+    /// e.g. off the loop) takes over the running plan of the current controller
+    /// ([`Nmpc::warm_from`]: truncated or extended to its horizon) and replaces it. Returns the
+    /// old controller, to be dropped off the loop. Call between solves (a sample boundary).
+    pub fn reconfigure(&mut self, mut fresh: Nmpc) -> Option<Nmpc> {
+        if let Some(old) = self.nmpc.as_ref() {
+            fresh.warm_from(old);
+        }
+        self.nmpc.replace(fresh)
+    }
 }
 
 /// Where the solves run.
@@ -357,6 +368,31 @@ impl MpcLaw {
         };
         self.have_plan = false;
         Some(solver)
+    }
+
+    /// The NMPC configuration in effect.
+    pub fn config(&self) -> &NmpcConfig {
+        &self.cfg
+    }
+
+    /// Live reconfiguration (issue 15) at a sample boundary: `cfg` (validated, with the same
+    /// `ts`, torque limit, bounds and solver kind as before: the parameters that can change
+    /// live) from now on. Inline, the solver's controller is replaced by `fresh` (built for
+    /// `cfg` off the loop; built here if `None`), warm-started from the running plan
+    /// ([`MpcSolver::reconfigure`]); the old controller is returned to be dropped off the loop.
+    /// Detached, only the law's copy changes: whoever runs the solver reconfigures it.
+    pub fn reconfigure(&mut self, cfg: NmpcConfig, fresh: Option<Nmpc>) -> Option<Nmpc> {
+        self.cfg = cfg;
+        match &mut self.solves {
+            Solves::Inline(s) => {
+                let fresh = match fresh {
+                    Some(f) => f,
+                    None => Nmpc::new(self.params, cfg).ok()?,
+                };
+                s.reconfigure(fresh)
+            }
+            Solves::Detached { .. } => fresh,
+        }
     }
 
     pub fn is_detached(&self) -> bool {

@@ -92,6 +92,19 @@ impl WeightSet {
             finite_nonneg(format!("{prefix}.q[{i}]"), *v)?;
         }
         finite_nonneg(format!("{prefix}.r"), self.r)?;
+        // The Gauss–Newton Hessian of an angle φ in the cost is q_cos·sin²φ + q_sin·cos²φ: with
+        // either weight zero it vanishes at some angle (the cost is not positive definite there).
+        for (i, j, what) in [(0, 1, "phi1"), (3, 4, "the link-2 angle")] {
+            if !(self.q[i] > 0.0 && self.q[j] > 0.0) {
+                return Err(err(
+                    format!("{prefix}.q"),
+                    format!(
+                        "q[{i}] = {}, q[{j}] = {}: expected both > 0 (the cos and sin weights of {what}: with one of them zero the cost is not positive definite in {what} at every angle)",
+                        self.q[i], self.q[j]
+                    ),
+                ));
+            }
+        }
         if let Some(t) = &self.terminal {
             for (i, v) in t.iter().enumerate() {
                 finite_nonneg(format!("{prefix}.terminal[{i}]"), *v)?;
@@ -224,6 +237,82 @@ impl NmpcConfig {
             self.initial_push_time,
         )?;
         Ok(())
+    }
+}
+
+/// A change of the NMPC's live parameters (issue 15): the fields given replace the
+/// configuration in effect; the rest (`ts`, torque and rate limits, φ1 bounds, link-2 angle,
+/// QP solver) is fixed for the run. Used by `controller.nmpc_changes` (scheduled in the
+/// scenario, at sample round(at / Ts)) and by the MPC node's live parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct NmpcChange {
+    /// Sim time [s] of the change (scenario schedule); the change takes effect at the sample
+    /// round(at / Ts), before that sample's control.
+    #[serde(default)]
+    pub at: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub swing: Option<WeightSet>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub balance: Option<WeightSet>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub switch_radius: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub switch_exit_radius: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_push: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial_push_time: Option<f64>,
+}
+
+impl NmpcChange {
+    /// `cfg` with this change (not validated).
+    pub fn apply(&self, cfg: &NmpcConfig) -> NmpcConfig {
+        let mut c = *cfg;
+        if let Some(v) = self.horizon {
+            c.horizon = v;
+        }
+        if let Some(v) = self.swing {
+            c.swing = v;
+        }
+        if let Some(v) = self.balance {
+            c.balance = v;
+        }
+        if let Some(v) = self.switch_radius {
+            c.switch_radius = v;
+        }
+        if let Some(v) = self.switch_exit_radius {
+            c.switch_exit_radius = v;
+        }
+        if let Some(v) = self.initial_push {
+            c.initial_push = v;
+        }
+        if let Some(v) = self.initial_push_time {
+            c.initial_push_time = v;
+        }
+        c
+    }
+}
+
+/// Whether `new` differs from `old` only in the parameters that change live ([`NmpcChange`]);
+/// otherwise the name of the first fixed one that differs.
+pub fn fixed_difference(old: &NmpcConfig, new: &NmpcConfig) -> Option<&'static str> {
+    if old.ts != new.ts {
+        Some("ts")
+    } else if old.torque_limit != new.torque_limit {
+        Some("torque_limit")
+    } else if old.rate_limit != new.rate_limit {
+        Some("rate_limit")
+    } else if old.phi1_bounds != new.phi1_bounds {
+        Some("phi1_bounds")
+    } else if old.link2_angle != new.link2_angle {
+        Some("link2_angle")
+    } else if old.qp_solver != new.qp_solver {
+        Some("qp_solver")
+    } else {
+        None
     }
 }
 

@@ -48,7 +48,7 @@ pub mod riccati;
 pub mod setpoint;
 pub mod timing;
 
-pub use config::{ArrivalCost, Link2Angle, NmheConfig, NmpcConfig, QpSolverKind, WeightSet};
+pub use config::{ArrivalCost, Link2Angle, NmheConfig, NmpcChange, NmpcConfig, QpSolverKind, WeightSet};
 pub use nmhe::{Nmhe, NmheStats};
 pub use nmpc::{AugState, Nmpc, NmpcStats, Plan, Target, WeightMode};
 pub use setpoint::{Setpoint, SetpointTarget, SetpointTracker};

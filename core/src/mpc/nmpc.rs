@@ -190,6 +190,38 @@ impl Nmpc {
         })
     }
 
+    /// Takes over the running state of `old` (a controller of the same plant, built for
+    /// another configuration): target, weight mode, applied torque, counters and the plan.
+    /// The plan is the warm start of a live reconfiguration (issue 15): a shorter horizon keeps
+    /// the first N' intervals of the old plan, a longer one keeps all of them and extends the
+    /// tail by holding the last torque (rate 0, as [`Nmpc::prepare`]'s shift does), rolled out
+    /// with the model. The next feedback re-linearizes (new weights) at that plan: no reseed.
+    /// An old controller without a plan leaves this one cold (it seeds at the next feedback).
+    /// No allocation: both plans are sized already.
+    pub fn warm_from(&mut self, old: &Nmpc) {
+        self.target = old.target;
+        self.mode = old.mode;
+        self.u_applied = old.u_applied;
+        self.stats = old.stats;
+        self.prepared = false;
+        self.initialized = old.initialized;
+        if !old.initialized {
+            return;
+        }
+        let n = self.cfg.horizon;
+        let keep = n.min(old.cfg.horizon);
+        self.z[..=keep].copy_from_slice(&old.z[..=keep]);
+        self.w[..keep].copy_from_slice(&old.w[..keep]);
+        for k in keep..n {
+            self.w[k] = 0.0;
+            let (zn, _, _) = shoot(&self.params, &self.z[k], 0.0, self.cfg.ts, 1);
+            self.z[k + 1] = zn;
+        }
+        if !self.z.iter().flatten().all(|v| v.is_finite()) {
+            self.initialized = false;
+        }
+    }
+
     /// Replaces the QP solver (e.g. to compare solvers on the same run).
     pub fn with_solver(mut self, solver: Box<dyn QpSolver<5, 1>>) -> Self {
         self.solver = solver;

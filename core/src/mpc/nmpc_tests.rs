@@ -495,3 +495,73 @@ fn swings_up_with_the_seed004_friction_model() {
     }
     assert!(held > 100, "not upright with seed-004 friction: {x:?}");
 }
+
+/// Issue 15: a live reconfiguration swaps in a controller built for the new configuration,
+/// warm-started from the running plan. To the same values it changes nothing (bit for bit);
+/// a shorter horizon keeps the plan's first intervals, a longer one keeps all of them and rolls
+/// the held torque out over the new tail; neither re-seeds, and the loop still swings up.
+#[test]
+fn reconfiguration_warm_starts_from_the_running_plan() {
+    let p = Params::p1();
+    let cfg = NmpcConfig::default();
+    let run = |swap: Option<NmpcConfig>| {
+        let mut mpc = Nmpc::new(p, cfg).unwrap();
+        let mut x = rest();
+        let mut us = Vec::new();
+        let mut at_swap = None;
+        for k in 0..400 {
+            if k == 150 {
+                if let Some(c) = swap {
+                    let old_z = mpc.trajectory().to_vec();
+                    let old_stats = mpc.stats();
+                    let mut fresh = Nmpc::new(p, c).unwrap();
+                    fresh.warm_from(&mpc);
+                    let keep = c.horizon.min(cfg.horizon);
+                    assert_eq!(&fresh.trajectory()[..=keep], &old_z[..=keep]);
+                    assert_eq!(fresh.trajectory().len(), c.horizon + 1);
+                    assert!(fresh.rates()[keep..].iter().all(|w| *w == 0.0));
+                    assert_eq!(fresh.stats(), old_stats);
+                    at_swap = Some(old_stats.reseeds);
+                    mpc = fresh;
+                }
+            }
+            let plan = mpc.feedback(&x);
+            us.push(plan.u);
+            x = rk4_step(&p, &x, plan.u, [0.0; 2], TS);
+            mpc.prepare();
+        }
+        (us, x, mpc.stats().reseeds, at_swap)
+    };
+    let (base, _, _, _) = run(None);
+    let (same, _, _, _) = run(Some(cfg));
+    assert_eq!(base, same, "a reconfiguration to the same values must change nothing");
+    for horizon in [60, 140] {
+        let c = NmpcConfig { horizon, ..cfg };
+        let (us, x, reseeds, at_swap) = run(Some(c));
+        assert_eq!(us[..150], base[..150]);
+        assert_ne!(us[150..], base[150..], "horizon {horizon} made no difference");
+        assert_eq!(Some(reseeds), at_swap, "horizon {horizon}: the swap re-seeded the plan");
+        assert!(us.iter().all(|u| u.is_finite() && u.abs() <= cfg.torque_limit));
+        assert!(near(&x, &Target::upright()), "horizon {horizon}: not up at 4 s: {x:?}");
+    }
+    // A cold controller stays cold (it seeds at its next feedback).
+    let mut fresh = Nmpc::new(p, NmpcConfig { horizon: 30, ..cfg }).unwrap();
+    fresh.warm_from(&Nmpc::new(p, cfg).unwrap());
+    let plan = fresh.feedback(&rest());
+    assert!(plan.u.is_finite() && plan.error.is_none());
+}
+
+/// Zero cos or sin weight of an angle: the cost is not positive definite there: refused with
+/// the key path (a negative weight already was).
+#[test]
+fn weights_not_positive_definite_in_an_angle_are_refused() {
+    let mut cfg = NmpcConfig::default();
+    cfg.balance.q[4] = 0.0;
+    let e = cfg.validate("controller.nmpc").unwrap_err();
+    assert_eq!(e.path, "controller.nmpc.balance.q");
+    assert!(e.message.starts_with("q[3] = 100, q[4] = 0: expected both > 0"), "{}", e.message);
+    let mut cfg = NmpcConfig::default();
+    cfg.swing.q[0] = 0.0;
+    let e = cfg.validate("n").unwrap_err();
+    assert_eq!(e.path, "n.swing.q");
+}

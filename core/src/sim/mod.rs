@@ -100,6 +100,9 @@ pub struct Run {
     setpoints: Option<(SetpointTracker, Vec<String>)>,
     /// Measured velocities for a pass-through feed (`plant.sensing.measured_velocity`).
     velocity_cell: Option<Arc<VelocityCell>>,
+    /// `controller.nmpc_changes`: (sample, configuration), and the next one due.
+    nmpc_changes: Vec<(u64, crate::mpc::NmpcConfig)>,
+    nmpc_next: usize,
 }
 
 /// The simulated plant of a scenario in closed loop with `stack` (assembled for the scenario).
@@ -149,6 +152,8 @@ pub fn build(scenario: &Scenario, mut stack: ControlStack) -> Run {
     };
     stack.estimator.set_predictor(predictor);
     Run {
+        nmpc_changes: scenario.nmpc_schedule().unwrap_or_default(),
+        nmpc_next: 0,
         velocity_cell,
         plant,
         stack,
@@ -180,6 +185,18 @@ impl Run {
             cell.set(self.plant.measure_velocities());
         }
         let x = self.plant.state();
+        // Scheduled NMPC changes at their sample, before anything of it (as a live parameter
+        // change reaches the graph's MPC node).
+        while let Some((k, cfg)) = self.nmpc_changes.get(self.nmpc_next).copied() {
+            if k > self.plant.steps() {
+                break;
+            }
+            self.nmpc_next += 1;
+            if let Some(m) = self.stack.controller.laws.mpc.as_mut() {
+                // Built here: the offline run is not timed (the graph builds it off the loop).
+                m.reconfigure(cfg, None);
+            }
+        }
         if let Some((tracker, _)) = self.setpoints.as_mut() {
             if let Some(target) = tracker.change_at(t) {
                 if let Some(m) = self.stack.controller.laws.mpc.as_mut() {
