@@ -34,7 +34,9 @@ use pendubot_core::laws::lqr::Lqr;
 use pendubot_core::laws::Law;
 use pendubot_core::model::Params;
 use pendubot_core::observers::ObserverConfig;
+use pendubot_core::mpc::{Nmpc, NmpcConfig};
 use pendubot_core::supervisor::SupervisorConfig;
+use crate::mpc_worker::Workspaces;
 use ros2_client::parameters::{raw, ParameterValue};
 use ros2_client::rcl_interfaces as ri;
 use ros2_client::service::{Server, ServiceMapping};
@@ -66,6 +68,9 @@ pub enum LiveChange {
         catch_rest: Lqr,
         torque_limit: f64,
     },
+    /// The NMPC of the node computing law nmpc: its configuration from this sample on; the
+    /// controller built for it off the loop waits in the node's [`Workspaces`] under `ticket`.
+    Nmpc { cfg: NmpcConfig, ticket: u64 },
 }
 
 const SLOTS: usize = 16;
@@ -148,10 +153,10 @@ impl Mailbox {
         }
     }
 
-    /// Parameter-thread side: queues a change for sample `at` (None: the next one). A change
-    /// pending for the same sample is superseded (changes carry complete values): its seq is
-    /// returned.
-    fn post(&self, seq: u64, at: Option<u64>, change: LiveChange) -> Result<Option<u64>, String> {
+    /// Parameter-thread side: queues the changes of one request for sample `at` (None: the
+    /// next one), all or none. A change pending for the same sample and of the same kind is
+    /// superseded (changes carry complete values): the superseded seqs are returned.
+    fn post(&self, at: Option<u64>, changes: &[(u64, LiveChange)]) -> Result<Vec<u64>, String> {
         let mut s = self.slots.lock().map_err(|_| "the node's loop failed".to_string())?;
         if let (Some(a), Some(last)) = (at, s.last_k) {
             if a <= last {
@@ -170,18 +175,27 @@ impl Mailbox {
                 ));
             }
         }
-        if let Some(p) = s.pending.iter_mut().flatten().find(|p| p.at == at) {
-            let old = p.seq;
-            *p = Pending { seq, at, change };
-            return Ok(Some(old));
-        }
-        let Some(slot) = s.pending.iter().position(|p| p.is_none()) else {
+        let same = |p: &Pending, c: &LiveChange| p.at == at && std::mem::discriminant(&p.change) == std::mem::discriminant(c);
+        let free = s.pending.iter().filter(|p| p.is_none()).count();
+        let fresh = changes
+            .iter()
+            .filter(|(_, c)| !s.pending.iter().flatten().any(|p| same(p, c)))
+            .count();
+        if fresh > free {
             return Err(format!(
                 "{SLOTS} changes are pending already; nothing changed"
             ));
-        };
-        s.pending[slot] = Some(Pending { seq, at, change });
-        Ok(None)
+        }
+        let mut superseded = Vec::new();
+        for (seq, change) in changes {
+            if let Some(p) = s.pending.iter_mut().flatten().find(|p| same(p, change)) {
+                superseded.push(p.seq);
+                *p = Pending { seq: *seq, at, change: *change };
+            } else if let Some(slot) = s.pending.iter_mut().find(|p| p.is_none()) {
+                *slot = Some(Pending { seq: *seq, at, change: *change });
+            }
+        }
+        Ok(superseded)
     }
 
     fn take_applied(&self) -> Vec<(u64, u64)> {
@@ -206,6 +220,7 @@ pub struct Decl {
     /// Some(reason): read-only, rejected with the reason.
     pub read_only: Option<String>,
     pub float_range: Option<(f64, f64)>,
+    pub int_range: Option<(i64, i64)>,
     /// Its key in the owner's JSON image (live parameters).
     key: Option<Vec<String>>,
 }
@@ -218,6 +233,7 @@ impl Decl {
             constraints: String::new(),
             read_only: Some(why.into()),
             float_range: None,
+            int_range: None,
             key: None,
         }
     }
@@ -241,7 +257,11 @@ impl Decl {
                 })
                 .into_iter()
                 .collect(),
-            integer_range: vec![],
+            integer_range: self
+                .int_range
+                .map(|(from_value, to_value)| raw::IntegerRange { from_value, to_value, step: 1 })
+                .into_iter()
+                .collect(),
         }
     }
 }
@@ -266,7 +286,92 @@ enum Owner {
         ts: f64,
         /// The hardware torque limit (the laws' limit may only go down from it).
         hardware_limit: f64,
+        /// The node computing law nmpc: its NMPC.
+        nmpc: Option<NmpcOwner>,
     },
+}
+
+/// The NMPC of the node computing law nmpc, as the parameter thread knows it.
+#[derive(Clone)]
+struct NmpcOwner {
+    /// The configuration of the last accepted change (or of the start).
+    cfg: NmpcConfig,
+    /// Where the controllers built for accepted changes wait for the loop (or worker).
+    store: Arc<Workspaces>,
+    /// The catch mode: the design's basin and thresholds were verified with the NMPC as
+    /// configured at start (refused unless `allow_outside_design`).
+    guarded: bool,
+    allow_outside: bool,
+}
+
+impl std::fmt::Debug for NmpcOwner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("NmpcOwner")
+            .field("cfg", &self.cfg)
+            .field("guarded", &self.guarded)
+            .field("allow_outside", &self.allow_outside)
+            .finish_non_exhaustive()
+    }
+}
+
+/// One NMPC weight set as parameters (`terminal`: the terminal weights in effect; while the
+/// configuration gives none they follow `q`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LiveWeights {
+    q: [f64; 7],
+    r: f64,
+    terminal: [f64; 7],
+}
+
+/// The NMPC's live parameters (`nmpc.…`; the rest of `controller.nmpc` is read-only).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NmpcLive {
+    horizon: i64,
+    swing: LiveWeights,
+    balance: LiveWeights,
+    switch_radius: f64,
+    switch_exit_radius: f64,
+    initial_push: f64,
+    initial_push_time: f64,
+}
+
+impl NmpcLive {
+    fn of(c: &NmpcConfig) -> Self {
+        let w = |w: &pendubot_core::mpc::WeightSet| LiveWeights { q: w.q, r: w.r, terminal: w.terminal_weights() };
+        Self {
+            horizon: c.horizon as i64,
+            swing: w(&c.swing),
+            balance: w(&c.balance),
+            switch_radius: c.switch_radius,
+            switch_exit_radius: c.switch_exit_radius,
+            initial_push: c.initial_push,
+            initial_push_time: c.initial_push_time,
+        }
+    }
+
+    /// `old` with these values (not validated); a terminal left as it was keeps following q.
+    fn apply(&self, old: &NmpcConfig) -> Result<NmpcConfig, String> {
+        let w = |l: &LiveWeights, o: &pendubot_core::mpc::WeightSet| pendubot_core::mpc::WeightSet {
+            q: l.q,
+            r: l.r,
+            terminal: if l.terminal == o.terminal_weights() { o.terminal } else { Some(l.terminal) },
+        };
+        let horizon = usize::try_from(self.horizon).map_err(|_| {
+            format!("controller.nmpc.horizon: {}: expected 2..=2000 intervals; nothing changed", self.horizon)
+        })?;
+        Ok(NmpcConfig {
+            horizon,
+            swing: w(&self.swing, &old.swing),
+            balance: w(&self.balance, &old.balance),
+            switch_radius: self.switch_radius,
+            switch_exit_radius: self.switch_exit_radius,
+            initial_push: self.initial_push,
+            initial_push_time: self.initial_push_time,
+            ..*old
+        })
+    }
 }
 
 /// The live parameters of a controller node (their JSON image is the parameter tree).
@@ -276,6 +381,9 @@ struct LawParams {
     energy_removal_gain: f64,
     catch_weights: pendubot_core::laws::lqr::LqrWeights,
     torque_limit: f64,
+    /// The node computing law nmpc only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    nmpc: Option<NmpcLive>,
 }
 
 /// The parameters of one node and their rules.
@@ -412,7 +520,13 @@ pub fn show(v: &ParameterValue) -> String {
 
 impl NodeParams {
     /// The parameter table of node `name` (of `kind`) of the launch.
-    pub fn of(setup: &Setup, name: &str, kind: NodeKind, mailbox: Option<Arc<Mailbox>>) -> Result<Self> {
+    pub fn of(
+        setup: &Setup,
+        name: &str,
+        kind: NodeKind,
+        mailbox: Option<Arc<Mailbox>>,
+        workspaces: Option<Arc<Workspaces>>,
+    ) -> Result<Self> {
         let sc = &setup.scenario;
         let ns = setup.namespace();
         let fqn = qualified(ns, name);
@@ -468,12 +582,39 @@ impl NodeParams {
             NodeKind::Controller => {
                 let laws: &[Law] = &setup.launch.config.node(name)?.laws;
                 let stack = setup.stack()?;
+                let nmpc = match (workspaces, sc.nmpc_config()) {
+                    (Some(store), Some(cfg)) if laws.contains(&Law::Mpc) => {
+                        let guarded = !sc.unified();
+                        if guarded {
+                            let mut d = Decl::fixed(
+                                ParameterValue::Boolean(false),
+                                "Allow NMPC changes outside the design (the catch's basin and thresholds were verified with the NMPC as configured at start)",
+                                "",
+                            );
+                            d.read_only = None;
+                            decls.insert(ALLOW_OUTSIDE_DESIGN.to_string(), d);
+                        }
+                        let fixed = "fixed for the run: changes the problem's grid, bounds or solver (only horizon, weights, switch radii and the first guess change live); restart with another controller.nmpc";
+                        decls.insert("nmpc.ts".into(), Decl::fixed(double(cfg.ts), "NMPC: interval length Ts_mpc [s]", fixed));
+                        decls.insert("nmpc.torque_limit".into(), Decl::fixed(double(cfg.torque_limit), "NMPC: |u| bound of the predicted inputs [N·m] (lower the node's torque_limit to clip its output)", fixed));
+                        decls.insert("nmpc.qp_solver".into(), Decl::fixed(ParameterValue::String(format!("{:?}", cfg.qp_solver).to_lowercase()), "NMPC: QP solver", fixed));
+                        decls.insert("nmpc.link2_angle".into(), Decl::fixed(ParameterValue::String(format!("{:?}", cfg.link2_angle).to_lowercase()), "NMPC: angle of link 2 in the cost", fixed));
+                        if let Some(r) = cfg.rate_limit {
+                            decls.insert("nmpc.rate_limit".into(), Decl::fixed(double(r), "NMPC: |du/dt| bound [N·m/s]", fixed));
+                        }
+                        if let Some(b) = cfg.phi1_bounds {
+                            decls.insert("nmpc.phi1_bounds".into(), Decl::fixed(ParameterValue::DoubleArray(b.to_vec()), "NMPC: bounds on phi1 [rad]", fixed));
+                        }
+                        Some(NmpcOwner { cfg, store, guarded, allow_outside: false })
+                    }
+                    _ => None,
+                };
                 let lp = LawParams {
                     energy_removal_gain: stack.controller.laws.energy_removal_gain,
                     catch_weights: sc.controller.catch_weights,
                     torque_limit: sc.plant.hardware.torque_limit,
+                    nmpc: nmpc.as_ref().map(|n| NmpcLive::of(&n.cfg)),
                 };
-                let _ = laws;
                 let image = serde_json::to_value(lp)?;
                 (
                     Owner::Controller {
@@ -482,6 +623,7 @@ impl NodeParams {
                         params: setup.params,
                         ts,
                         hardware_limit: sc.plant.hardware.torque_limit,
+                        nmpc,
                     },
                     String::new(),
                     Some(image),
@@ -513,6 +655,7 @@ impl NodeParams {
                     constraints: String::new(),
                     read_only: None,
                     float_range: None,
+                    int_range: None,
                     key: Some(path),
                 };
                 match &owner {
@@ -530,6 +673,14 @@ impl NodeParams {
                     Owner::Controller { hardware_limit, .. } if pname == "torque_limit" => {
                         d.constraints = format!("lowering only: 0 < torque_limit <= {hardware_limit} (the hardware limit)");
                         d.float_range = Some((0.0, *hardware_limit));
+                    }
+                    Owner::Controller { nmpc: Some(n), .. } if pname.starts_with("nmpc.") => {
+                        let (desc, constraints) = describe_nmpc(&pname, n.guarded);
+                        d.description = desc;
+                        d.constraints = constraints;
+                        if pname == "nmpc.horizon" {
+                            d.int_range = Some((2, 2000));
+                        }
                     }
                     _ => {}
                 }
@@ -616,11 +767,13 @@ impl NodeParams {
         }
         // The candidate values, checked as the config file is.
         let mut owner = self.owner.clone();
-        if let (Some(b), Owner::Supervisor { allow_outside, .. }) = (allow, &mut owner) {
-            *allow_outside = b;
+        match (allow, &mut owner) {
+            (Some(b), Owner::Supervisor { allow_outside, .. }) => *allow_outside = b,
+            (Some(b), Owner::Controller { nmpc: Some(n), .. }) => n.allow_outside = b,
+            _ => {}
         }
-        let change = if changes.is_empty() {
-            None
+        let pieces = if changes.is_empty() {
+            Vec::new()
         } else {
             let mut image = match &owner {
                 Owner::Supervisor { cfg, .. } => serde_json::to_value(cfg),
@@ -635,27 +788,14 @@ impl NodeParams {
                     return Err(format!("parameter '{name}' is not live; nothing changed"));
                 }
             }
-            Some(candidate(&mut owner, image)?)
+            candidate(&mut owner, image)?
         };
-        if let Some(c) = &change {
-            let Some(mb) = &self.mailbox else {
-                return Err(format!("{} does not run a loop here; nothing changed", self.fqn));
-            };
-            self.seq += 1;
-            if let Some(old) = mb.post(self.seq, at, *c)? {
-                if let Some(what) = self.waiting.remove(&old) {
-                    info!("{}: parameter change #{old} ({what}) superseded by #{} before it took effect (same sample)", self.fqn, self.seq);
-                }
-            }
+        if !pieces.is_empty() {
             let what: Vec<String> = changes.iter().map(|(n, v, _)| format!("{n} = {}", brief(v))).collect();
-            let when = match at {
-                Some(k) => format!("at sample {k} (t = {:.4} s)", k as f64 * self.ts),
-                None => "at the next sample".to_string(),
-            };
-            info!("{}: parameter change #{} accepted ({}), takes effect {when}", self.fqn, self.seq, what.join(", "));
-            self.waiting.insert(self.seq, what.join(", "));
+            self.post_pieces(at, pieces, what.join(", "))?;
         }
         self.owner = owner;
+        self.refresh();
         let mut out = Vec::new();
         for (name, v, _) in changes {
             if let Some(d) = self.decls.get_mut(&name) {
@@ -675,8 +815,106 @@ impl NodeParams {
         Ok(out)
     }
 
+    /// Posts the changes of one accepted request (each with its seq; an NMPC change's
+    /// controller, built off the loop, goes to the node's workspaces under that seq first).
+    fn post_pieces(&mut self, at: Option<u64>, pieces: Vec<(LiveChange, Option<Nmpc>)>, what: String) -> Result<(), String> {
+        let Some(mb) = self.mailbox.clone() else {
+            return Err(format!("{} does not run a loop here; nothing changed", self.fqn));
+        };
+        let store = match &self.owner {
+            Owner::Controller { nmpc: Some(n), .. } => Some(n.store.clone()),
+            _ => None,
+        };
+        let mut posted = Vec::new();
+        let mut tickets = Vec::new();
+        let mut seq = self.seq;
+        for (mut c, built) in pieces {
+            seq += 1;
+            if let LiveChange::Nmpc { ticket, .. } = &mut c {
+                *ticket = seq;
+                if let (Some(st), Some(n)) = (&store, built) {
+                    st.deposit(seq, n)?;
+                    tickets.push(seq);
+                }
+            }
+            posted.push((seq, c));
+        }
+        let superseded = match mb.post(at, &posted) {
+            Ok(s) => s,
+            Err(e) => {
+                if let Some(st) = &store {
+                    for t in tickets {
+                        st.discard(t);
+                    }
+                }
+                return Err(e);
+            }
+        };
+        self.seq = seq;
+        for old in superseded {
+            if let Some(st) = &store {
+                st.discard(old);
+            }
+            if let Some(w) = self.waiting.remove(&old) {
+                info!("{}: parameter change #{old} ({w}) superseded by #{} before it took effect (same sample)", self.fqn, self.seq);
+            }
+        }
+        let when = match at {
+            Some(k) => format!("at sample {k} (t = {:.4} s)", k as f64 * self.ts),
+            None => "at the next sample".to_string(),
+        };
+        for (seq, _) in &posted {
+            info!("{}: parameter change #{seq} accepted ({what}), takes effect {when}", self.fqn);
+            self.waiting.insert(*seq, what.clone());
+        }
+        Ok(())
+    }
+
+    /// The declared values from the owner's values (derived ones, e.g. a terminal weight
+    /// that follows q, change with what they derive from).
+    fn refresh(&mut self) {
+        let image = match &self.owner {
+            Owner::Supervisor { cfg, .. } => serde_json::to_value(cfg),
+            Owner::Observer { cfg } => serde_json::to_value(cfg),
+            Owner::Controller { laws, .. } => serde_json::to_value(laws),
+            Owner::None => return,
+        };
+        let Ok(image) = image else { return };
+        let mut out = Vec::new();
+        leaves(&self.prefix, &image, &mut Vec::new(), &mut out);
+        for (name, _, value) in out {
+            if let Some(d) = self.decls.get_mut(&name) {
+                if d.key.is_some() && d.ptype() == ParameterValue::to_parameter_type_raw(&value) {
+                    d.value = value;
+                }
+            }
+        }
+    }
+
+    /// The scenario's `controller.nmpc_changes` (sample, configuration), posted at start as
+    /// live changes at their samples: the graph runs them through the same path as `param set
+    /// --at` (and the offline run applies them at the same samples).
+    pub fn schedule_nmpc(&mut self, schedule: &[(u64, NmpcConfig)]) -> Result<()> {
+        for (k, cfg) in schedule {
+            let Owner::Controller { params, nmpc: Some(n), laws, .. } = &mut self.owner else {
+                return Err(anyhow!("{}: controller.nmpc_changes: this node does not compute the NMPC", self.fqn));
+            };
+            let built = Nmpc::new(*params, *cfg).map_err(|e| anyhow!("{}: controller.nmpc_changes: {e}", self.fqn))?;
+            n.cfg = *cfg;
+            laws.nmpc = Some(NmpcLive::of(cfg));
+            let what = format!("controller.nmpc_changes: nmpc from t = {:.4} s", *k as f64 * self.ts);
+            self.post_pieces(Some(*k), vec![(LiveChange::Nmpc { cfg: *cfg, ticket: 0 }, Some(built))], what)
+                .map_err(|e| anyhow!("{}: controller.nmpc_changes: {e}", self.fqn))?;
+        }
+        self.refresh();
+        Ok(())
+    }
+
     /// Logs the changes the loop has applied since the last call; returns (seq, sample).
     pub fn report_applied(&mut self) -> Vec<(u64, u64)> {
+        if let Owner::Controller { nmpc: Some(n), .. } = &self.owner {
+            n.store.drain_retired();
+        }
         let Some(mb) = &self.mailbox else {
             return Vec::new();
         };
@@ -710,7 +948,7 @@ fn brief(v: &ParameterValue) -> String {
 
 /// Checks the candidate `image` of `owner` as the config file is checked, computes what the
 /// loop needs (off the loop) and stores the new typed values in `owner`.
-fn candidate(owner: &mut Owner, image: Json) -> Result<LiveChange, String> {
+fn candidate(owner: &mut Owner, image: Json) -> Result<Vec<(LiveChange, Option<Nmpc>)>, String> {
     match owner {
         Owner::Supervisor { cfg, c_basin, allow_outside } => {
             let new: SupervisorConfig = serde_json::from_value(image).map_err(|e| e.to_string())?;
@@ -725,46 +963,100 @@ fn candidate(owner: &mut Owner, image: Json) -> Result<LiveChange, String> {
                 }
             }
             *cfg = new;
-            Ok(LiveChange::Supervisor(new))
+            Ok(vec![(LiveChange::Supervisor(new), None)])
         }
         Owner::Observer { cfg } => {
             let new: ObserverConfig = serde_json::from_value(image).map_err(|e| e.to_string())?;
             new.check()
                 .map_err(|e| format!("{}; nothing changed", e.under("controller.observer")))?;
             *cfg = new;
-            Ok(LiveChange::Observer(new))
+            Ok(vec![(LiveChange::Observer(new), None)])
         }
-        Owner::Controller { cfg, laws, params, ts, hardware_limit } => {
+        Owner::Controller { cfg, laws, params, ts, hardware_limit, nmpc } => {
             let new: LawParams = serde_json::from_value(image).map_err(|e| e.to_string())?;
-            let mut c = cfg.clone();
-            c.catch_weights = new.catch_weights;
-            c.energy_removal_gain = new.energy_removal_gain;
-            c.validate("controller").map_err(|e| format!("{e}; nothing changed"))?;
-            let l = new.torque_limit;
-            if !(l.is_finite() && l > 0.0) {
-                return Err(format!("plant.hardware.torque_limit: {l}: expected a limit > 0 N·m; nothing changed"));
-            }
-            if l > *hardware_limit {
-                return Err(format!(
-                    "torque_limit = {l}: may only be lowered (the hardware limit is {hardware_limit} N·m); nothing changed"
+            let mut out = Vec::new();
+            if (LawParams { nmpc: None, ..new }) != (LawParams { nmpc: None, ..*laws }) {
+                let mut c = cfg.clone();
+                c.catch_weights = new.catch_weights;
+                c.energy_removal_gain = new.energy_removal_gain;
+                c.validate("controller").map_err(|e| format!("{e}; nothing changed"))?;
+                let l = new.torque_limit;
+                if !(l.is_finite() && l > 0.0) {
+                    return Err(format!("plant.hardware.torque_limit: {l}: expected a limit > 0 N·m; nothing changed"));
+                }
+                if l > *hardware_limit {
+                    return Err(format!(
+                        "torque_limit = {l}: may only be lowered (the hardware limit is {hardware_limit} N·m); nothing changed"
+                    ));
+                }
+                // The catch laws from the new weights, here (off the loop).
+                let up = Lqr::design(params, 0.0, 0.0, *ts, &new.catch_weights)
+                    .map_err(|e| format!("controller.catch_weights: kappa_u: {e}; nothing changed"))?;
+                let rest = Lqr::design(params, std::f64::consts::PI, 0.0, *ts, &new.catch_weights)
+                    .map_err(|e| format!("controller.catch_weights: kappa_r: {e}; nothing changed"))?;
+                *cfg = c;
+                out.push((
+                    LiveChange::Laws {
+                        energy_removal_gain: new.energy_removal_gain,
+                        catch_upright: up,
+                        catch_rest: rest,
+                        torque_limit: l,
+                    },
+                    None,
                 ));
             }
-            // The catch laws from the new weights, here (off the loop).
-            let up = Lqr::design(params, 0.0, 0.0, *ts, &new.catch_weights)
-                .map_err(|e| format!("controller.catch_weights: kappa_u: {e}; nothing changed"))?;
-            let rest = Lqr::design(params, std::f64::consts::PI, 0.0, *ts, &new.catch_weights)
-                .map_err(|e| format!("controller.catch_weights: kappa_r: {e}; nothing changed"))?;
-            *cfg = c;
-            *laws = new;
-            Ok(LiveChange::Laws {
-                energy_removal_gain: new.energy_removal_gain,
-                catch_upright: up,
-                catch_rest: rest,
-                torque_limit: l,
-            })
+            let mut laws_new = new;
+            if let (Some(live), Some(n)) = (new.nmpc, nmpc.as_mut()) {
+                if Some(live) != laws.nmpc {
+                    // Checked as controller.nmpc is in the scenario file.
+                    let c = live.apply(&n.cfg)?;
+                    c.validate("controller.nmpc").map_err(|e| format!("{e}; nothing changed"))?;
+                    if n.guarded && !n.allow_outside {
+                        return Err(format!(
+                            "controller.nmpc: the design's upright-catch basin and thresholds (c_u, c_u_exit) were verified with the NMPC as configured at start: a changed catch NMPC is outside the verified design; set {ALLOW_OUTSIDE_DESIGN} to true (in the same request or before) to force; nothing changed"
+                        ));
+                    }
+                    // The new controller (plan, QP, solver workspace for the new horizon),
+                    // here: off the loop.
+                    let built = Nmpc::new(*params, c).map_err(|e| format!("{e}; nothing changed"))?;
+                    n.cfg = c;
+                    laws_new.nmpc = Some(NmpcLive::of(&c));
+                    out.push((LiveChange::Nmpc { cfg: c, ticket: 0 }, Some(built)));
+                }
+            }
+            *laws = laws_new;
+            Ok(out)
         }
         Owner::None => Err("no live parameters".into()),
     }
+}
+
+/// Description and constraints of an NMPC parameter.
+fn describe_nmpc(name: &str, guarded: bool) -> (String, String) {
+    let rest = name.strip_prefix("nmpc.").unwrap_or(name);
+    let set = if rest.starts_with("swing.") { "swing weight set (far from the target)" } else { "balance weight set (near the target)" };
+    let guard = if guarded { format!("; refused unless {ALLOW_OUTSIDE_DESIGN} (the catch design was verified with the NMPC as started)") } else { String::new() };
+    let (d, c) = match rest {
+        "horizon" => (
+            "NMPC: shooting intervals N (a new controller is built off the loop and warm-started from the running plan: truncated, or extended holding the last torque)".to_string(),
+            "2..=2000 intervals".to_string(),
+        ),
+        "switch_radius" => ("NMPC: switch to the balance weights when both angle errors are below this [rad]".to_string(), ">= 0; <= switch_exit_radius".to_string()),
+        "switch_exit_radius" => ("NMPC: back to the swing weights when one angle error exceeds this [rad] (hysteresis)".to_string(), ">= switch_radius".to_string()),
+        "initial_push" => ("NMPC: torque of the first guess from rest [N·m]".to_string(), "|initial_push| <= nmpc.torque_limit".to_string()),
+        "initial_push_time" => ("NMPC: duration of the first guess's push [s]".to_string(), ">= 0".to_string()),
+        r if r.ends_with(".q") => (
+            format!("NMPC {set}: stage weights on [cos phi1, sin phi1, dphi1, cos th2, sin th2, dphi2, u - u_ref]"),
+            "7 values >= 0; q[0], q[1], q[3], q[4] > 0 (positive definite in both angles)".to_string(),
+        ),
+        r if r.ends_with(".r") => (format!("NMPC {set}: weight R on the torque rate"), ">= 0".to_string()),
+        r if r.ends_with(".terminal") => (
+            format!("NMPC {set}: terminal weights (follow q while never set)"),
+            "7 values >= 0".to_string(),
+        ),
+        _ => (format!("controller.{name} (see docs/configuration.md)"), String::new()),
+    };
+    (d, format!("{c}{guard}"))
 }
 
 fn describe_key(name: &str) -> String {
@@ -1094,7 +1386,13 @@ pub fn serve(
             let mb = Arc::new(Mailbox::new(setup.lockstep()));
             host.attach_mailbox(name, mb.clone()).then_some(mb)
         };
-        let np = NodeParams::of(setup, name, kind, mb)?;
+        let mut np = NodeParams::of(setup, name, kind, mb, host.nmpc_workspaces(name))?;
+        if kind == NodeKind::Controller {
+            let schedule = setup.scenario.nmpc_schedule()?;
+            if !schedule.is_empty() && host.nmpc_workspaces(name).is_some() {
+                np.schedule_nmpc(&schedule)?;
+            }
+        }
         let fqn = np.fqn.clone();
         let srv = {
             let ctx = ep.ctx.clone();
@@ -1131,7 +1429,7 @@ mod tests {
         leaves("", &image, &mut Vec::new(), &mut out);
         let mut decls = BTreeMap::new();
         for (n, path, value) in out {
-            decls.insert(n.clone(), Decl { value, description: describe_key(&n), constraints: String::new(), read_only: None, float_range: None, key: Some(path) });
+            decls.insert(n.clone(), Decl { value, description: describe_key(&n), constraints: String::new(), read_only: None, float_range: None, int_range: None, key: Some(path) });
         }
         decls.insert("ts".into(), Decl::fixed(double(0.001), "", "fixed"));
         let mut at = Decl::fixed(double(-1.0), "", "");
@@ -1238,6 +1536,117 @@ mod tests {
         assert_eq!(cfg.timers.t_reset, 49.0);
         assert_eq!(np.report_applied(), vec![(40, 0)]);
         assert!(np.waiting.is_empty());
+    }
+
+    /// The node computing the NMPC (unified mode unless `guarded`: the catch mode, where the
+    /// design was verified with the NMPC as started).
+    fn mpc_node(guarded: bool) -> (NodeParams, Arc<Mailbox>, Arc<Workspaces>) {
+        let mb = Arc::new(Mailbox::new(true));
+        let store = Arc::new(Workspaces::default());
+        let cfg = NmpcConfig::default();
+        let laws = LawParams {
+            energy_removal_gain: 0.2,
+            catch_weights: Default::default(),
+            torque_limit: 10.0,
+            nmpc: Some(NmpcLive::of(&cfg)),
+        };
+        let image = serde_json::to_value(laws).unwrap();
+        let mut out = Vec::new();
+        leaves("", &image, &mut Vec::new(), &mut out);
+        let mut decls = BTreeMap::new();
+        for (n, path, value) in out {
+            decls.insert(n.clone(), Decl { value, description: String::new(), constraints: String::new(), read_only: None, float_range: None, int_range: None, key: Some(path) });
+        }
+        decls.insert("nmpc.ts".into(), Decl::fixed(double(0.01), "", "fixed for the run"));
+        let mut at = Decl::fixed(double(-1.0), "", "");
+        at.read_only = None;
+        decls.insert(APPLY_AT.into(), at);
+        let mut allow = Decl::fixed(ParameterValue::Boolean(false), "", "");
+        allow.read_only = None;
+        decls.insert(ALLOW_OUTSIDE_DESIGN.into(), allow);
+        let np = NodeParams {
+            fqn: "/t/mpc_controller".into(),
+            decls,
+            owner: Owner::Controller {
+                cfg: ControllerConfig::default(),
+                laws,
+                params: Params::p1(),
+                ts: 0.0005,
+                hardware_limit: 10.0,
+                nmpc: Some(NmpcOwner { cfg, store: store.clone(), guarded, allow_outside: false }),
+            },
+            prefix: String::new(),
+            ts: 0.0005,
+            mailbox: Some(mb.clone()),
+            seq: 0,
+            waiting: BTreeMap::new(),
+        };
+        (np, mb, store)
+    }
+
+    #[test]
+    fn an_nmpc_change_is_built_off_the_loop_and_posted_with_its_workspace() {
+        let (mut np, mb, store) = mpc_node(false);
+        applied_at(&mb, 0);
+        let q = vec![300.0, 300.0, 1.0, 200.0, 200.0, 1.0, 1.5];
+        np.set(&[p(APPLY_AT, double(1.0)), p("nmpc.swing.q", ParameterValue::DoubleArray(q.clone()))]).unwrap();
+        // The terminal weights followed q (none configured).
+        assert_eq!(np.get("nmpc.swing.terminal"), ParameterValue::DoubleArray(q.clone()));
+        np.set(&[p(APPLY_AT, double(1.0)), p("nmpc.horizon", ParameterValue::Integer(60))]).unwrap();
+        // The second request superseded the first (same sample, same kind): its workspace is
+        // gone, the second's carries both values.
+        assert!(store.take(1).is_none());
+        for k in 1..2000 {
+            assert!(applied_at(&mb, k).is_empty(), "sample {k}");
+        }
+        let got = applied_at(&mb, 2000);
+        let [LiveChange::Nmpc { cfg, ticket }] = got[..] else { panic!("{got:?}") };
+        assert_eq!(ticket, 2);
+        assert_eq!(cfg.horizon, 60);
+        assert_eq!(cfg.swing.q.to_vec(), q);
+        assert_eq!(cfg.swing.terminal, None);
+        let n = store.take(2).expect("the workspace built off the loop");
+        assert_eq!(n.config(), &cfg);
+        assert_eq!(n.trajectory().len(), 61);
+        assert_eq!(np.report_applied(), vec![(2, 2000)]);
+        // A request of both the laws and the NMPC posts both, each of its kind.
+        np.set(&[p("energy_removal_gain", double(0.3)), p("nmpc.switch_radius", double(0.2))]).unwrap();
+        let got = applied_at(&mb, 2001);
+        assert_eq!(got.len(), 2, "{got:?}");
+        assert!(matches!(got[0], LiveChange::Laws { energy_removal_gain, .. } if energy_removal_gain == 0.3));
+        assert!(matches!(got[1], LiveChange::Nmpc { cfg, ticket: 4 } if cfg.switch_radius == 0.2 && cfg.horizon == 60));
+    }
+
+    #[test]
+    fn bad_nmpc_values_are_refused_with_the_config_message() {
+        let (mut np, mb, store) = mpc_node(false);
+        let cases: [(&str, ParameterValue, &str); 6] = [
+            ("nmpc.horizon", ParameterValue::Integer(1), "controller.nmpc.horizon: 1: expected 2..=2000 intervals; nothing changed"),
+            ("nmpc.horizon", ParameterValue::Integer(-5), "controller.nmpc.horizon: -5: expected 2..=2000 intervals; nothing changed"),
+            ("nmpc.swing.q", ParameterValue::DoubleArray(vec![200.0, 200.0, 1.0, 0.0, 200.0, 1.0, 1.5]),
+             "controller.nmpc.swing.q: q[3] = 0, q[4] = 200: expected both > 0 (the cos and sin weights of the link-2 angle: with one of them zero the cost is not positive definite in the link-2 angle at every angle); nothing changed"),
+            ("nmpc.balance.r", double(-1.0), "controller.nmpc.balance.r: -1: expected a finite value >= 0; nothing changed"),
+            ("nmpc.switch_exit_radius", double(0.1), "controller.nmpc.switch_exit_radius: 0.1: expected a finite value >= switch_radius (0.3); nothing changed"),
+            ("nmpc.ts", double(0.02), "parameter 'nmpc.ts' is read-only: fixed for the run; nothing changed"),
+        ];
+        for (name, v, want) in cases {
+            assert_eq!(np.set(&[p(name, v)]).unwrap_err(), want);
+        }
+        assert_eq!(np.get("nmpc.horizon"), ParameterValue::Integer(100));
+        assert!(applied_at(&mb, 0).is_empty());
+        assert!((1..20).all(|t| store.take(t).is_none()));
+    }
+
+    #[test]
+    fn the_catch_nmpc_changes_only_when_forced() {
+        let (mut np, mb, _) = mpc_node(true);
+        let e = np.set(&[p("nmpc.horizon", ParameterValue::Integer(40))]).unwrap_err();
+        assert!(e.starts_with("controller.nmpc: the design's upright-catch basin and thresholds (c_u, c_u_exit) were verified with the NMPC as configured at start"), "{e}");
+        assert!(e.ends_with("set allow_outside_design to true (in the same request or before) to force; nothing changed"), "{e}");
+        assert_eq!(np.get("nmpc.horizon"), ParameterValue::Integer(100));
+        np.set(&[p(ALLOW_OUTSIDE_DESIGN, ParameterValue::Boolean(true)), p("nmpc.horizon", ParameterValue::Integer(40))]).unwrap();
+        let got = applied_at(&mb, 0);
+        assert!(matches!(got[..], [LiveChange::Nmpc { cfg, .. }] if cfg.horizon == 40), "{got:?}");
     }
 
     #[test]

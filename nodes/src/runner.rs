@@ -200,6 +200,11 @@ pub trait Stage: Send {
     /// A live parameter change, at the start of the sample it takes effect at (computed and
     /// checked off the loop by `params`; must not allocate).
     fn apply(&mut self, _c: &crate::params::LiveChange) {}
+    /// The node computing the NMPC: where the parameter thread leaves the controllers it builds
+    /// for live reconfigurations (`params`).
+    fn nmpc_workspaces(&self) -> Option<std::sync::Arc<crate::mpc_worker::Workspaces>> {
+        None
+    }
 }
 
 /// Per-node statistics (reported on /diagnostics at 1 Hz and at exit).
@@ -1199,6 +1204,11 @@ impl Host {
         }
     }
 
+    /// Hosted node `name`'s workspaces of live NMPC reconfigurations, if it computes the NMPC.
+    pub fn nmpc_workspaces(&self, name: &str) -> Option<std::sync::Arc<crate::mpc_worker::Workspaces>> {
+        self.nodes.iter().find(|n| n.name == name).and_then(|n| n.stage.nmpc_workspaces())
+    }
+
     /// Makes hosted node `name` a managed node whose loop follows `state`.
     pub fn attach_lifecycle(
         &mut self,
@@ -1608,6 +1618,8 @@ struct ControllerNode {
     /// Real time: the MPC solves on a worker thread, every sample answered at once from the
     /// newest plan (lockstep keeps the solve inside its sample: lockstep == offline).
     worker: Option<crate::mpc_worker::MpcWorker>,
+    /// The node computing the NMPC: controllers built off the loop for live reconfigurations.
+    workspaces: Option<std::sync::Arc<crate::mpc_worker::Workspaces>>,
     /// Real time with `plant.horizon_periods` > 0: commands carry a predicted horizon.
     predict: bool,
 }
@@ -1629,9 +1641,11 @@ impl ControllerNode {
             laws.iter().map(|l| l.name()).collect::<Vec<_>>().join(", ")
         );
         let mut stage = setup.stack()?.controller;
-        let worker = match stage.laws.mpc.as_mut() {
-            Some(m) if !setup.lockstep() && laws.contains(&Law::Mpc) => {
-                let w = crate::mpc_worker::MpcWorker::start(m, name)?;
+        let workspaces = (stage.laws.mpc.is_some() && laws.contains(&Law::Mpc))
+            .then(|| std::sync::Arc::new(crate::mpc_worker::Workspaces::default()));
+        let worker = match (stage.laws.mpc.as_mut(), &workspaces) {
+            (Some(m), Some(ws)) if !setup.lockstep() => {
+                let w = crate::mpc_worker::MpcWorker::start(m, name, ws.clone())?;
                 info!("{name}: the MPC solves on a worker thread; every sample is answered from the newest plan");
                 w
             }
@@ -1644,6 +1658,7 @@ impl ControllerNode {
             params: setup.params,
             schedule,
             worker,
+            workspaces,
             predict: !setup.lockstep() && setup.launch.config.plant.horizon_periods > 0,
         })
     }
@@ -1709,6 +1724,31 @@ impl Stage for ControllerNode {
             laws.catch_rest = catch_rest;
             self.stage.set_torque_limit(torque_limit);
         }
+        if let crate::params::LiveChange::Nmpc { cfg, ticket } = *c {
+            let (Some(m), Some(ws)) = (self.stage.laws.mpc.as_mut(), self.workspaces.as_ref()) else {
+                return;
+            };
+            match self.worker.as_mut() {
+                // Real time: the worker swaps the new controller in before its next solve.
+                Some(w) => {
+                    m.reconfigure(cfg, None);
+                    w.reconfigure(ticket);
+                }
+                // Lockstep: the solver is here; the controller was built off the loop.
+                None => {
+                    let fresh = ws.take(ticket);
+                    if fresh.is_none() {
+                        warn!("{}: reconfiguration #{ticket}: no workspace built off the loop: building it here", self.name);
+                    }
+                    if let Some(old) = m.reconfigure(cfg, fresh) {
+                        ws.retire(old);
+                    }
+                }
+            }
+        }
+    }
+    fn nmpc_workspaces(&self) -> Option<std::sync::Arc<crate::mpc_worker::Workspaces>> {
+        self.workspaces.clone()
     }
     fn finish(&self) {
         if let Some(w) = self.worker.as_ref() {
