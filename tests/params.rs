@@ -336,3 +336,161 @@ fn an_independent_dds_peer_uses_the_ros2_services() {
     assert!(timeouts > 0, "{all}");
     assert_eq!(timeouts + commands, 500, "{all}");
 }
+
+/// The plant's final true state (bit for bit).
+fn logged_final_state(log: &str) -> Vec<f64> {
+    let line = log
+        .lines()
+        .find(|l| l.contains("plant: final true state"))
+        .unwrap_or_else(|| panic!("no final state in:\n{log}"));
+    let inner = line.split_once("final true state [").unwrap().1.split_once(']').unwrap().0;
+    inner.split(", ").map(|v| v.parse().unwrap()).collect()
+}
+
+/// The plant's setpoint lines: (target, commanded_at_s, reached_at_s, held).
+fn logged_setpoints(log: &str) -> Vec<(String, f64, Option<f64>, bool)> {
+    log.lines()
+        .filter_map(|l| l.split_once("plant: setpoint ").map(|(_, r)| r))
+        .map(|r| {
+            let f: Vec<&str> = r.split_whitespace().collect();
+            assert_eq!(f.len(), 7, "setpoint line: {r}");
+            (f[0].to_string(), f[2].parse().unwrap(), f[4].parse().ok(), f[6] == "true")
+        })
+        .collect()
+}
+
+/// Issue 15, the MPC node: seed 004's unified graph (the NMPC alone on mpc_controller),
+/// lockstep. `pendubot param` describes the NMPC's parameters, is refused a read-only one, an
+/// out-of-range horizon, weights not positive definite and a broken hysteresis with the config
+/// file's reasons, then changes the swing weights at t = 2.5 s and the horizon (100 → 80) at
+/// t = 5.5 s, mid-swing to ↑↑. Each change's controller is built off the loop and swapped in at exactly its sample,
+/// warm-started from the running plan; the run then equals, bit for bit (final state, setpoints),
+/// the offline run of the scenario with `controller.nmpc_changes` at those times, which differs
+/// from the unchanged run. No lockstep sample times out.
+#[test]
+fn nmpc_weights_and_horizon_change_live_at_a_deterministic_sample() {
+    let _g = serial();
+    let dir = scratch_dir("params-mpc");
+    let root = repo_root().canonicalize().unwrap();
+    let design = root.join("launch-configs/designs/p1.design.yaml");
+    let base = std::fs::read_to_string(root.join("launch-configs/scenarios/seed004-unforced.yaml"))
+        .unwrap()
+        .replace("design: ../designs/p1.design.yaml", &format!("design: {}", design.display()));
+    let sc = dir.join("scenario.yaml");
+    std::fs::write(&sc, &base).unwrap();
+    let launch_yaml = std::fs::read_to_string(root.join("launch-configs/seed004-unforced.yaml")).unwrap();
+    let nodes = &launch_yaml[launch_yaml.find("nodes:").unwrap()..];
+    let cfg = dir.join("launch.yaml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "name: params-mpc\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nscenario: {}\nplant: {{ startup_delay_s: 25.0 }}\n{nodes}",
+            sc.display()
+        ),
+    )
+    .unwrap();
+    let q = "[300.0, 300.0, 1.0, 200.0, 200.0, 1.0, 1.5]";
+    let exe = env!("CARGO_BIN_EXE_pendubot");
+    let c = cfg.display();
+    let d = dir.display();
+    let p = |args: &str| format!("{exe} param --config {c} {args} 2>&1; echo \"exit=$?\"");
+    let script = [
+        format!("{exe} launch {c} > {d}/launch.log 2>&1 & LAUNCH=$!"),
+        "sleep 1.5".into(),
+        "echo '=== describe'".into(),
+        p("describe mpc_controller nmpc.horizon nmpc.swing.q"),
+        "echo '=== readonly'".into(),
+        p("set mpc_controller nmpc.ts 0.02"),
+        "echo '=== horizon_bad'".into(),
+        p("set mpc_controller nmpc.horizon 1"),
+        "echo '=== not_pd'".into(),
+        p("set mpc_controller nmpc.swing.q '[200.0, 0.0, 1.0, 200.0, 200.0, 1.0, 1.5]'"),
+        "echo '=== hysteresis'".into(),
+        p("set mpc_controller nmpc.switch_exit_radius 0.1"),
+        "echo '=== set_q'".into(),
+        p(&format!("set mpc_controller nmpc.swing.q '{q}' --at 2.5")),
+        "echo '=== set_horizon'".into(),
+        p("set mpc_controller nmpc.horizon 80 --at 5.5"),
+        "echo '=== get_horizon'".into(),
+        p("get mpc_controller nmpc.horizon"),
+        "echo '=== get_terminal'".into(),
+        p("get mpc_controller nmpc.swing.terminal"),
+        "echo '=== end'".into(),
+        "wait $LAUNCH; echo launch=$?".into(),
+    ]
+    .join("\n");
+    let out = Command::new(repo_root().join("tools/netns-run"))
+        .args(["sh", "-c", &script])
+        .current_dir(repo_root())
+        .output()
+        .expect("netns-run runs");
+    let log = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    let launch = std::fs::read_to_string(dir.join("launch.log")).unwrap_or_default();
+    let all = format!("{log}\n--- launch.log ---\n{launch}");
+    assert!(log.contains("launch=0"), "{all}");
+
+    let desc = section(&log, "describe");
+    assert!(desc.contains("Parameter name: nmpc.horizon\n  Type: integer\n"), "{all}");
+    assert!(desc.contains("2..=2000 intervals"), "{all}");
+    assert!(desc.contains("Parameter name: nmpc.swing.q\n  Type: double array\n"), "{all}");
+    for (s, want) in [
+        ("readonly", "Setting parameter failed: parameter 'nmpc.ts' is read-only: fixed for the run"),
+        ("horizon_bad", "Setting parameter failed: controller.nmpc.horizon: 1: expected 2..=2000 intervals; nothing changed\nexit=1"),
+        ("not_pd", "Setting parameter failed: controller.nmpc.swing.q: q[0] = 200, q[1] = 0: expected both > 0 (the cos and sin weights of phi1: with one of them zero the cost is not positive definite in phi1 at every angle); nothing changed\nexit=1"),
+        ("hysteresis", "Setting parameter failed: controller.nmpc.switch_exit_radius: 0.1: expected a finite value >= switch_radius (0.3); nothing changed\nexit=1"),
+    ] {
+        assert!(section(&log, s).trim().starts_with(want), "{s}: want {want:?}:\n{all}");
+    }
+    for s in ["set_q", "set_horizon"] {
+        assert_eq!(section(&log, s).trim(), "Set parameter successful\nexit=0", "{s}:\n{all}");
+    }
+    assert_eq!(section(&log, "get_horizon").trim(), "Integer value is: 80\nexit=0", "{all}");
+    assert_eq!(
+        section(&log, "get_terminal").trim(),
+        "Double values are: [300.0, 300.0, 1.0, 200.0, 200.0, 1.0, 1.5]\nexit=0",
+        "the terminal weights follow q:\n{all}"
+    );
+    for (what, k) in [(format!("nmpc.swing.q = {q}"), 5000), ("nmpc.horizon = 80".to_string(), 11000)] {
+        let want = format!("({what}) took effect at sample {k} ");
+        assert!(
+            launch.lines().any(|l| l.contains("/pendubot/mpc_controller: parameter change #") && l.contains(&want)),
+            "no '{want}':\n{all}"
+        );
+    }
+    assert!(!launch.contains("no workspace built off the loop"), "{all}");
+    assert!(launch.contains("timeouts 0"), "a lockstep sample timed out:\n{all}");
+
+    // The offline twin: the same values from the same samples, in the scenario.
+    let edited = base.replace(
+        "controller:\n",
+        &format!("controller:\n  nmpc_changes:\n    - {{ at: 2.5, swing: {{ q: {q}, r: 0.75 }} }}\n    - {{ at: 5.5, horizon: 80 }}\n"),
+    );
+    assert_ne!(edited, base);
+    let off_sc = dir.join("offline.yaml");
+    std::fs::write(&off_sc, &edited).unwrap();
+    let (off, o) = pendubot_json(&["sim", off_sc.to_str().unwrap(), "--json", "--no-output"]);
+    assert!(o.status.success(), "{off}");
+    let (unchanged, _) = pendubot_json(&["sim", sc.to_str().unwrap(), "--json", "--no-output"]);
+    let fstate = |v: &serde_json::Value| -> Vec<f64> {
+        v["final_state"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+    };
+    assert_ne!(fstate(&off), fstate(&unchanged), "the changes make no difference: the test would not see them");
+    assert_eq!(logged_final_state(&launch), fstate(&off), "final state differs from the edited offline run:\n{all}");
+    let setpoints = logged_setpoints(&launch);
+    assert_eq!(setpoints.len(), 3, "{all}");
+    let offline: Vec<(String, f64, Option<f64>, bool)> = off["setpoints"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| {
+            (
+                s["target"].as_str().unwrap().to_string(),
+                s["commanded_at_s"].as_f64().unwrap(),
+                s["reached_at_s"].as_f64(),
+                s["held"].as_bool().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(setpoints, offline, "graph vs offline setpoints:\n{all}");
+    assert_eq!(off["caught"], true, "{}", off["setpoints"]);
+}

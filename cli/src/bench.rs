@@ -86,6 +86,12 @@ pub enum BenchWhat {
         /// figures with a run without (docs/parameters.md).
         #[arg(long, default_value_t = 0)]
         param_burst: u32,
+        /// Run the seed-004 unified graph instead (scenarios/seed004-unforced.yaml: the NMPC
+        /// alone on an mpc_controller node, solving on its worker thread); with --param-burst
+        /// the burst is N live NMPC reconfigurations (`param set mpc_controller nmpc.horizon 80
+        /// --alternate 100 --repeat N`: each builds a new controller off the loop and swaps it).
+        #[arg(long)]
+        mpc: bool,
         #[arg(long)]
         json: bool,
     },
@@ -224,9 +230,11 @@ pub fn run(a: BenchArgs) -> Result<bool> {
             priority,
             allow_network,
             param_burst,
+            mpc,
             json,
         } => {
             crate::bench_loop::set_param_burst(param_burst);
+            crate::bench_loop::set_mpc_graph(mpc);
             crate::bench_loop::run(
             &layouts,
             &rates,

@@ -85,6 +85,17 @@ pub fn set_param_burst(n: u32) {
     PARAM_BURST.store(n, std::sync::atomic::Ordering::Relaxed);
 }
 
+/// `--mpc`: the seed-004 unified graph (the NMPC on an mpc_controller node); the burst
+/// reconfigures the NMPC's horizon.
+static MPC_GRAPH: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+pub fn set_mpc_graph(on: bool) {
+    MPC_GRAPH.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// The nodes of the unified graph (launch-configs/seed004-unforced.yaml's).
+const MPC_NODES: &str = "nodes:\n  plant: { kind: plant }\n  observer: { kind: observer }\n  supervisor: { kind: supervisor }\n  catch_controller: { kind: controller, laws: [kappa_u, kappa_r] }\n  mpc_controller: { kind: controller, laws: [nmpc] }\n  swing_controller: { kind: controller, laws: [kappa_e, alpha_ur_r, alpha_ru_r, alpha_r_u, kappa_0] }\n";
+
 impl Drop for LoadProcess {
     fn drop(&mut self) {
         let _ = Command::new("kill")
@@ -121,7 +132,12 @@ pub fn run(
     }
     let exe = std::env::current_exe()?;
     let root = std::env::current_dir()?;
-    let scenario = root.join("launch-configs/scenarios/swing-up-from-rest.yaml");
+    let mpc = MPC_GRAPH.load(std::sync::atomic::Ordering::Relaxed);
+    let scenario = root.join(if mpc {
+        "launch-configs/scenarios/seed004-unforced.yaml"
+    } else {
+        "launch-configs/scenarios/swing-up-from-rest.yaml"
+    });
     if !scenario.exists() {
         bail!(
             "{}: not found (run from the repository root)",
@@ -153,8 +169,11 @@ pub fn run(
             if let Some(p) = priority {
                 cfg += &format!("realtime_priority: {p}\n");
             }
-            if let Some(d) = design_for(&root, rate) {
+            if let Some(d) = design_for(&root, rate).filter(|_| !mpc) {
                 cfg += &format!("design: {}\n", d.display());
+            }
+            if mpc {
+                cfg += MPC_NODES;
             }
             let cfg_path = dir.join(format!("launch-{tag}.yaml"));
             if let Some(p) = sec {
@@ -222,9 +241,14 @@ pub fn run(
                     Command::new("sh")
                         .arg("-c")
                         .arg(format!(
-                            "sleep 4; exec '{}' param --timeout 30 --config '{}' set supervisor timers.t_reset 30.0 --repeat {burst}",
+                            "sleep 4; exec '{}' param --timeout 30 --config '{}' {} --repeat {burst}",
                             exe.display(),
-                            cfg_path.display()
+                            cfg_path.display(),
+                            if mpc {
+                                "set mpc_controller nmpc.horizon 80 --alternate 100"
+                            } else {
+                                "set supervisor timers.t_reset 30.0"
+                            }
                         ))
                         .stdout(std::fs::File::create(&burst_out)?)
                         .stderr(Stdio::null())

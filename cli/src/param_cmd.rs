@@ -50,6 +50,11 @@ pub enum ParamCmd {
         /// answer times.
         #[arg(long, default_value_t = 1)]
         repeat: u32,
+        /// With --repeat: every second request sends this value instead, so that each one is
+        /// a real change (e.g. `nmpc.horizon 80 --alternate 100`: each request rebuilds and
+        /// swaps the MPC's workspace).
+        #[arg(long, allow_hyphen_values = true)]
+        alternate: Option<String>,
     },
     /// Type, description and constraints of parameters.
     Describe { node: String, names: Vec<String> },
@@ -391,7 +396,11 @@ pub fn run(a: ParamArgs) -> Result<bool> {
                 }
             }
         }
-        ParamCmd::Set { name, value, at, repeat, .. } => {
+        ParamCmd::Set { name, value, at, repeat, alternate, .. } => {
+            let alt = alternate.map(|a| raw::Parameter {
+                name: name.clone(),
+                value: parse_value(&a).into(),
+            });
             let p = raw::Parameter {
                 name,
                 value: parse_value(&value).into(),
@@ -399,9 +408,13 @@ pub fn run(a: ParamArgs) -> Result<bool> {
             if repeat > 1 {
                 let mut times = Vec::with_capacity(repeat as usize);
                 let mut failed = 0;
-                for _ in 0..repeat {
+                for i in 0..repeat {
                     let t = Instant::now();
-                    let res = r.set(vec![p.clone()])?;
+                    let one = match &alt {
+                        Some(a) if i % 2 == 1 => a.clone(),
+                        _ => p.clone(),
+                    };
+                    let res = r.set(vec![one])?;
                     times.push(t.elapsed().as_secs_f64() * 1e3);
                     if !res.first().is_some_and(|x| x.successful) {
                         failed += 1;
