@@ -118,3 +118,23 @@ fn bad_arguments_are_named() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--ts"), "{err}");
 }
+
+#[test]
+fn levels_table_marks_each_level() {
+    let out = pendubot(&[
+        "bench", "robustness", "--quick", "--criteria", "delay,model", "--feeds", "measured", "--levels",
+    ]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    let rows: Vec<&str> = text.lines().filter(|l| l.starts_with("  ")).collect();
+    // Model: ten parameters; delay: one; five levels each in the reduced protocol.
+    assert_eq!(rows.len(), 11, "{text}");
+    for row in &rows {
+        let f: Vec<&str> = row.split_whitespace().collect();
+        assert_eq!(f[2].len(), 5, "{row}");
+        assert!(f[2].chars().all(|c| c == '#' || c == '.'), "{row}");
+        let passing = f[2].chars().filter(|&c| c == '#').count();
+        assert_eq!(f[3], format!("{passing}/5"), "{row}");
+    }
+    assert!(rows.iter().any(|r| r.contains(" model ") && r.contains(" m2r2 ")), "{text}");
+}

@@ -169,6 +169,9 @@ pub enum BenchWhat {
         /// Write the success-against-level plot here (SVG).
         #[arg(long)]
         plot: Option<PathBuf>,
+        /// Also print, per feed, criterion and parameter, which levels pass (`#`) and fail (`.`).
+        #[arg(long)]
+        levels: bool,
         #[arg(long)]
         json: bool,
     },
@@ -247,8 +250,9 @@ pub fn run(a: BenchArgs) -> Result<bool> {
             feeds,
             seed,
             plot,
+            levels,
             json,
-        } => crate::bench_robustness::run(plant, ts, quick, criteria, feeds, seed, plot, json),
+        } => crate::bench_robustness::run(plant, ts, quick, criteria, feeds, seed, plot, levels, json),
         BenchWhat::Observers {
             scenario,
             runs,

@@ -521,6 +521,40 @@ pub fn table(r: &Report) -> String {
     s
 }
 
+/// Per feed, criterion and parameter: one character per level, `#` where the level passes
+/// (noise levels: more than half of the repetitions succeed; else the run succeeded), `.` where
+/// it fails, then the count passing and the level range.
+pub fn level_table(r: &Report) -> String {
+    let mut s = String::new();
+    for f in &r.feeds {
+        let _ = writeln!(s, "levels passing, {}:", f.feed.label());
+        for c in &f.criteria {
+            for row in &c.rows {
+                let marks: String = row
+                    .success_rate
+                    .iter()
+                    .map(|&v| if v > 0.5 { '#' } else { '.' })
+                    .collect();
+                let passing = row.success_rate.iter().filter(|&&v| v > 0.5).count();
+                let (lo, hi) = (
+                    row.levels.first().copied().unwrap_or(0.0),
+                    row.levels.last().copied().unwrap_or(0.0),
+                );
+                let _ = writeln!(
+                    s,
+                    "  {:<16} {:<16} {} {:>3}/{:<3} levels {lo} … {hi}",
+                    c.criterion,
+                    row.parameter,
+                    marks,
+                    passing,
+                    row.success_rate.len()
+                );
+            }
+        }
+    }
+    s
+}
+
 /// Success rate against level, one panel per criterion (rows: feeds; the model's parameters
 /// on a normalized level axis), as SVG.
 pub fn plot(r: &Report) -> String {
@@ -627,6 +661,7 @@ pub fn run(
     feeds: Vec<String>,
     seed: u64,
     plot_path: Option<PathBuf>,
+    levels: bool,
     json: bool,
 ) -> Result<bool> {
     let mut cs: Vec<&'static str> = Vec::new();
@@ -669,6 +704,9 @@ pub fn run(
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print!("{}", table(&report));
+        if levels {
+            print!("{}", level_table(&report));
+        }
         if let Some(p) = &plot_path {
             println!("plot: {}", p.display());
         }

@@ -246,6 +246,10 @@ pub struct ControllerConfig {
     /// Known measurement delay [s] the estimate is predicted over with the nominal model and
     /// the applied torques (rounded to whole samples); 0 (default): no prediction.
     pub delay_compensation: f64,
+    /// Energy feedback gain k_E of tracking throws [1/(rad/s)]: `k_E (W_u,nom − W_u(x̂)) φ̇1`
+    /// is added to the time-varying LQR (W_u: the nominal model's energy relative to the
+    /// upright, [J]). 0 (default): none. 0 ..= 100.
+    pub tracking_energy_gain: f64,
 }
 
 impl Default for ControllerConfig {
@@ -264,6 +268,7 @@ impl Default for ControllerConfig {
             catch_law: CatchLaw::default(),
             nmpc: None,
             delay_compensation: 0.0,
+            tracking_energy_gain: 0.0,
         }
     }
 }
@@ -315,6 +320,13 @@ impl ControllerConfig {
             return Err(err(
                 format!("{prefix}.delay_compensation"),
                 format!("{d}: expected a delay of 0 ..= 0.5 s"),
+            ));
+        }
+        let k = self.tracking_energy_gain;
+        if !(k.is_finite() && (0.0..=100.0).contains(&k)) {
+            return Err(err(
+                format!("{prefix}.tracking_energy_gain"),
+                format!("{k}: expected a gain of 0 ..= 100"),
             ));
         }
         Ok(())

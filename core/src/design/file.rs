@@ -468,13 +468,15 @@ impl Design {
     /// cost) and the scenario's runtime choices (throw mode, tracking weights, κ_e's λ).
     fn law_set(&self, params: &Params, c: &ControllerConfig, ts: f64, limit: f64) -> LawSet {
         let throw = |k: ThrowKind| {
-            Throw::new(
+            let mut t = Throw::new(
                 params,
                 self.throws.get(k).clone(),
                 c.throw_mode,
                 &c.tracking_weights,
                 &self.catch.at(k.to()).p,
-            )
+            );
+            t.energy_gain = c.tracking_energy_gain;
+            t
         };
         LawSet {
             throws: ThrowKind::ALL.map(throw),

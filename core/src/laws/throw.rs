@@ -9,6 +9,7 @@
 use super::lqr::LqrWeights;
 use super::pfl::{pfl_torque, PflGains};
 use crate::linalg::lqr_gain;
+use crate::model::energy::w;
 use crate::model::integrate::rk4_step;
 use crate::model::linearize::discrete_jacobians;
 use crate::model::{Equilibrium, Params, State};
@@ -114,6 +115,14 @@ pub struct Throw {
     /// rad/s before the throw timer expires; removing energy instead hands the supervisor's
     /// recovery a calmer arm.
     pub fallback_damping: f64,
+    /// Energy feedback of a tracking throw (`controller.tracking_energy_gain`, 1/(J·rad/s)…):
+    /// `k_E (W_u,nom[k] − W_u(x̂)) φ̇1` is added to the time-varying LQR's torque, W_u the
+    /// nominal model's energy relative to the upright. A shoulder torque changes the energy at
+    /// the rate u·φ̇1, so this term pumps a deficit in (friction, a heavier link 2) and drains a
+    /// surplus, which the local LQR cannot do far from the nominal. 0: none.
+    pub energy_gain: f64,
+    /// W_u of the nominal trajectory, one per nominal state (for the energy feedback).
+    nominal_w: Vec<f64>,
 }
 
 /// Angle deviation from the nominal beyond which a tracking throw is considered lost [rad].
@@ -134,6 +143,10 @@ impl Throw {
         terminal_p: &[[f64; 4]; 4],
     ) -> Self {
         let nominal = nominal_trajectory(params, &schedule);
+        let nominal_w = nominal
+            .iter()
+            .map(|x| w(params, Equilibrium::Upright, x))
+            .collect();
         let gains = if mode == ThrowMode::Tracking {
             tracking_gains(params, &schedule, &nominal, weights, terminal_p)
         } else {
@@ -149,6 +162,8 @@ impl Throw {
             mirrored: false,
             abandoned: false,
             fallback_damping: 0.2,
+            energy_gain: 0.0,
+            nominal_w,
         }
     }
 
@@ -284,7 +299,13 @@ impl ThrowView<'_> {
                     return 0.0;
                 };
                 let d = self.deviation(k, x);
-                sign * u - (g[0] * d[0] + g[1] * d[1] + g[2] * d[2] + g[3] * d[3])
+                let lqr = sign * u - (g[0] * d[0] + g[1] * d[1] + g[2] * d[2] + g[3] * d[3]);
+                if t.energy_gain == 0.0 {
+                    return lqr;
+                }
+                // The energy is the same on the throw and its mirror image.
+                let w_nom = t.nominal_w.get(k).copied().unwrap_or(0.0);
+                lqr + t.energy_gain * (w_nom - w(&t.params, Equilibrium::Upright, x)) * x[1]
             }
         }
     }
@@ -322,4 +343,50 @@ fn tracking_gains(
         gains[k] = [kk[0], kk[1], kk[2], kk[3]];
     }
     gains
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn throw(energy_gain: f64) -> Throw {
+        let p = Params::p1();
+        let schedule = ThrowSchedule {
+            from: Equilibrium::Rest,
+            to: Equilibrium::Upright,
+            ts: 0.002,
+            gains: PflGains { jp: 1.0, jd: 1.0 },
+            phi1_ref_offset: 0.0,
+            landing_step: 100,
+            torque: (0..200).map(|k| 0.5 * (k as f64 * 0.05).sin()).collect(),
+        };
+        let mut terminal = [[0.0; 4]; 4];
+        for (i, row) in terminal.iter_mut().enumerate() {
+            row[i] = 1.0;
+        }
+        let weights = LqrWeights { q: [10.0, 1.0, 10.0, 1.0], r: 1.0 };
+        let mut t = Throw::new(&p, schedule, ThrowMode::Tracking, &weights, &terminal);
+        t.energy_gain = energy_gain;
+        t.enter(&Equilibrium::Rest.state(), 10.0);
+        t
+    }
+
+    #[test]
+    fn energy_feedback_adds_k_times_the_energy_deficit_times_the_shoulder_speed() {
+        let p = Params::p1();
+        let (mut plain, mut fed) = (throw(0.0), throw(2.0));
+        assert!(!plain.is_mirrored() && !fed.is_mirrored());
+        let k = 60;
+        let xn = plain.nominal()[k];
+        for dx in [[0.0, 0.4, 0.0, 0.0], [0.05, -0.3, -0.1, 0.2], [0.0, 0.0, 0.3, -0.5]] {
+            let x = [xn[0] + dx[0], xn[1] + dx[1], xn[2] + dx[2], xn[3] + dx[3]];
+            let deficit = w(&p, Equilibrium::Upright, &xn) - w(&p, Equilibrium::Upright, &x);
+            let extra = fed.torque(k, &x) - plain.torque(k, &x);
+            assert!((extra - 2.0 * deficit * x[1]).abs() < 1e-12, "{extra} vs {deficit}");
+            // The power the extra torque puts in has the sign of the deficit.
+            assert!(extra * x[1] * deficit >= 0.0);
+        }
+        // On the nominal itself there is no deficit: the same torque as without.
+        assert_eq!(fed.torque(k, &xn), plain.torque(k, &xn));
+    }
 }
