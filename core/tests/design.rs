@@ -267,7 +267,7 @@ fn throws_have_one_vocabulary() {
 #[test]
 fn rules_keep_their_spec_numbers_on_the_wire() {
     let numbers: Vec<u8> = Rule::ALL.iter().map(|r| r.number()).collect();
-    assert_eq!(numbers, (1..=12).collect::<Vec<u8>>());
+    assert_eq!(numbers, (1..=13).collect::<Vec<u8>>());
     for r in Rule::ALL {
         assert_eq!(Rule::from_number(r.number()), Some(r));
         assert_eq!(
@@ -280,8 +280,9 @@ fn rules_keep_their_spec_numbers_on_the_wire() {
     assert_eq!(Rule::CalibrationDone.number(), 9);
     assert_eq!(Rule::from_number(0), None);
     assert_eq!(Rule::Starved.number(), 12);
-    assert_eq!(Rule::describe_number(13), "unknown rule");
-    assert!(serde_yaml::from_str::<Rule>("13").is_err());
+    assert_eq!(Rule::OperatorCalibrate.number(), 13);
+    assert_eq!(Rule::describe_number(14), "unknown rule");
+    assert!(serde_yaml::from_str::<Rule>("14").is_err());
 }
 
 #[test]

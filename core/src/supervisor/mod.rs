@@ -284,13 +284,17 @@ pub enum Rule {
     /// samples): the active catch or throw is abandoned for the recovery mode (κ_e), from
     /// which the ordinary rules catch again (rule 4 at once if the arm is still upright).
     Starved,
+    /// 13: an operator asked for a calibration (the `calibrate` service): any mode but
+    /// q = 4 enters q = 4 (κ_0: the arm goes to rest, rule 9 re-zeroes after T_calib and the
+    /// normal cycle resumes from q = 0).
+    OperatorCalibrate,
 }
 
 /// A gap of at least this long without an estimate is a starved loop (rule 12) [s].
 pub const STARVED_S: f64 = 0.1;
 
 impl Rule {
-    pub const ALL: [Rule; 12] = [
+    pub const ALL: [Rule; 13] = [
         Rule::NearUnstableThrowDown,
         Rule::CatchAtRest,
         Rule::SettledThrowUp,
@@ -303,8 +307,10 @@ impl Rule {
         Rule::Stuck,
         Rule::PathUpdate,
         Rule::Starved,
+        Rule::OperatorCalibrate,
     ];
-    /// The SPEC's rule number (1..=11; 12 is the starved-loop fault of real time), as reports and messages carry it.
+    /// The SPEC's rule number (1..=11; 12 is the starved-loop fault of real time, 13 the
+    /// operator's calibrate request), as reports and messages carry it.
     pub fn number(self) -> u8 {
         match self {
             Self::NearUnstableThrowDown => 1,
@@ -319,6 +325,7 @@ impl Rule {
             Self::Stuck => 10,
             Self::PathUpdate => 11,
             Self::Starved => 12,
+            Self::OperatorCalibrate => 13,
         }
     }
     /// The rule of a SPEC number, if there is one.
@@ -339,6 +346,7 @@ impl Rule {
             Self::Stuck => "stuck: no progress for T_reset, recalibrate",
             Self::PathUpdate => "path update near A_ur / A_ru",
             Self::Starved => "starved: no estimate for the loop, recover",
+            Self::OperatorCalibrate => "operator calibrate: reset and re-zero",
         }
     }
     /// Description of a rule number from a report or message ("unknown rule" for others).
@@ -350,7 +358,7 @@ impl Rule {
 impl TryFrom<u8> for Rule {
     type Error = ConfigError;
     fn try_from(n: u8) -> Result<Self, ConfigError> {
-        Rule::from_number(n).ok_or_else(|| ConfigError::value(format!("rule {n}: expected 1..=12")))
+        Rule::from_number(n).ok_or_else(|| ConfigError::value(format!("rule {n}: expected 1..=13")))
     }
 }
 
@@ -411,6 +419,8 @@ pub struct Supervisor {
     steps_in_mode: u64,
     /// Whether `step` has run once (the first sample is τ = 0 of the initial mode).
     started: bool,
+    /// An operator's calibrate request, taken by the next `step` (rule 13).
+    calibrate_requested: bool,
 }
 
 impl Supervisor {
@@ -422,7 +432,21 @@ impl Supervisor {
             p: p0,
             steps_in_mode: 0,
             started: false,
+            calibrate_requested: false,
         }
+    }
+
+    /// The operator's calibrate request (an input of the automaton, like the estimate): the
+    /// next `step` enters q = 4 by rule 13 (after rule 11, before every other mode rule) unless
+    /// q = 4 already, where the request is dropped (a calibration is under way). Several
+    /// requests before a step are one.
+    pub fn request_calibration(&mut self) {
+        self.calibrate_requested = true;
+    }
+
+    /// Whether a calibrate request waits for the next step.
+    pub fn calibration_requested(&self) -> bool {
+        self.calibrate_requested
     }
     pub fn mode(&self) -> Mode {
         self.q
@@ -575,7 +599,13 @@ impl Supervisor {
             self.steps_in_mode = 0;
         }
         let tau = self.timer();
-        if let Some((rule, to)) = self.applicable_rule(self.q, self.p, tau, e) {
+        let operator = std::mem::take(&mut self.calibrate_requested) && self.q != Mode::Reset;
+        let rule = if operator {
+            Some((Rule::OperatorCalibrate, Mode::Reset))
+        } else {
+            self.applicable_rule(self.q, self.p, tau, e)
+        };
+        if let Some((rule, to)) = rule {
             out.mode_jump = Some(Jump {
                 t,
                 from: self.q,
