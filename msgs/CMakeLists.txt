@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/DisturbanceRequest.msg"
   "msg/DisturbanceAck.msg"
   "msg/Setpoint.msg"
+  "srv/SetSetpoint.srv"
   DEPENDENCIES std_msgs
 )
 

@@ -17,6 +17,7 @@ pub mod rcl_interfaces;
 pub mod rosgraph_msgs;
 pub mod sensor_msgs;
 pub mod std_msgs;
+pub mod srv;
 pub mod tf2_msgs;
 pub mod type_hash;
 

@@ -208,7 +208,13 @@ fn parse_field_type(
 impl IndividualTypeDescription {
     /// The description of `package/msg/name` from its own `.msg` text.
     pub fn from_msg(package: &str, name: &str, text: &str) -> Result<Self, TypeHashError> {
-        let type_name = format!("{package}/msg/{name}");
+        Self::from_text(&format!("{package}/msg/{name}"), package, text)
+    }
+
+    /// The description named `type_name` (e.g. `pkg/srv/Type_Request`) of a field list in
+    /// `.msg` syntax whose package-less types refer to `package`.
+    pub fn from_text(type_name: &str, package: &str, text: &str) -> Result<Self, TypeHashError> {
+        let type_name = type_name.to_string();
         let mut fields = Vec::new();
         for raw in text.replace('\t', " ").lines() {
             let line = match raw.find('#') {
