@@ -1,6 +1,8 @@
 """An independent DDS peer (Cyclone DDS, not our code) calling the graph's ROS 2 services with
 the exact ROS 2 names and types: lists, gets and sets a supervisor parameter and deactivates the
-catch controller. Prints one JSON object. Usage: ros2_service_peer.py NAMESPACE"""
+catch controller; or (mode `calibrate T`) schedules and calls the supervisor's `calibrate`
+(std_srvs/srv/Trigger). Prints one JSON object.
+Usage: ros2_service_peer.py NAMESPACE [calibrate T]"""
 import json
 import sys
 import time
@@ -101,6 +103,17 @@ class ChangeResp(IdlStruct, typename="lifecycle_msgs::srv::dds_::ChangeState_Res
     success: bool
 
 
+@dataclass
+class TriggerReq(IdlStruct, typename="std_srvs::srv::dds_::Trigger_Request_"):
+    structure_needs_at_least_one_member: uint8
+
+
+@dataclass
+class TriggerResp(IdlStruct, typename="std_srvs::srv::dds_::Trigger_Response_"):
+    success: bool
+    message: str
+
+
 QOS = Qos(
     Policy.Reliability.Reliable(duration(seconds=1)),
     Policy.Durability.Volatile,
@@ -134,6 +147,15 @@ def call(service, req_t, resp_t, req, timeout=15.0):
 
 sup = f"{NS}/supervisor"
 out = {}
+if len(sys.argv) > 3 and sys.argv[2] == "calibrate":
+    # The sample of the request: `apply_at` set alone (std_srvs/Trigger has no field for it),
+    # then the call itself.
+    res = call(f"{sup}/set_parameters", SetReq, SetResp, SetReq([Parameter("apply_at", double(float(sys.argv[3])))])).results
+    out["apply_at"] = [[x.successful, x.reason] for x in res]
+    r = call(f"{sup}/calibrate", TriggerReq, TriggerResp, TriggerReq(0))
+    out["calibrate"] = [r.success, r.message]
+    print(json.dumps(out))
+    sys.exit(0)
 out["list"] = list(call(f"{sup}/list_parameters", ListReq, ListResp, ListReq([], 0)).result.names)
 out["get_c_r"] = call(f"{sup}/get_parameters", GetReq, GetResp, GetReq(["thresholds.c_r"])).values[0].double_value
 res = call(

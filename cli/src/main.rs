@@ -16,6 +16,7 @@ mod param_cmd;
 mod plot;
 mod plot_cmd;
 mod security_cmd;
+mod service_cmd;
 mod setpoint_cmd;
 mod sim_cmd;
 mod sim_output;
@@ -84,6 +85,9 @@ enum Command {
     /// Lifecycle of managed ROS 2 nodes (the controllers), as `ros2 lifecycle`: get, set
     /// TRANSITION, list.
     Lifecycle(lifecycle_cmd::LifecycleArgs),
+    /// Services of any ROS 2 graph on the domain, as `ros2 service`: list (with types), type,
+    /// call NAME TYPE 'YAML' (the operator services: calibrate, hold, redesign, set_setpoint).
+    Service(service_cmd::ServiceArgs),
     /// Run one container of a launch config (`containers:` or a `layout:`'s: several nodes in
     /// one process, in-process passing between them).
     Container {
@@ -141,6 +145,7 @@ fn main() -> ExitCode {
         Command::Topic(a) => topic_cmd::run(a),
         Command::Param(a) => param_cmd::run(a),
         Command::Lifecycle(a) => lifecycle_cmd::run(a),
+        Command::Service(a) => service_cmd::run(a),
         Command::Plot(a) => plot_cmd::run(a),
         Command::Watch(a) => watch_cmd::run(a),
         Command::Bag(a) => bag_cmd::run(a),

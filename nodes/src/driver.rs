@@ -72,6 +72,8 @@ pub enum Override {
     Stale,
     /// The command was NaN/∞ (NaN from a controller means "no command").
     NonFinite,
+    /// An operator holds the safe torque (the driver's `hold` service).
+    Held,
 }
 
 /// Counters the driver reports on diagnostics and at exit.
@@ -83,6 +85,8 @@ pub struct SafetyCounters {
     pub stale: u64,
     /// Samples whose own command was missing and a controller's predicted horizon was applied.
     pub horizon: u64,
+    /// Samples the operator's hold applied the safe torque.
+    pub held: u64,
 }
 
 /// The driver's safety layer (pure: no clock, the sample index is the time base).
@@ -97,6 +101,9 @@ pub struct Safety {
     horizon: [f64; HORIZON],
     /// How many horizon samples may be used (0: none, ZOH within the watchdog only).
     horizon_periods: usize,
+    /// The operator's hold (the driver's `hold` service): the safe torque whatever the
+    /// controllers send, until released. Separate from the other reasons for the safe torque.
+    held: bool,
     pub counters: SafetyCounters,
 }
 
@@ -109,6 +116,7 @@ impl Safety {
             latest: None,
             horizon: [f64::NAN; HORIZON],
             horizon_periods: 0,
+            held: false,
             counters: SafetyCounters::default(),
         }
     }
@@ -151,6 +159,16 @@ impl Safety {
         Ok(())
     }
 
+    /// Holds (true) or releases (false) the safe torque; applied from the next `torque_for`.
+    pub fn set_hold(&mut self, on: bool) {
+        self.held = on;
+    }
+
+    /// Whether the operator holds the safe torque.
+    pub fn held(&self) -> bool {
+        self.held
+    }
+
     /// The newest accepted command's sample.
     pub fn latest_sample(&self) -> Option<u64> {
         self.latest.map(|(s, _)| s)
@@ -162,6 +180,10 @@ impl Safety {
     /// no older than `watchdog_periods` before `k` (ZOH); all saturated; otherwise the safe
     /// torque.
     pub fn torque_for(&mut self, k: u64) -> (f64, Option<Override>) {
+        if self.held {
+            self.counters.held += 1;
+            return (self.safe_torque, Some(Override::Held));
+        }
         if let Some((s, _)) = self.latest.filter(|(s, _)| *s < k) {
             let d = (k - s) as usize;
             if let Some(&h) = self.horizon.get(d - 1).filter(|h| h.is_finite()) {
@@ -279,6 +301,22 @@ mod tests {
         assert_eq!(s.torque_for(1).0, 1.0, "ZOH");
         assert_eq!(s.torque_for(2), (0.0, Some(Override::Stale)));
         assert_eq!(s.counters.horizon, 0);
+    }
+
+    #[test]
+    fn hold_applies_the_safe_torque_whatever_is_sent_until_released() {
+        let mut s = Safety::new(10.0, 2, 0.25);
+        s.on_command(0, 3.0).unwrap();
+        assert_eq!(s.torque_for(0), (3.0, None));
+        s.set_hold(true);
+        for k in 1..=4 {
+            s.on_command(k, 5.0).unwrap();
+            assert_eq!(s.torque_for(k), (0.25, Some(Override::Held)), "sample {k}");
+        }
+        s.set_hold(false);
+        s.on_command(5, -2.0).unwrap();
+        assert_eq!(s.torque_for(5), (-2.0, None), "released: the command again");
+        assert_eq!((s.counters.held, s.counters.stale, s.counters.commands), (4, 0, 6));
     }
 
     #[test]

@@ -26,6 +26,7 @@ pub mod pingpong;
 mod plant_node;
 pub mod rt;
 pub mod runner;
+pub mod services;
 pub mod security;
 pub mod stats;
 pub mod topic_tools;

@@ -66,6 +66,12 @@ pub enum LiveChange {
         catch_rest: Lqr,
         torque_limit: f64,
     },
+    /// Operator services (`services`): the supervisor's `calibrate` (enter q = 4).
+    Calibrate,
+    /// The driver's `hold` (true: the safe torque whatever is sent; false: release).
+    Hold(bool),
+    /// The NMPC's `set_setpoint` (resolved off the loop).
+    Setpoint(pendubot_core::mpc::Target),
 }
 
 const SLOTS: usize = 16;
@@ -151,7 +157,7 @@ impl Mailbox {
     /// Parameter-thread side: queues a change for sample `at` (None: the next one). A change
     /// pending for the same sample is superseded (changes carry complete values): its seq is
     /// returned.
-    fn post(&self, seq: u64, at: Option<u64>, change: LiveChange) -> Result<Option<u64>, String> {
+    pub(crate) fn post(&self, seq: u64, at: Option<u64>, change: LiveChange) -> Result<Option<u64>, String> {
         let mut s = self.slots.lock().map_err(|_| "the node's loop failed".to_string())?;
         if let (Some(a), Some(last)) = (at, s.last_k) {
             if a <= last {
@@ -170,7 +176,14 @@ impl Mailbox {
                 ));
             }
         }
-        if let Some(p) = s.pending.iter_mut().flatten().find(|p| p.at == at) {
+        // (Only a change of the same kind: a calibrate request does not replace new thresholds.)
+        let kind = std::mem::discriminant(&change);
+        if let Some(p) = s
+            .pending
+            .iter_mut()
+            .flatten()
+            .find(|p| p.at == at && std::mem::discriminant(&p.change) == kind)
+        {
             let old = p.seq;
             *p = Pending { seq, at, change };
             return Ok(Some(old));
@@ -291,6 +304,9 @@ pub struct NodeParams {
     seq: u64,
     /// Accepted, not yet applied: request seq → what it changes.
     waiting: BTreeMap<u64, String>,
+    /// The sample a request setting `apply_at` alone armed for the node's next operator service
+    /// request (`services`: std_srvs requests have no field for it).
+    operator_at: Option<u64>,
 }
 
 fn double(v: f64) -> ParameterValue {
@@ -555,6 +571,7 @@ impl NodeParams {
             mailbox,
             seq: 0,
             waiting: BTreeMap::new(),
+            operator_at: None,
         })
     }
 
@@ -618,6 +635,24 @@ impl NodeParams {
         let mut owner = self.owner.clone();
         if let (Some(b), Owner::Supervisor { allow_outside, .. }) = (allow, &mut owner) {
             *allow_outside = b;
+        }
+        if changes.is_empty() && allow.is_none() {
+            if let Some(k) = at {
+                // `apply_at` alone: the sample of the node's next operator service request.
+                if let Some(last) = self.mailbox.as_ref().and_then(|m| m.last_sample()) {
+                    if k <= last {
+                        return Err(format!(
+                            "{APPLY_AT}: sample {k} has already been processed (the node is at sample {last}); nothing changed"
+                        ));
+                    }
+                }
+                self.operator_at = Some(k);
+                info!(
+                    "{}: the next operator request takes effect at sample {k} (t = {:.4} s)",
+                    self.fqn,
+                    k as f64 * self.ts
+                );
+            }
         }
         let change = if changes.is_empty() {
             None
@@ -694,6 +729,60 @@ impl NodeParams {
 
     pub fn prefix(&self) -> &str {
         &self.prefix
+    }
+
+    /// Sample time [s].
+    pub fn ts(&self) -> f64 {
+        self.ts
+    }
+
+    /// An operator service request (`services`): queues `change` for sample `at` — or, if
+    /// None, the sample armed by `apply_at` alone, or else the next sample — through the same
+    /// mailbox as parameter changes, logged the same way. Returns when it takes effect.
+    pub fn post_operator(&mut self, change: LiveChange, at: Option<u64>, what: &str) -> Result<String, String> {
+        let Some(mb) = self.mailbox.clone() else {
+            return Err(format!("{} does not run a loop here; nothing done", self.fqn));
+        };
+        let at = at.or(self.operator_at);
+        self.seq += 1;
+        match mb.post(self.seq, at, change) {
+            Ok(old) => {
+                self.operator_at = None;
+                if let Some(what) = old.and_then(|o| self.waiting.remove(&o)) {
+                    info!("{}: request ({what}) superseded by #{} before it took effect (same sample)", self.fqn, self.seq);
+                }
+            }
+            Err(e) => {
+                self.seq -= 1;
+                return Err(e);
+            }
+        }
+        let when = match at {
+            Some(k) => format!("at sample {k} (t = {:.4} s)", k as f64 * self.ts),
+            None => "at the next sample".to_string(),
+        };
+        info!("{}: request #{} accepted ({what}), takes effect {when}", self.fqn, self.seq);
+        self.waiting.insert(self.seq, what.to_string());
+        Ok(format!("{what}: takes effect {when}"))
+    }
+
+    /// The `redesign` service of a controller: the catch laws recomputed for the plant
+    /// parameters and the current catch weights, here (off the loop), swapped in at a sample
+    /// boundary by the parameters' path.
+    pub fn redesign(&mut self, at: Option<u64>) -> Result<String, String> {
+        let Owner::Controller { laws, .. } = &self.owner else {
+            return Err(format!("{} owns no design (a controller node does)", self.fqn));
+        };
+        let image = serde_json::to_value(laws).map_err(|e| e.to_string())?;
+        let mut owner = self.owner.clone();
+        let change = candidate(&mut owner, image)?;
+        let LiveChange::Laws { catch_upright, .. } = &change else {
+            return Err("redesign: not a law change".into());
+        };
+        let what = format!("redesign: kappa_u K = {:?}", catch_upright.k);
+        let r = self.post_operator(change, at, &what)?;
+        self.owner = owner;
+        Ok(r)
     }
 }
 
@@ -1015,6 +1104,11 @@ fn reply<Req: ros2_client::Message + Clone + 'static, Resp: ros2_client::Message
 pub trait Extra: Send {
     /// Answers what is queued; true if there was anything.
     fn poll(&mut self) -> bool;
+    /// The same, with the parameters of the process's nodes at hand (the operator services
+    /// post through their mailboxes).
+    fn poll_with(&mut self, _nodes: &mut [(NodeParams, Servers)]) -> bool {
+        self.poll()
+    }
 }
 
 /// The service thread of one process.
@@ -1041,7 +1135,7 @@ impl ServiceThread {
                         p.report_applied();
                     }
                     for e in extras.iter_mut() {
-                        any |= e.poll();
+                        any |= e.poll_with(&mut nodes);
                     }
                     if !any {
                         std::thread::sleep(Duration::from_millis(2));
@@ -1089,7 +1183,10 @@ pub fn serve(
             }
         }
         let mb = if kind == NodeKind::Plant {
-            None
+            // The plant's loop takes operator requests (`hold`) through its own mailbox.
+            let mb = Arc::new(Mailbox::new(setup.lockstep()));
+            host.plant_mailbox = Some(mb.clone());
+            Some(mb)
         } else {
             let mb = Arc::new(Mailbox::new(setup.lockstep()));
             host.attach_mailbox(name, mb.clone()).then_some(mb)
@@ -1101,6 +1198,9 @@ pub fn serve(
             let node = ep.node(name)?;
             Servers::new(&ctx, node, &fqn)?
         };
+        if let Some(op) = crate::services::Operator::new(setup, name, kind, &fqn, ep.node(name)?)? {
+            extras.push(Box::new(op));
+        }
         nodes.push((np, srv));
     }
     ServiceThread::start(nodes, extras)
@@ -1149,6 +1249,7 @@ mod tests {
             mailbox: Some(mb.clone()),
             seq: 0,
             waiting: BTreeMap::new(),
+            operator_at: None,
         };
         (np, mb)
     }

@@ -289,6 +289,7 @@ pub struct PlantSnap {
     non_finite: u64,
     stale: u64,
     horizon: u64,
+    held: u64,
     missed: u64,
     late_ticks: u64,
     timeouts: u64,
@@ -335,6 +336,7 @@ impl PlantSnap {
             non_finite: c.non_finite,
             stale: c.stale,
             horizon: c.horizon,
+            held: c.held,
             missed: r.missed_deadlines,
             late_ticks: r.late_ticks,
             timeouts: r.timeouts,
@@ -361,6 +363,9 @@ impl PlantSnap {
             self.non_finite,
             self.stale
         );
+        if self.held > 0 {
+            line += &format!(", held by the operator {}", self.held);
+        }
         if lockstep {
             line += &format!(
                 ", timeouts {}, re-publications {}, joint_states published {}, stalls {} (longest {:.2} s), new loop writers {}, retry interval {:.2} ms",
@@ -845,10 +850,13 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
     let mut effort = 0.0;
     let n = setup.samples();
     let mut last_diag = Instant::now();
+    let operator = host.plant_mailbox.clone();
     for k in 0..n {
         if stop.load(Ordering::Relaxed) {
             return false;
         }
+        // Operator requests due at this sample (the `hold` service), before anything of it.
+        crate::services::plant_sample(operator.as_deref(), k, safety);
         serve_disturbances(setup, io, driver, report);
         report.observe_setpoints(driver);
         let meter = AllocMeter::begin();
@@ -973,7 +981,7 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
         } else {
             (p.safe_torque, Some(Override::Stale))
         };
-        if why.is_some() && answered {
+        if why.is_some_and(|w| w != Override::Held) && answered {
             safety.counters.stale += 1;
         }
         effort = write(driver, k, u, report);
@@ -1040,6 +1048,7 @@ fn take_commands(
 fn realtime(pl: &mut PlantLoop) -> bool {
     let (setup, host, io, driver, safety, report, stop) = pl.parts();
     let p = &setup.launch.config.plant;
+    let operator = host.plant_mailbox.clone();
     let n = setup.samples();
     let period = Duration::from_secs_f64(setup.clock.ts);
     let slack = Duration::from_secs_f64(setup.clock.ts * p.deadline_slack);
@@ -1134,10 +1143,11 @@ fn realtime(pl: &mut PlantLoop) -> bool {
         meter.end(report);
         serve_disturbances(setup, io, driver, report);
         let meter = AllocMeter::begin();
+        crate::services::plant_sample(operator.as_deref(), k - 1, safety);
         let (u, why) = safety.torque_for(k - 1);
         // A long stretch without commands (a stopped or dead upstream node) is always reported,
         // when it becomes long and when it ends, whatever the rate limit of the short ones.
-        let ended = report.gaps.tick(k, why.is_some(), safety.latest_sample());
+        let ended = report.gaps.tick(k, why.is_some_and(|w| w != Override::Held), safety.latest_sample());
         meter.end(report);
         if let Some(g) = report.gaps.open().filter(|g| g.ticks == long_gap_ticks) {
             warn!(

@@ -857,6 +857,8 @@ pub struct Received {
 
 /// The runner of one process.
 pub struct Host {
+    /// Operator requests for the plant's loop (`services`: the driver's `hold`).
+    pub plant_mailbox: Option<std::sync::Arc<crate::params::Mailbox>>,
     pub lockstep: bool,
     /// The process hosts more than one node (lines at exit name their node).
     pub container: bool,
@@ -1139,6 +1141,7 @@ impl Host {
             (Some(tx), None, Some(t))
         };
         Ok(Self {
+            plant_mailbox: None,
             lockstep: setup.lockstep(),
             container: members.len() > 1,
             layout: cfg.layout_name(),
@@ -1576,8 +1579,11 @@ impl Stage for SupervisorNode {
         })
     }
     fn apply(&mut self, c: &crate::params::LiveChange) {
-        if let crate::params::LiveChange::Supervisor(cfg) = c {
-            self.stage.supervisor.cfg = *cfg;
+        match c {
+            crate::params::LiveChange::Supervisor(cfg) => self.stage.supervisor.cfg = *cfg,
+            // The `calibrate` service: this sample jumps to q = 4 (rule 13).
+            crate::params::LiveChange::Calibrate => self.stage.supervisor.request_calibration(),
+            _ => {}
         }
     }
     fn finish(&self) {
@@ -1708,6 +1714,12 @@ impl Stage for ControllerNode {
             laws.catch_upright = catch_upright;
             laws.catch_rest = catch_rest;
             self.stage.set_torque_limit(torque_limit);
+        }
+        // The `set_setpoint` service (resolved off the loop).
+        if let crate::params::LiveChange::Setpoint(t) = *c {
+            if let Some(m) = self.stage.laws.mpc.as_mut() {
+                m.set_target(t);
+            }
         }
     }
     fn finish(&self) {

@@ -1,0 +1,266 @@
+//! Issue 15, deliverable 3: the operator services of the running graph (`pendubot service`,
+//! and an independent Cyclone DDS peer), in lockstep at deterministic samples.
+//!
+//! `operator_services_take_effect_at_their_samples`: one lockstep swing-up whose plant waits
+//! while `pendubot service` lists the services and their types, is refused an unknown type, a
+//! wrong field and a node that does not answer, then schedules (`--at T`)
+//! - `catch_controller/redesign` at R: the catch laws recomputed off the loop for the plant and
+//!   the current weights, swapped at sample R/Ts (identical gains: the run goes on unchanged);
+//! - `supervisor/calibrate` at C: the jump q → 4 by rule 13 at exactly t = C, rule 9 → 0
+//!   T_calib later, and the arm is swung up and caught again (rule 4);
+//! - `plant/hold` true at H1 and false at H2: exactly (H2 − H1)/Ts samples at the safe
+//!   torque, every other sample the controllers' command.
+//! Before C the jumps equal the offline run's.
+
+mod common;
+use common::*;
+use std::process::Command;
+
+static ONE_GRAPH_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_GRAPH_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn section<'a>(log: &'a str, tag: &str) -> &'a str {
+    let start = format!("=== {tag}\n");
+    let i = log.find(&start).unwrap_or_else(|| panic!("no section {tag} in:\n{log}")) + start.len();
+    let rest = &log[i..];
+    &rest[..rest.find("=== ").unwrap_or(rest.len())]
+}
+
+/// The number after `key` in the plant's summary line.
+fn plant_count(launch: &str, key: &str) -> u64 {
+    let line = launch.lines().find(|l| l.contains("plant: loop latency")).unwrap_or_else(|| panic!("no plant line:\n{launch}"));
+    line.split(key)
+        .nth(1)
+        .unwrap_or_else(|| panic!("no {key:?} in {line}"))
+        .split([',', ';'])
+        .next()
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap_or_else(|e| panic!("{key}: {e}: {line}"))
+}
+
+const TS: f64 = 0.0005;
+const DURATION: f64 = 26.0;
+const REDESIGN_AT: f64 = 3.0;
+const CALIBRATE_AT: f64 = 8.0;
+const HOLD_AT: f64 = 24.0;
+const RELEASE_AT: f64 = 24.5;
+
+#[test]
+fn operator_services_take_effect_at_their_samples() {
+    let _g = serial();
+    let dir = scratch_dir("services");
+    let root = repo_root().canonicalize().unwrap();
+    let design = root.join("launch-configs/designs/p1.design.yaml");
+    let base = std::fs::read_to_string(root.join("launch-configs/scenarios/swing-up-from-rest.yaml"))
+        .unwrap()
+        .replace("design: ../designs/p1.design.yaml", &format!("design: {}", design.display()))
+        .replace("duration: 12.0", &format!("duration: {DURATION}"));
+    let sc = dir.join("scenario.yaml");
+    std::fs::write(&sc, &base).unwrap();
+    let cfg = dir.join("launch.yaml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "name: services\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nscenario: {}\nplant: {{ startup_delay_s: 25.0 }}\n",
+            sc.display()
+        ),
+    )
+    .unwrap();
+    let exe = env!("CARGO_BIN_EXE_pendubot");
+    let c = cfg.display();
+    let d = dir.display();
+    let s = |args: &str| format!("{exe} service --config {c} {args} 2>&1; echo \"exit=$?\"");
+    let script = [
+        format!("{exe} launch {c} > {d}/launch.log 2>&1 & LAUNCH=$!"),
+        "sleep 1.5".into(),
+        "echo '=== list'".into(),
+        s("list"),
+        "echo '=== type'".into(),
+        s("type supervisor/calibrate"),
+        "echo '=== unknown'".into(),
+        s("call supervisor/calibrate std_srvs/srv/Empty"),
+        "echo '=== field'".into(),
+        s("call plant/hold std_srvs/srv/SetBool '{value: true}'"),
+        "echo '=== nobody'".into(),
+        s("call /nobody/node/calibrate std_srvs/srv/Trigger --timeout 2"),
+        "echo '=== redesign'".into(),
+        s(&format!("call catch_controller/redesign std_srvs/srv/Trigger --at {REDESIGN_AT}")),
+        "echo '=== calibrate'".into(),
+        s(&format!("call supervisor/calibrate std_srvs/srv/Trigger --at {CALIBRATE_AT}")),
+        "echo '=== hold'".into(),
+        s(&format!("call plant/hold std_srvs/srv/SetBool '{{data: true}}' --at {HOLD_AT}")),
+        "echo '=== release'".into(),
+        s(&format!("call plant/hold std_srvs/srv/SetBool '{{data: false}}' --at {RELEASE_AT}")),
+        "echo '=== end'".into(),
+        "wait $LAUNCH; echo launch=$?".into(),
+    ]
+    .join("\n");
+    let out = Command::new(repo_root().join("tools/netns-run"))
+        .args(["sh", "-c", &script])
+        .current_dir(repo_root())
+        .output()
+        .expect("netns-run runs");
+    let log = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    let launch = std::fs::read_to_string(dir.join("launch.log")).unwrap_or_default();
+    let all = format!("{log}\n--- launch.log ---\n{launch}");
+    assert!(log.contains("launch=0"), "{all}");
+
+    // list / type / refusals.
+    let list = section(&log, "list");
+    for l in [
+        "/pendubot/supervisor/calibrate [std_srvs/srv/Trigger]",
+        "/pendubot/plant/hold [std_srvs/srv/SetBool]",
+        "/pendubot/catch_controller/redesign [std_srvs/srv/Trigger]",
+        "/pendubot/swing_controller/redesign [std_srvs/srv/Trigger]",
+        "/pendubot/supervisor/get_parameters [rcl_interfaces/srv/GetParameters]",
+    ] {
+        assert!(list.lines().any(|x| x == l), "{l} not listed:\n{all}");
+    }
+    assert_eq!(section(&log, "type").trim(), "std_srvs/srv/Trigger\nexit=0", "{all}");
+    let unknown = section(&log, "unknown");
+    assert!(unknown.contains("unknown service type \"std_srvs/srv/Empty\": this build calls std_srvs/srv/Trigger, std_srvs/srv/SetBool, pendubot_msgs/srv/SetSetpoint"), "{all}");
+    assert!(!unknown.contains("exit=0"), "{all}");
+    assert!(section(&log, "field").contains("std_srvs/srv/SetBool has no field \"value\" (fields: data)"), "{all}");
+    assert!(section(&log, "nobody").contains("no answer from /nobody/node/calibrate within 2.0 s"), "{all}");
+
+    // The answers, printed as ros2 service call prints them.
+    let k = |t: f64| (t / TS).round() as u64;
+    assert_eq!(
+        section(&log, "calibrate").trim(),
+        format!(
+            "requester: making request: std_srvs.srv.Trigger_Request()\n\nresponse:\nstd_srvs.srv.Trigger_Response(success=True, message='calibrate: enter q = 4 (rule 13): takes effect at sample {} (t = {CALIBRATE_AT:.4} s)')\nexit=0",
+            k(CALIBRATE_AT)
+        ),
+        "{all}"
+    );
+    assert!(section(&log, "redesign").contains("success=True, message='redesign: kappa_u K = ["), "{all}");
+    assert!(section(&log, "hold").contains("std_srvs.srv.SetBool_Request(data=True)"), "{all}");
+    assert!(section(&log, "hold").contains("SetBool_Response(success=True, message='hold: the safe torque"), "{all}");
+    assert!(section(&log, "release").contains("SetBool_Response(success=True, message='hold released"), "{all}");
+
+    // Each took effect at its sample.
+    for (node, what, t) in [
+        ("catch_controller", "(redesign: kappa_u K = ", REDESIGN_AT),
+        ("supervisor", "(calibrate: enter q = 4 (rule 13))", CALIBRATE_AT),
+        ("plant", "(hold: the safe torque", HOLD_AT),
+        ("plant", "(hold released", RELEASE_AT),
+    ] {
+        let want = format!("took effect at sample {} ", k(t));
+        assert!(
+            launch.lines().any(|l| l.contains(&format!("/pendubot/{node}: ")) && l.contains(what) && l.contains(&want)),
+            "no '{what} ... {want}' of {node}:\n{all}"
+        );
+    }
+
+    // The jumps: the offline run's before C (the redesign swapped identical gains), then
+    // q → 4 by rule 13 at C, rule 9 → 0 after T_calib, and a catch at the upright again.
+    let (off, _) = pendubot_json(&["sim", sc.to_str().unwrap(), "--json", "--no-output"]);
+    let offline = offline_jumps(&off);
+    let live = logged_jumps(&launch);
+    let t = |j: &(String, i64, i64, i64)| j.0.parse::<f64>().unwrap();
+    let before: Vec<_> = live.iter().filter(|j| t(j) < CALIBRATE_AT).cloned().collect();
+    let off_before: Vec<_> = offline.iter().filter(|j| t(j) < CALIBRATE_AT).cloned().collect();
+    assert!(!before.is_empty(), "{all}");
+    assert_eq!(before, off_before, "before the calibrate request the run is the offline run:\n{all}");
+    let after: Vec<_> = live.iter().filter(|j| t(j) >= CALIBRATE_AT).cloned().collect();
+    assert!(after.len() >= 3, "{all}");
+    let q_before = before.last().unwrap().2;
+    assert_eq!(after[0], (format!("{CALIBRATE_AT:.4}"), q_before, 4, 13), "{all}");
+    let t_calib = 7.0;
+    assert_eq!(after[1], (format!("{:.4}", CALIBRATE_AT + t_calib + TS), 4, 0, 9), "{all}");
+    let caught = after.iter().find(|j| j.3 == 4 && j.2 == 3).unwrap_or_else(|| panic!("not caught again after the calibration:\n{all}"));
+    assert!(t(caught) < HOLD_AT, "{caught:?}\n{all}");
+    assert_ne!(
+        offline.iter().filter(|j| t(j) >= CALIBRATE_AT).cloned().collect::<Vec<_>>(),
+        after,
+        "the calibrate request made no difference"
+    );
+
+    // The hold: exactly its samples at the safe torque, the controllers' command on all others.
+    let samples = k(DURATION);
+    assert_eq!(plant_count(&launch, "held by the operator "), k(RELEASE_AT) - k(HOLD_AT), "{all}");
+    assert_eq!(plant_count(&launch, "safe-torque samples "), 0, "{all}");
+    assert_eq!(plant_count(&launch, "timeouts "), 0, "{all}");
+    assert_eq!(plant_count(&launch, "commands "), samples, "{all}");
+}
+
+/// The Python interpreter with Cyclone DDS's bindings (`pip install cyclonedds`, tools/test),
+/// if any.
+fn cyclone_python() -> Option<String> {
+    let candidates = [
+        std::env::var("PENDUBOT_PYTHON").ok(),
+        Some(repo_root().join("target/test-venv/bin/python").to_string_lossy().to_string()),
+        Some("python3".to_string()),
+    ];
+    candidates.into_iter().flatten().find(|py| {
+        Command::new(py)
+            .args(["-c", "import cyclonedds"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    })
+}
+
+/// Issue 15's goal: an independent DDS implementation (Cyclone DDS through its Python bindings,
+/// tests/ros2_service_peer.py, not our code) calls `/pendubot/supervisor/calibrate` with the
+/// exact ROS 2 names and types (`rq/pendubot/supervisor/calibrateRequest`,
+/// `std_srvs::srv::dds_::Trigger_Request_`), scheduled by `apply_at` through the standard
+/// `set_parameters`: the supervisor jumps to q = 4 by rule 13 at exactly that sample.
+#[test]
+fn an_independent_dds_peer_calls_calibrate() {
+    let Some(py) = cyclone_python() else {
+        println!("SKIPPED: no Python with cyclonedds (pip install cyclonedds; tools/test installs it)");
+        return;
+    };
+    let _g = serial();
+    let dir = scratch_dir("calibrate-peer");
+    let root = repo_root().canonicalize().unwrap();
+    let cfg = dir.join("launch.yaml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "name: peer\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nduration: 0.25\nscenario: {}/launch-configs/scenarios/swing-up-from-rest.yaml\nplant: {{ startup_delay_s: 15.0 }}\n",
+            root.display()
+        ),
+    )
+    .unwrap();
+    let exe = env!("CARGO_BIN_EXE_pendubot");
+    let uri = "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\"/></Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>30</MaxAutoParticipantIndex><Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery></Domain></CycloneDDS>";
+    let script = format!(
+        "{exe} launch {c} > {d}/launch.log 2>&1 & L=$!\nsleep 2\nCYCLONEDDS_URI='{uri}' timeout 60 {py} {peer} /pendubot calibrate 0.1 > {d}/peer.json 2> {d}/peer.err; echo peer=$?\nwait $L; echo launch=$?\n",
+        c = cfg.display(),
+        d = dir.display(),
+        peer = root.join("tests/ros2_service_peer.py").display()
+    );
+    let out = Command::new(repo_root().join("tools/netns-run"))
+        .args(["sh", "-c", &script])
+        .current_dir(repo_root())
+        .output()
+        .expect("netns-run runs");
+    let log = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    let launch = std::fs::read_to_string(dir.join("launch.log")).unwrap_or_default();
+    let peer = std::fs::read_to_string(dir.join("peer.json")).unwrap_or_default();
+    let err = std::fs::read_to_string(dir.join("peer.err")).unwrap_or_default();
+    let all = format!("{log}\n--- peer ---\n{peer}{err}\n--- launch.log ---\n{launch}");
+    assert!(log.contains("peer=0") && log.contains("launch=0"), "{all}");
+    let v: serde_json::Value = serde_json::from_str(&peer).unwrap_or_else(|e| panic!("{e}: {all}"));
+    assert_eq!(v["apply_at"][0], serde_json::json!([true, ""]), "{all}");
+    assert_eq!(
+        v["calibrate"],
+        serde_json::json!([true, "calibrate: enter q = 4 (rule 13): takes effect at sample 200 (t = 0.1000 s)"]),
+        "{all}"
+    );
+    assert!(
+        launch.contains("/pendubot/supervisor: parameter change #1 (calibrate: enter q = 4 (rule 13)) took effect at sample 200 "),
+        "{all}"
+    );
+    let jumps = logged_jumps(&launch);
+    let at = jumps.iter().position(|j| j.0 == "0.1000").unwrap_or_else(|| panic!("no jump at 0.1 s:\n{all}"));
+    assert_eq!((jumps[at].2, jumps[at].3), (4, 13), "{all}");
+    assert_eq!(at + 1, jumps.len(), "q = 4 for the rest of the run (T_calib = 7 s):\n{all}");
+    assert!(launch.contains("final q = 4 (reset)"), "{all}");
+}
