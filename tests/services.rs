@@ -4,10 +4,11 @@
 //! `operator_services_take_effect_at_their_samples`: one lockstep swing-up whose plant waits
 //! while `pendubot service` lists the services and their types, is refused an unknown type, a
 //! wrong field and a node that does not answer, then schedules (`--at T`)
-//! - `catch_controller/redesign` at R: the catch laws recomputed off the loop for the plant and
-//!   the current weights, swapped at sample R/Ts (identical gains: the run goes on unchanged);
-//! - `supervisor/calibrate` at C: the jump q → 4 by rule 13 at exactly t = C, rule 9 → 0
-//!   T_calib later, and the arm is swung up and caught again (rule 4);
+//! - `supervisor/calibrate` at C (the arm held at rest): the jump q → 4 by rule 13 at exactly
+//!   t = C, rule 9 → 0 T_calib later, and the arm is swung up and caught at the upright (rule 4);
+//! - `catch_controller/redesign` at R (κ_u active): the catch laws recomputed off the loop for
+//!   the plant and the current weights (the design's gains, bit for bit), swapped at sample
+//!   R/Ts: no missed sample, the catch goes on without a jump;
 //! - `plant/hold` true at H1 and false at H2: exactly (H2 − H1)/Ts samples at the safe
 //!   torque, every other sample the controllers' command.
 //! Before C the jumps equal the offline run's.
@@ -44,11 +45,13 @@ fn plant_count(launch: &str, key: &str) -> u64 {
 }
 
 const TS: f64 = 0.0005;
-const DURATION: f64 = 26.0;
-const REDESIGN_AT: f64 = 3.0;
-const CALIBRATE_AT: f64 = 8.0;
-const HOLD_AT: f64 = 24.0;
-const RELEASE_AT: f64 = 24.5;
+const DURATION: f64 = 12.0;
+/// While the arm is held at rest (q = −2): the calibration re-zeroes a settled arm.
+const CALIBRATE_AT: f64 = 0.2;
+/// After the catch at the upright that follows the calibration (κ_u active).
+const REDESIGN_AT: f64 = 10.0;
+const HOLD_AT: f64 = 11.0;
+const RELEASE_AT: f64 = 11.5;
 
 #[test]
 fn operator_services_take_effect_at_their_samples() {
@@ -138,7 +141,18 @@ fn operator_services_take_effect_at_their_samples() {
         ),
         "{all}"
     );
-    assert!(section(&log, "redesign").contains("success=True, message='redesign: kappa_u K = ["), "{all}");
+    // The recomputed gains are the design's (same plant, same weights).
+    let d: serde_yaml::Value = serde_yaml::from_str(&std::fs::read_to_string(&design).unwrap()).unwrap();
+    let gain: Vec<f64> = d["evidence"]["catch_upright_gain"]
+        .as_sequence()
+        .unwrap_or_else(|| panic!("no evidence.catch_upright_gain in {}", design.display()))
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert!(
+        section(&log, "redesign").contains(&format!("success=True, message='redesign: kappa_u K = {gain:?}: takes effect at sample {} ", k(REDESIGN_AT))),
+        "{gain:?}\n{all}"
+    );
     assert!(section(&log, "hold").contains("std_srvs.srv.SetBool_Request(data=True)"), "{all}");
     assert!(section(&log, "hold").contains("SetBool_Response(success=True, message='hold: the safe torque"), "{all}");
     assert!(section(&log, "release").contains("SetBool_Response(success=True, message='hold released"), "{all}");
@@ -157,8 +171,8 @@ fn operator_services_take_effect_at_their_samples() {
         );
     }
 
-    // The jumps: the offline run's before C (the redesign swapped identical gains), then
-    // q → 4 by rule 13 at C, rule 9 → 0 after T_calib, and a catch at the upright again.
+    // The jumps: the offline run's before C, then q → 4 by rule 13 at C, rule 9 → 0 after
+    // T_calib, a catch at the upright before the redesign, held through it until the hold.
     let (off, _) = pendubot_json(&["sim", sc.to_str().unwrap(), "--json", "--no-output"]);
     let offline = offline_jumps(&off);
     let live = logged_jumps(&launch);
@@ -173,8 +187,11 @@ fn operator_services_take_effect_at_their_samples() {
     assert_eq!(after[0], (format!("{CALIBRATE_AT:.4}"), q_before, 4, 13), "{all}");
     let t_calib = 7.0;
     assert_eq!(after[1], (format!("{:.4}", CALIBRATE_AT + t_calib + TS), 4, 0, 9), "{all}");
-    let caught = after.iter().find(|j| j.3 == 4 && j.2 == 3).unwrap_or_else(|| panic!("not caught again after the calibration:\n{all}"));
-    assert!(t(caught) < HOLD_AT, "{caught:?}\n{all}");
+    let caught = after.iter().position(|j| j.3 == 4 && j.2 == -3).unwrap_or_else(|| panic!("not caught at the upright after the calibration:\n{all}"));
+    assert!(t(&after[caught]) < REDESIGN_AT, "{:?}\n{all}", after[caught]);
+    if let Some(next) = after.get(caught + 1) {
+        assert!(t(next) > HOLD_AT, "a jump before the hold: the redesign disturbed the catch: {next:?}\n{all}");
+    }
     assert_ne!(
         offline.iter().filter(|j| t(j) >= CALIBRATE_AT).cloned().collect::<Vec<_>>(),
         after,

@@ -421,6 +421,8 @@ pub struct Supervisor {
     started: bool,
     /// An operator's calibrate request, taken by the next `step` (rule 13).
     calibrate_requested: bool,
+    /// In q = 4 entered by rule 13: the calibration runs to its end (only rule 9 applies).
+    operator_reset: bool,
 }
 
 impl Supervisor {
@@ -433,13 +435,16 @@ impl Supervisor {
             steps_in_mode: 0,
             started: false,
             calibrate_requested: false,
+            operator_reset: false,
         }
     }
 
     /// The operator's calibrate request (an input of the automaton, like the estimate): the
     /// next `step` enters q = 4 by rule 13 (after rule 11, before every other mode rule) unless
     /// q = 4 already, where the request is dropped (a calibration is under way). Several
-    /// requests before a step are one.
+    /// requests before a step are one. A calibration entered so runs to its end: until rule 9
+    /// (τ > T_calib) no other rule applies, rule 11 included (SPEC's rule 4 would re-catch an
+    /// arm still upright at once, and a path update would restart τ while the arm settles).
     pub fn request_calibration(&mut self) {
         self.calibrate_requested = true;
     }
@@ -578,8 +583,11 @@ impl Supervisor {
         self.started = true;
         let mut out = StepOutcome::default();
         let c = &self.cfg.thresholds;
+        let operator_reset = self.operator_reset && self.q == Mode::Reset;
         // Rule 11 first.
-        let new_p = if e.w_ur < c.c_ur_to_r {
+        let new_p = if operator_reset {
+            self.p
+        } else if e.w_ur < c.c_ur_to_r {
             Path::FromUprightRest
         } else if e.w_ru < c.c_ru_to_r {
             Path::FromRestUpright
@@ -602,6 +610,8 @@ impl Supervisor {
         let operator = std::mem::take(&mut self.calibrate_requested) && self.q != Mode::Reset;
         let rule = if operator {
             Some((Rule::OperatorCalibrate, Mode::Reset))
+        } else if operator_reset {
+            (tau > self.cfg.timers.t_calib).then_some((Rule::CalibrationDone, Mode::Recovery))
         } else {
             self.applicable_rule(self.q, self.p, tau, e)
         };
@@ -615,6 +625,7 @@ impl Supervisor {
                 rule,
             });
             out.rezero = rule == Rule::CalibrationDone;
+            self.operator_reset = rule == Rule::OperatorCalibrate;
             self.q = to;
             self.steps_in_mode = 0;
         }

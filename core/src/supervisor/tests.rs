@@ -591,9 +591,19 @@ fn rule13_operator_calibrate_enters_reset_then_rule9_resumes_the_cycle() {
     assert_eq!(j.rule, Rule::OperatorCalibrate);
     assert!(!s.calibration_requested());
     assert_eq!(s.law(), Law::Kappa0);
-    // κ_0 until T_calib, then rule 9 re-zeroes and the cycle resumes from q = 0.
+    // κ_0 until T_calib whatever the energies (still upright: rule 4 would re-catch; near
+    // A_ur: rules 1 and 11 would fire), then rule 9 re-zeroes and the cycle resumes from q = 0.
     let t_calib = s.cfg.timers.t_calib;
-    expect_timeout(&mut s, &FAR, t_calib, Mode::Recovery, 9);
+    hold(&mut s, &en(0.01, 10.0, 0.01, 0.01), 10);
+    expect_timeout(&mut s, &inside, t_calib, Mode::Recovery, 9);
+    // Back to the SPEC's rules: rule 4 at once.
+    expect_jump(&mut s, &inside, Mode::Recovery, Mode::CatchUpright, 4);
+}
+
+#[test]
+fn a_reset_entered_by_rule10_keeps_the_spec_rules() {
+    let mut s = sup(Mode::Reset, Path::FromRestUpright);
+    expect_jump(&mut s, &en(0.01, 10.0, 10.0, 10.0), Mode::Reset, Mode::CatchUpright, 4);
 }
 
 #[test]
