@@ -281,3 +281,12 @@ fn an_independent_dds_peer_calls_calibrate() {
     assert_eq!(at + 1, jumps.len(), "q = 4 for the rest of the run (T_calib = 7 s):\n{all}");
     assert!(launch.contains("final q = 4 (reset)"), "{all}");
 }
+
+fn logged_final_state(log: &str) -> Vec<f64> {
+    let line = log
+        .lines()
+        .find(|l| l.contains("plant: final true state"))
+        .unwrap_or_else(|| panic!("no final state in:\n{log}"));
+    let inner = line.split_once("final true state [").unwrap().1.split_once(']').unwrap().0;
+    inner.split(", ").map(|v| v.parse().unwrap()).collect()
+}

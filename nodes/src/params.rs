@@ -1342,6 +1342,30 @@ mod tests {
     }
 
     #[test]
+    fn operator_requests_take_apply_at_alone_and_never_supersede_other_kinds() {
+        let (mut np, mb) = supervisor(None);
+        applied_at(&mb, 0);
+        // apply_at alone: nothing changes, the next operator request is armed for sample 300.
+        assert!(np.set(&[p(APPLY_AT, double(0.3))]).unwrap().is_empty());
+        np.set(&[p(APPLY_AT, double(0.3)), p("thresholds.c_r", double(0.3))]).unwrap();
+        let r = np.post_operator(LiveChange::Calibrate, None, "calibrate").unwrap();
+        assert_eq!(r, "calibrate: takes effect at sample 300 (t = 0.3000 s)");
+        for k in 1..300 {
+            assert!(applied_at(&mb, k).is_empty(), "sample {k}");
+        }
+        // Both at 300, in request order: the threshold change is not replaced by the calibrate.
+        let got = applied_at(&mb, 300);
+        assert_eq!(got.len(), 2, "{got:?}");
+        assert!(matches!(got[0], LiveChange::Supervisor(_)));
+        assert_eq!(got[1], LiveChange::Calibrate);
+        // Disarmed: the next one lands on the next sample; a past sample is refused.
+        np.post_operator(LiveChange::Calibrate, None, "calibrate").unwrap();
+        assert_eq!(applied_at(&mb, 301), vec![LiveChange::Calibrate]);
+        let e = np.set(&[p(APPLY_AT, double(0.1))]).unwrap_err();
+        assert!(e.contains("sample 100 has already been processed (the node is at sample 301)"), "{e}");
+    }
+
+    #[test]
     fn list_follows_rclcpp() {
         let (np, _) = supervisor(None);
         let all = np.list(&[], 0);
