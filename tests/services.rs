@@ -290,3 +290,81 @@ fn logged_final_state(log: &str) -> Vec<f64> {
     let inner = line.split_once("final true state [").unwrap().1.split_once(']').unwrap().0;
     inner.split(", ").map(|v| v.parse().unwrap()).collect()
 }
+
+/// The MPC setpoint as a service equals the setpoint given otherwise: seed004-unforced without
+/// its t = 10 s setpoint, `mpc_controller/set_setpoint '{name: down_down}' --at 10` instead,
+/// ends in the offline run's final state of the whole scenario, bit for bit (the schedule of the
+/// scenario and the service set the same target at the same sample); the response carries the
+/// target `pendubot setpoint down_down` (the topic) resolves and publishes.
+#[test]
+fn the_setpoint_service_equals_the_setpoint_schedule_and_topic() {
+    let _g = serial();
+    let dir = scratch_dir("setpoint-service");
+    let root = repo_root().canonicalize().unwrap();
+    let design = root.join("launch-configs/designs/p1.design.yaml");
+    let full = std::fs::read_to_string(root.join("launch-configs/scenarios/seed004-unforced.yaml"))
+        .unwrap()
+        .replace("design: ../designs/p1.design.yaml", &format!("design: {}", design.display()));
+    let cut = full.replace("  - { at: 10.0, target: down_down }\n", "");
+    assert_ne!(cut, full);
+    let sc_full = dir.join("full.yaml");
+    let sc_cut = dir.join("cut.yaml");
+    std::fs::write(&sc_full, &full).unwrap();
+    std::fs::write(&sc_cut, &cut).unwrap();
+    let cfg = dir.join("launch.yaml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "name: setpoint\nnamespace: /pendubot\nlocalhost_only: true\nclock: lockstep\nscenario: {}\nplant: {{ startup_delay_s: 10.0 }}\nnodes:\n  plant: {{ kind: plant }}\n  observer: {{ kind: observer }}\n  supervisor: {{ kind: supervisor }}\n  catch_controller: {{ kind: controller, laws: [kappa_u, kappa_r] }}\n  mpc_controller: {{ kind: controller, laws: [nmpc] }}\n  swing_controller: {{ kind: controller, laws: [kappa_e, alpha_ur_r, alpha_ru_r, alpha_r_u, kappa_0] }}\n",
+            sc_cut.display()
+        ),
+    )
+    .unwrap();
+    let exe = env!("CARGO_BIN_EXE_pendubot");
+    let c = cfg.display();
+    let d = dir.display();
+    let script = [
+        format!("{exe} launch {c} > {d}/launch.log 2>&1 & LAUNCH=$!"),
+        "sleep 1.5".into(),
+        "echo '=== bad'".into(),
+        format!("{exe} service --config {c} call mpc_controller/set_setpoint pendubot_msgs/srv/SetSetpoint '{{name: up_sideways}}' 2>&1; echo \"exit=$?\""),
+        "echo '=== call'".into(),
+        format!("{exe} service --config {c} call mpc_controller/set_setpoint pendubot_msgs/srv/SetSetpoint '{{name: down_down}}' --at 10 2>&1; echo \"exit=$?\""),
+        "echo '=== topic'".into(),
+        format!("{exe} setpoint down_down --config {c} --publish-for 0.1 2>&1; echo \"exit=$?\""),
+        "echo '=== end'".into(),
+        "wait $LAUNCH; echo launch=$?".into(),
+    ]
+    .join("\n");
+    let out = Command::new(repo_root().join("tools/netns-run"))
+        .args(["sh", "-c", &script])
+        .current_dir(repo_root())
+        .output()
+        .expect("netns-run runs");
+    let log = String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    let launch = std::fs::read_to_string(dir.join("launch.log")).unwrap_or_default();
+    let all = format!("{log}\n--- launch.log ---\n{launch}");
+    assert!(log.contains("launch=0"), "{all}");
+    let bad = section(&log, "bad");
+    assert!(bad.contains("success=False, message='setpoint: ") && bad.contains("exit=1"), "{all}");
+    let call = section(&log, "call");
+    assert!(call.contains("pendubot_msgs.srv.SetSetpoint_Request(name='down_down', phi1=0.0, phi2=0.0, apply_at=10.0)"), "{all}");
+    assert!(call.contains("takes effect at sample 20000 (t = 10.0000 s)") && call.contains("exit=0"), "{all}");
+    // The topic command's resolution of the same name: "phi1 X rad, phi2 Y rad, holding torque Z".
+    let topic = section(&log, "topic");
+    let num = |s: &str, key: &str| -> f64 {
+        let rest = s.split(key).nth(1).unwrap_or_else(|| panic!("no {key} in {s}"));
+        rest.split([' ', ',', ')', '\'']).next().unwrap().parse().unwrap_or_else(|e| panic!("{key}: {e}: {rest}"))
+    };
+    let resp = call.split("SetSetpoint_Response(").nth(1).unwrap_or_else(|| panic!("{all}"));
+    for (r, t) in [("phi1=", "(phi1 "), ("phi2=", "phi2 "), ("u_ref=", "holding torque ")] {
+        assert!((num(resp, r) - num(topic, t)).abs() < 1e-3, "{r}: {resp} vs {topic}");
+    }
+    assert!(launch.contains("/pendubot/mpc_controller: parameter change #1 (setpoint down_down"), "{all}");
+    assert!(launch.contains("took effect at sample 20000 (t = 10.0000 s)"), "{all}");
+    let (off_full, _) = pendubot_json(&["sim", sc_full.to_str().unwrap(), "--json", "--no-output"]);
+    let (off_cut, _) = pendubot_json(&["sim", sc_cut.to_str().unwrap(), "--json", "--no-output"]);
+    let fin = |v: &serde_json::Value| -> Vec<f64> { v["final_state"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect() };
+    assert_ne!(fin(&off_full), fin(&off_cut), "the t = 10 s setpoint makes no difference");
+    assert_eq!(logged_final_state(&launch), fin(&off_full), "the service's setpoint is not the schedule's:\n{all}");
+}
