@@ -71,6 +71,12 @@ pub enum LiveChange {
     /// The NMPC of the node computing law nmpc: its configuration from this sample on; the
     /// controller built for it off the loop waits in the node's [`Workspaces`] under `ticket`.
     Nmpc { cfg: NmpcConfig, ticket: u64 },
+    /// Operator services (`services`): the supervisor's `calibrate` (enter q = 4).
+    Calibrate,
+    /// The driver's `hold` (true: the safe torque whatever is sent; false: release).
+    Hold(bool),
+    /// The NMPC's `set_setpoint` (resolved off the loop).
+    Setpoint(pendubot_core::mpc::Target),
 }
 
 const SLOTS: usize = 16;
@@ -156,7 +162,7 @@ impl Mailbox {
     /// Parameter-thread side: queues the changes of one request for sample `at` (None: the
     /// next one), all or none. A change pending for the same sample and of the same kind is
     /// superseded (changes carry complete values): the superseded seqs are returned.
-    fn post(&self, at: Option<u64>, changes: &[(u64, LiveChange)]) -> Result<Vec<u64>, String> {
+    pub(crate) fn post(&self, at: Option<u64>, changes: &[(u64, LiveChange)]) -> Result<Vec<u64>, String> {
         let mut s = self.slots.lock().map_err(|_| "the node's loop failed".to_string())?;
         if let (Some(a), Some(last)) = (at, s.last_k) {
             if a <= last {
@@ -399,6 +405,9 @@ pub struct NodeParams {
     seq: u64,
     /// Accepted, not yet applied: request seq → what it changes.
     waiting: BTreeMap<u64, String>,
+    /// The sample a request setting `apply_at` alone armed for the node's next operator service
+    /// request (`services`: std_srvs requests have no field for it).
+    operator_at: Option<u64>,
 }
 
 fn double(v: f64) -> ParameterValue {
@@ -706,6 +715,7 @@ impl NodeParams {
             mailbox,
             seq: 0,
             waiting: BTreeMap::new(),
+            operator_at: None,
         })
     }
 
@@ -771,6 +781,24 @@ impl NodeParams {
             (Some(b), Owner::Supervisor { allow_outside, .. }) => *allow_outside = b,
             (Some(b), Owner::Controller { nmpc: Some(n), .. }) => n.allow_outside = b,
             _ => {}
+        }
+        if changes.is_empty() && allow.is_none() {
+            if let Some(k) = at {
+                // `apply_at` alone: the sample of the node's next operator service request.
+                if let Some(last) = self.mailbox.as_ref().and_then(|m| m.last_sample()) {
+                    if k <= last {
+                        return Err(format!(
+                            "{APPLY_AT}: sample {k} has already been processed (the node is at sample {last}); nothing changed"
+                        ));
+                    }
+                }
+                self.operator_at = Some(k);
+                info!(
+                    "{}: the next operator request takes effect at sample {k} (t = {:.4} s)",
+                    self.fqn,
+                    k as f64 * self.ts
+                );
+            }
         }
         let pieces = if changes.is_empty() {
             Vec::new()
@@ -932,6 +960,66 @@ impl NodeParams {
 
     pub fn prefix(&self) -> &str {
         &self.prefix
+    }
+
+    /// Sample time [s].
+    pub fn ts(&self) -> f64 {
+        self.ts
+    }
+
+    /// An operator service request (`services`): queues `change` for sample `at` — or, if
+    /// None, the sample armed by `apply_at` alone, or else the next sample — through the same
+    /// mailbox as parameter changes, logged the same way. Returns when it takes effect.
+    pub fn post_operator(&mut self, change: LiveChange, at: Option<u64>, what: &str) -> Result<String, String> {
+        let Some(mb) = self.mailbox.clone() else {
+            return Err(format!("{} does not run a loop here; nothing done", self.fqn));
+        };
+        let at = at.or(self.operator_at);
+        self.seq += 1;
+        match mb.post(at, &[(self.seq, change)]) {
+            Ok(old) => {
+                self.operator_at = None;
+                if let Some(what) = old.first().and_then(|o| self.waiting.remove(o)) {
+                    info!("{}: request ({what}) superseded by #{} before it took effect (same sample)", self.fqn, self.seq);
+                }
+            }
+            Err(e) => {
+                self.seq -= 1;
+                return Err(e);
+            }
+        }
+        let when = match at {
+            Some(k) => format!("at sample {k} (t = {:.4} s)", k as f64 * self.ts),
+            None => "at the next sample".to_string(),
+        };
+        info!("{}: request #{} accepted ({what}), takes effect {when}", self.fqn, self.seq);
+        self.waiting.insert(self.seq, what.to_string());
+        Ok(format!("{what}: takes effect {when}"))
+    }
+
+    /// The `redesign` service of a controller: the catch laws recomputed for the plant
+    /// parameters and the current catch weights, here (off the loop), swapped in at a sample
+    /// boundary by the parameters' path.
+    pub fn redesign(&mut self, at: Option<u64>) -> Result<String, String> {
+        let Owner::Controller { laws, .. } = &self.owner else {
+            return Err(format!("{} owns no design (a controller node does)", self.fqn));
+        };
+        let image = serde_json::to_value(laws).map_err(|e| e.to_string())?;
+        let mut owner = self.owner.clone();
+        let Some(change) = candidate(&mut owner, image)?
+            .into_iter()
+            .map(|(c, _)| c)
+            .find(|c| matches!(c, LiveChange::Laws { .. }))
+        else {
+            return Err("redesign: not a law change".into());
+        };
+        let LiveChange::Laws { catch_upright, .. } = &change else {
+            return Err("redesign: not a law change".into());
+        };
+        let what = format!("redesign: kappa_u K = {:?}", catch_upright.k);
+        let r = self.post_operator(change, at, &what)?;
+        self.owner = owner;
+        Ok(r)
     }
 }
 
@@ -1307,6 +1395,11 @@ fn reply<Req: ros2_client::Message + Clone + 'static, Resp: ros2_client::Message
 pub trait Extra: Send {
     /// Answers what is queued; true if there was anything.
     fn poll(&mut self) -> bool;
+    /// The same, with the parameters of the process's nodes at hand (the operator services
+    /// post through their mailboxes).
+    fn poll_with(&mut self, _nodes: &mut [(NodeParams, Servers)]) -> bool {
+        self.poll()
+    }
 }
 
 /// The service thread of one process.
@@ -1333,7 +1426,7 @@ impl ServiceThread {
                         p.report_applied();
                     }
                     for e in extras.iter_mut() {
-                        any |= e.poll();
+                        any |= e.poll_with(&mut nodes);
                     }
                     if !any {
                         std::thread::sleep(Duration::from_millis(2));
@@ -1381,7 +1474,10 @@ pub fn serve(
             }
         }
         let mb = if kind == NodeKind::Plant {
-            None
+            // The plant's loop takes operator requests (`hold`) through its own mailbox.
+            let mb = Arc::new(Mailbox::new(setup.lockstep()));
+            host.plant_mailbox = Some(mb.clone());
+            Some(mb)
         } else {
             let mb = Arc::new(Mailbox::new(setup.lockstep()));
             host.attach_mailbox(name, mb.clone()).then_some(mb)
@@ -1399,6 +1495,9 @@ pub fn serve(
             let node = ep.node(name)?;
             Servers::new(&ctx, node, &fqn)?
         };
+        if let Some(op) = crate::services::Operator::new(setup, name, kind, &fqn, ep.node(name)?)? {
+            extras.push(Box::new(op));
+        }
         nodes.push((np, srv));
     }
     ServiceThread::start(nodes, extras)
@@ -1447,6 +1546,7 @@ mod tests {
             mailbox: Some(mb.clone()),
             seq: 0,
             waiting: BTreeMap::new(),
+            operator_at: None,
         };
         (np, mb)
     }
@@ -1577,6 +1677,7 @@ mod tests {
             },
             prefix: String::new(),
             ts: 0.0005,
+            operator_at: None,
             mailbox: Some(mb.clone()),
             seq: 0,
             waiting: BTreeMap::new(),
@@ -1647,6 +1748,30 @@ mod tests {
         np.set(&[p(ALLOW_OUTSIDE_DESIGN, ParameterValue::Boolean(true)), p("nmpc.horizon", ParameterValue::Integer(40))]).unwrap();
         let got = applied_at(&mb, 0);
         assert!(matches!(got[..], [LiveChange::Nmpc { cfg, .. }] if cfg.horizon == 40), "{got:?}");
+    }
+
+    #[test]
+    fn operator_requests_take_apply_at_alone_and_never_supersede_other_kinds() {
+        let (mut np, mb) = supervisor(None);
+        applied_at(&mb, 0);
+        // apply_at alone: nothing changes, the next operator request is armed for sample 300.
+        assert!(np.set(&[p(APPLY_AT, double(0.3))]).unwrap().is_empty());
+        np.set(&[p(APPLY_AT, double(0.3)), p("thresholds.c_r", double(0.3))]).unwrap();
+        let r = np.post_operator(LiveChange::Calibrate, None, "calibrate").unwrap();
+        assert_eq!(r, "calibrate: takes effect at sample 300 (t = 0.3000 s)");
+        for k in 1..300 {
+            assert!(applied_at(&mb, k).is_empty(), "sample {k}");
+        }
+        // Both at 300, in request order: the threshold change is not replaced by the calibrate.
+        let got = applied_at(&mb, 300);
+        assert_eq!(got.len(), 2, "{got:?}");
+        assert!(matches!(got[0], LiveChange::Supervisor(_)));
+        assert_eq!(got[1], LiveChange::Calibrate);
+        // Disarmed: the next one lands on the next sample; a past sample is refused.
+        np.post_operator(LiveChange::Calibrate, None, "calibrate").unwrap();
+        assert_eq!(applied_at(&mb, 301), vec![LiveChange::Calibrate]);
+        let e = np.set(&[p(APPLY_AT, double(0.1))]).unwrap_err();
+        assert!(e.contains("sample 100 has already been processed (the node is at sample 301)"), "{e}");
     }
 
     #[test]

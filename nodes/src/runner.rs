@@ -862,6 +862,8 @@ pub struct Received {
 
 /// The runner of one process.
 pub struct Host {
+    /// Operator requests for the plant's loop (`services`: the driver's `hold`).
+    pub plant_mailbox: Option<std::sync::Arc<crate::params::Mailbox>>,
     pub lockstep: bool,
     /// The process hosts more than one node (lines at exit name their node).
     pub container: bool,
@@ -1144,6 +1146,7 @@ impl Host {
             (Some(tx), None, Some(t))
         };
         Ok(Self {
+            plant_mailbox: None,
             lockstep: setup.lockstep(),
             container: members.len() > 1,
             layout: cfg.layout_name(),
@@ -1586,8 +1589,11 @@ impl Stage for SupervisorNode {
         })
     }
     fn apply(&mut self, c: &crate::params::LiveChange) {
-        if let crate::params::LiveChange::Supervisor(cfg) = c {
-            self.stage.supervisor.cfg = *cfg;
+        match c {
+            crate::params::LiveChange::Supervisor(cfg) => self.stage.supervisor.cfg = *cfg,
+            // The `calibrate` service: this sample jumps to q = 4 (rule 13).
+            crate::params::LiveChange::Calibrate => self.stage.supervisor.request_calibration(),
+            _ => {}
         }
     }
     fn finish(&self) {
@@ -1744,6 +1750,12 @@ impl Stage for ControllerNode {
                         ws.retire(old);
                     }
                 }
+            }
+        }
+        // The `set_setpoint` service (resolved off the loop).
+        if let crate::params::LiveChange::Setpoint(t) = *c {
+            if let Some(m) = self.stage.laws.mpc.as_mut() {
+                m.set_target(t);
             }
         }
     }
