@@ -202,3 +202,90 @@ fn a_killed_catch_controller_gets_the_safe_torque_is_restarted_and_the_arm_is_he
     // swing-up caught it again.
     assert_held(&log);
 }
+
+/// Signals (by id) every process of this launch whose command line has `what --config CFG`.
+fn signal(what: &str, cfg: &PathBuf, sig: &str) -> usize {
+    let pattern = format!("{what} --config {}", cfg.display());
+    let pgrep = Command::new("pgrep")
+        .args(["-f", "--", &pattern])
+        .output()
+        .unwrap();
+    let pids: Vec<String> = String::from_utf8_lossy(&pgrep.stdout)
+        .split_whitespace()
+        .map(str::to_string)
+        .collect();
+    for pid in &pids {
+        let _ = Command::new("kill").args([sig, pid]).status();
+    }
+    pids.len()
+}
+
+/// SIGSTOP of `what` 6 s after the launch starts (the arm is caught by then), SIGCONT 1 s later.
+fn stop_for_a_second(what: &str, cfg: &PathBuf) -> String {
+    let child = launch(&[], cfg).spawn().unwrap();
+    std::thread::sleep(Duration::from_secs(6));
+    assert!(signal(what, cfg, "-STOP") > 0, "{what} not running");
+    std::thread::sleep(Duration::from_secs(1));
+    signal(what, cfg, "-CONT");
+    let out = child.wait_with_output().unwrap();
+    let log = log_of(&out);
+    assert_safe(&log, out.status.success());
+    log
+}
+
+/// After the stop, the supervisor found its queued estimates stale, skipped them, reported the
+/// starved loop (rule 12) with that reason after the catch, and the arm was caught again and held.
+fn assert_stale_backlog_reported_and_recaught(log: &str) {
+    let jumps = logged_jumps(log);
+    let caught = jumps
+        .iter()
+        .position(|j| j.2 == -3 && j.3 == 4)
+        .unwrap_or_else(|| panic!("never caught before the stop:\n{log}"));
+    let starved = jumps[caught..]
+        .iter()
+        .position(|j| j.3 == 12)
+        .map(|p| p + caught)
+        .unwrap_or_else(|| panic!("no rule-12 jump after the catch: {jumps:?}\n{log}"));
+    assert!(
+        log.contains("stale on arrival (up to"),
+        "the reason (stale backlog) not said:\n{log}"
+    );
+    let skipped: u64 = log
+        .lines()
+        .find_map(|l| l.split_once("stale estimates skipped ").map(|(_, r)| r))
+        .unwrap_or_else(|| panic!("no supervisor summary:\n{log}"))
+        .split(|c: char| !c.is_ascii_digit())
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    // A 1 s stop: most of its ~1000 queued estimates arrive older than 50 ms.
+    assert!(skipped >= 300, "stale estimates skipped {skipped}:\n{log}");
+    assert!(
+        jumps[starved..].iter().any(|j| j.2 == -3 && j.3 == 4),
+        "not caught again after the stop: {jumps:?}\n{log}"
+    );
+    assert_held(log);
+}
+
+#[test]
+fn a_stopped_supervisor_skips_its_stale_backlog_reports_rule_12_and_the_arm_is_held() {
+    let _g = serial();
+    let cfg = distributed_1khz("stop-supervisor", 16.0, "");
+    let log = stop_for_a_second("node supervisor", &cfg);
+    assert_stale_backlog_reported_and_recaught(&log);
+}
+
+#[test]
+fn a_stopped_control_container_at_2khz_skips_its_stale_backlog_and_the_arm_is_held() {
+    let _g = serial();
+    // The split layout at 2 kHz (the design of the scenario): plant | observer, supervisor and
+    // controllers in one container, whose estimates are computed in-process from joint_states
+    // that arrived late: they inherit that age.
+    let cfg = launch_config(
+        "stop-control",
+        "name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nrate_hz: 2000\nlayout: split\nduration: 16.0\nscenario: ROOT/launch-configs/scenarios/swing-up-from-rest.yaml\n",
+    );
+    let log = stop_for_a_second("container control", &cfg);
+    assert_stale_backlog_reported_and_recaught(&log);
+}

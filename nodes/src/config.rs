@@ -196,6 +196,50 @@ impl Default for PlantParams {
     }
 }
 
+/// Real time: the thresholds of the loop's fault handling (issue 10; lockstep ignores them).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RealtimeParams {
+    /// The supervisor's starved-loop fault (rule 12): this long or longer without a fresh
+    /// estimate (lost, late, or stale on arrival) abandons a catch or throw for recovery [s].
+    pub starved_s: f64,
+    /// The supervisor skips an estimate that arrives at least this old (receive time − the
+    /// writer's source timestamp: a backlog read after the node was stopped); skipped estimates
+    /// count as missing for `starved_s` [s]. 0: off. Assumes the hosts' clocks agree (one
+    /// machine, or synchronised clocks).
+    pub stale_s: f64,
+    /// The observer predicts through at most this long a stretch of missing measurements with
+    /// the model; after a longer one it starts over at the next measurement [s]. 0: never.
+    pub predict_max_s: f64,
+}
+
+impl Default for RealtimeParams {
+    fn default() -> Self {
+        Self {
+            starved_s: pendubot_core::supervisor::STARVED_S,
+            stale_s: 0.05,
+            predict_max_s: pendubot_core::stages::PREDICT_MAX_S,
+        }
+    }
+}
+
+impl RealtimeParams {
+    /// Bounds of each key (the messages name the key path and the range).
+    fn validate(&self) -> Result<()> {
+        let keys = [
+            ("realtime.starved_s", self.starved_s, 0.001, 10.0),
+            ("realtime.stale_s", self.stale_s, 0.0, 10.0),
+            ("realtime.predict_max_s", self.predict_max_s, 0.0, 1.0),
+        ];
+        for (key, v, lo, hi) in keys {
+            if !(v.is_finite() && v >= lo && v <= hi) {
+                bail!("{key}: {v}: expected {lo} <= value <= {hi} s");
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The launch file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -231,6 +275,10 @@ pub struct LaunchConfig {
     pub design: Option<String>,
     #[serde(default)]
     pub plant: PlantParams,
+    /// Real time: thresholds of the starved-loop fault, stale estimates and the observer's
+    /// prediction through missing measurements.
+    #[serde(default)]
+    pub realtime: RealtimeParams,
     /// The graph; absent: plant, observer, supervisor, catch_controller (κ_u, κ_r),
     /// swing_controller (κ_e, α, κ_0).
     #[serde(default = "default_nodes")]
@@ -532,6 +580,7 @@ impl LaunchConfig {
         if p.watchdog_periods == 0 {
             bail!("plant.watchdog_periods: 0: expected at least 1 period");
         }
+        self.realtime.validate()?;
         if !p.safe_torque.is_finite() {
             bail!("plant.safe_torque: expected a finite torque");
         }
@@ -986,6 +1035,36 @@ mod tests {
         assert!(
             serde_yaml::from_str::<LaunchConfig>(&format!("{BASE}layout: star\n")).is_err(),
             "unknown layouts rejected"
+        );
+    }
+
+    #[test]
+    fn realtime_fault_thresholds_are_validated_keys_with_the_documented_defaults() {
+        let d = parse(BASE).unwrap().realtime;
+        assert_eq!((d.starved_s, d.stale_s, d.predict_max_s), (0.1, 0.05, 0.05));
+        let c = parse(&format!(
+            "{BASE}realtime: {{ starved_s: 0.25, stale_s: 0, predict_max_s: 0.02 }}\n"
+        ))
+        .unwrap()
+        .realtime;
+        assert_eq!((c.starved_s, c.stale_s, c.predict_max_s), (0.25, 0.0, 0.02));
+        let err = |extra: &str| parse(&format!("{BASE}{extra}")).unwrap_err().to_string();
+        assert_eq!(
+            err("realtime: { starved_s: 0 }\n"),
+            "realtime.starved_s: 0: expected 0.001 <= value <= 10 s"
+        );
+        assert_eq!(
+            err("realtime: { stale_s: -0.1 }\n"),
+            "realtime.stale_s: -0.1: expected 0 <= value <= 10 s"
+        );
+        assert_eq!(
+            err("realtime: { predict_max_s: .nan }\n"),
+            "realtime.predict_max_s: NaN: expected 0 <= value <= 1 s"
+        );
+        assert!(
+            serde_yaml::from_str::<LaunchConfig>(&format!("{BASE}realtime: {{ stale: 1 }}\n"))
+                .is_err(),
+            "unknown realtime keys rejected"
         );
     }
 }

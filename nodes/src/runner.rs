@@ -184,6 +184,13 @@ pub trait Stage: Send {
     fn ready(&self, _k: u64) -> bool {
         true
     }
+    /// Real time: whether new input sample `k`, `age_ns` old on arrival (receive time − the
+    /// writer's source timestamp; None in-process), is stepped at all (the supervisor skips
+    /// stale estimates, `realtime.stale_s`). A sample not admitted is not stepped, not cached
+    /// and counts as missing for the next one.
+    fn admit(&mut self, _k: u64, _age_ns: Option<u64>) -> bool {
+        true
+    }
     /// The new sample's output (None: nothing to publish).
     fn step(&mut self, s: &Sample) -> Option<Sample>;
     /// Whether it takes live targets from the setpoint topic (the node computing the NMPC).
@@ -215,6 +222,8 @@ struct NodeStats {
     /// Lockstep: outputs of the previous sample re-sent to recover a lost dependency (the
     /// observer's supervisor status).
     rerequests: u64,
+    /// Real time: input samples not admitted (stale on arrival).
+    stale: u64,
 }
 
 impl NodeStats {
@@ -226,6 +235,7 @@ impl NodeStats {
             skipped: 0,
             duplicates: 0,
             rerequests: 0,
+            stale: 0,
         }
     }
     fn input(&mut self, hop: Option<u64>, k: u64, last: Option<u64>) {
@@ -244,6 +254,7 @@ impl NodeStats {
             skipped: self.skipped,
             duplicates: self.duplicates,
             rerequests: self.rerequests,
+            stale: self.stale,
         }
     }
 }
@@ -257,6 +268,7 @@ pub struct NodeSnap {
     skipped: u64,
     duplicates: u64,
     rerequests: u64,
+    stale: u64,
 }
 
 impl NodeSnap {
@@ -271,6 +283,9 @@ impl NodeSnap {
         );
         if self.rerequests > 0 {
             line += &format!(", re-requests {}", self.rerequests);
+        }
+        if self.stale > 0 {
+            line += &format!(", stale on arrival (skipped) {}", self.stale);
         }
         line
     }
@@ -541,10 +556,11 @@ impl Mirror {
                     kv("skipped", snap.skipped.to_string()),
                     kv("duplicates_answered", snap.duplicates.to_string()),
                     kv("rerequests", snap.rerequests.to_string()),
+                    kv("stale_skipped", snap.stale.to_string()),
                     kv("final", last.to_string()),
                 ]);
                 let status = DiagnosticStatus {
-                    level: if snap.skipped > 0 {
+                    level: if snap.skipped > 0 || snap.stale > 0 {
                         DiagnosticStatus::WARN
                     } else {
                         DiagnosticStatus::OK
@@ -601,6 +617,9 @@ struct Hosted {
     last_out: Option<(u64, Instant)>,
     /// Redundant copies of inputs left unanswered.
     copies_dropped: u64,
+    /// Real time: the age on arrival of the sample being offered (its own DDS hop, or that of
+    /// the DDS sample it was computed from in this process), for [`Stage::admit`].
+    arrival_age: Option<u64>,
     /// Live parameter changes for this node (`params`).
     mailbox: Option<std::sync::Arc<crate::params::Mailbox>>,
     /// Managed node (`lifecycle`): steps and publishes only while active.
@@ -688,6 +707,10 @@ impl Hosted {
                 "{}: the first input sample is {k}: this node joined a lockstep run under way (restarted) and starts from a fresh state: from here the run is no longer the offline run",
                 self.name
             );
+        }
+        if !self.lockstep && !self.stage.admit(k, self.arrival_age) {
+            self.stats.stale += 1;
+            return None;
         }
         self.stats
             .input(hop, k, if self.run_broken { None } else { self.last });
@@ -881,6 +904,10 @@ pub struct Host {
     pub filter: Option<WriterFilter>,
     /// Loop-topic samples that could not be read (malformed CDR, wrong type under our name).
     pub read_errors: u64,
+    /// Real time: the arrival age of the DDS sample being delivered, inherited by what the
+    /// local nodes compute from it in-process (a stopped container's backlog is stale all the
+    /// way down its chain).
+    upstream_age: Option<u64>,
     setpoints: Option<(usize, Subscription<Setpoint>)>,
     pub mirror_dropped: u64,
     last_diag: Instant,
@@ -955,6 +982,7 @@ impl Host {
                 first_seen: None,
                 last_out: None,
                 copies_dropped: 0,
+                arrival_age: None,
                 mailbox: None,
                 lifecycle: None,
             });
@@ -1156,6 +1184,7 @@ impl Host {
             remote_commands: has_plant && remote(&|k| k == NodeKind::Controller),
             filter,
             read_errors: 0,
+            upstream_age: None,
             setpoints,
             mirror_dropped: 0,
             last_diag: Instant::now(),
@@ -1275,6 +1304,7 @@ impl Host {
                 }
             }
             if self.nodes[i].stage.input() == topic {
+                self.nodes[i].arrival_age = hop.or(self.upstream_age);
                 if let Some((out, fresh)) = self.nodes[i].offer(s, hop, self.lockstep) {
                     self.emit(Some(i), out, fresh);
                 }
@@ -1314,7 +1344,9 @@ impl Host {
                 self.inputs[i].take(&self.conv, self.filter.as_mut(), &mut self.read_errors)
             {
                 if let Some((s, hop, rx)) = got {
+                    self.upstream_age = hop;
                     self.deliver(s, hop, rx, None);
+                    self.upstream_age = None;
                 }
             }
         }
@@ -1428,8 +1460,10 @@ struct ObserverNode {
 
 impl ObserverNode {
     fn new(setup: &Setup) -> Result<Self> {
+        let mut stage = setup.stack()?.estimator;
+        stage.set_predict_max(setup.launch.config.realtime.predict_max_s);
         Ok(Self {
-            stage: setup.stack()?.estimator,
+            stage,
             status_k: None,
             estimated: None,
             realtime: !setup.lockstep(),
@@ -1509,10 +1543,13 @@ struct SupervisorNode {
     clock: SampleClock,
     last_jump: Option<Jump>,
     jumps: usize,
-    /// Real time: the last sample stepped (a gap is lost or late estimates), the starved-loop
-    /// threshold of rule 12 in samples, and how often it fired.
+    /// Real time: estimates stale on arrival are skipped (`realtime.stale_s`); a gap of lost,
+    /// late or skipped estimates of `starved_after` samples or more is rule 12; how often it
+    /// fired.
     realtime: bool,
-    last_k: Option<u64>,
+    fresh: pendubot_core::stages::Freshness,
+    /// What [`Stage::admit`] decided for the sample about to be stepped.
+    admitted: pendubot_core::stages::Admit,
     starved_after: u64,
     starved: u64,
 }
@@ -1527,14 +1564,16 @@ impl SupervisorNode {
             sc.initial.p.p()
         );
         let stage = setup.stack()?.supervision;
+        let rt = setup.launch.config.realtime;
         Ok(Self {
-            starved_after: stage.starved_samples(),
+            starved_after: stage.starved_samples_after(rt.starved_s),
             stage,
             clock: setup.clock,
             last_jump: None,
             jumps: 0,
             realtime: !setup.lockstep(),
-            last_k: None,
+            fresh: pendubot_core::stages::Freshness::new(rt.stale_s),
+            admitted: pendubot_core::stages::Admit::Skip,
             starved: 0,
         })
     }
@@ -1544,25 +1583,55 @@ impl Stage for SupervisorNode {
     fn input(&self) -> Topic {
         Topic::Estimate
     }
+    fn admit(&mut self, k: u64, age_ns: Option<u64>) -> bool {
+        use pendubot_core::stages::Admit;
+        self.admitted = self.fresh.admit(k, age_ns.map(|a| a as f64 * 1e-9));
+        !matches!(self.admitted, Admit::Skip)
+    }
     fn step(&mut self, s: &Sample) -> Option<Sample> {
+        use pendubot_core::stages::Admit;
         let Sample::Estimate { k, x_hat } = *s else {
             return None;
         };
-        let missed = match (self.realtime, self.last_k) {
-            (true, Some(l)) => k.saturating_sub(l + 1),
-            _ => 0,
+        let (missed, stale, oldest) = match (self.realtime, self.admitted) {
+            (
+                true,
+                Admit::Step {
+                    missed,
+                    stale,
+                    oldest_stale_s,
+                },
+            ) => (missed, stale, oldest_stale_s),
+            _ => (0, 0, 0.0),
         };
-        self.last_k = Some(k);
         let d = self
             .stage
             .step_after_gap(self.clock.t(k), x_hat, missed, self.starved_after);
+        let ms = |n: u64| n as f64 * self.clock.ts * 1e3;
         if let Some(j) = d.mode_jump.filter(|j| j.rule == pendubot_core::supervisor::Rule::Starved) {
             self.starved += 1;
+            let why = if stale > 0 {
+                format!(
+                    ": {stale} of them stale on arrival (up to {:.0} ms old: this node was stopped or stalled), {} lost",
+                    oldest * 1e3,
+                    missed - stale
+                )
+            } else {
+                String::new()
+            };
             warn!(
-                "loop starved: no estimate for {missed} samples ({:.0} ms) before sample {k}: {} -> {} (rule 12)",
-                missed as f64 * self.clock.ts * 1e3,
+                "loop starved: no estimate for {missed} samples ({:.0} ms) before sample {k}{why}: {} -> {} (rule 12)",
+                ms(missed),
                 j.from.name(),
                 j.to.name()
+            );
+        } else if stale > 0 {
+            warn_limited!(
+                "supervisor: {stale} estimates before sample {k} were stale on arrival (up to {:.0} ms old, stale after {:.0} ms) and skipped; gap {:.0} ms (rule 12 from {:.0} ms)",
+                oldest * 1e3,
+                self.fresh.stale_s() * 1e3,
+                ms(missed),
+                ms(self.starved_after)
             );
         }
         for j in d.path_jump.iter().chain(d.mode_jump.iter()) {
@@ -1583,7 +1652,10 @@ impl Stage for SupervisorNode {
     fn finish(&self) {
         let s = &self.stage.supervisor;
         if self.realtime {
-            println!("supervisor: starved-loop faults (rule 12) {}", self.starved);
+            println!(
+                "supervisor: starved-loop faults (rule 12) {}, stale estimates skipped {}",
+                self.starved, self.fresh.skipped_total
+            );
         }
         println!(
             "supervisor: {} jumps; final q = {} ({}), p = {}, tau = {:.3} s",

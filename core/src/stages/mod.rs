@@ -8,8 +8,10 @@
 //! 3. [`ControllerStage::step`]: the active law's torque, clipped to the limit;
 //!    then, if the supervisor re-zeroed, [`EstimatorStage::apply_offsets`] before sample k+1.
 
+mod freshness;
 mod stack;
 
+pub use freshness::{Admit, Freshness};
 pub use stack::{ControlSample, ControlStack};
 
 use crate::laws::reset::{AngleOffsets, RestEstimator};
@@ -31,6 +33,9 @@ pub struct EstimatorStage {
     last: Option<State>,
     /// Forward prediction over a known measurement delay (`controller.delay_compensation`).
     predictor: Option<DelayPredictor>,
+    /// The longest stretch of missing measurements predicted through [s] (default
+    /// [`PREDICT_MAX_S`], the launch's `realtime.predict_max_s`).
+    predict_max_s: f64,
 }
 
 /// Samples of torque commands a controller predicts beyond the one it answers (the horizon
@@ -106,7 +111,13 @@ impl EstimatorStage {
             model: None,
             last: None,
             predictor: None,
+            predict_max_s: PREDICT_MAX_S,
         }
+    }
+    /// The longest stretch of missing measurements [`Self::bridge`] predicts through [s]
+    /// (0: none, every gap restarts the observer).
+    pub fn set_predict_max(&mut self, seconds: f64) {
+        self.predict_max_s = seconds.max(0.0);
     }
     /// The model the observer predicts with through missing measurements ([`Self::bridge`]).
     pub fn set_model(&mut self, params: Params) {
@@ -122,7 +133,7 @@ impl EstimatorStage {
         if missed == 0 {
             return Bridge::None;
         }
-        let max = (PREDICT_MAX_S / self.ts).round() as u64;
+        let max = (self.predict_max_s / self.ts).round() as u64;
         match (self.model.as_ref(), self.last) {
             (Some(p), Some(mut x)) if self.started && missed <= max => {
                 for _ in 0..missed {
@@ -318,7 +329,13 @@ impl SupervisorStage {
 
     /// The starved-loop threshold of rule 12 in samples at this stage's period.
     pub fn starved_samples(&self) -> u64 {
-        ((crate::supervisor::STARVED_S / self.ts).ceil() as u64).max(1)
+        self.starved_samples_after(crate::supervisor::STARVED_S)
+    }
+
+    /// The starved-loop threshold of rule 12 in samples for a gap of `starved_s` seconds (the
+    /// launch's `realtime.starved_s`), at least one sample.
+    pub fn starved_samples_after(&self, starved_s: f64) -> u64 {
+        ((starved_s / self.ts).ceil() as u64).max(1)
     }
 
     /// Sample at time `t` with the observer's estimate.
