@@ -289,3 +289,58 @@ fn a_stopped_control_container_at_2khz_skips_its_stale_backlog_and_the_arm_is_he
     let log = stop_for_a_second("container control", &cfg);
     assert_stale_backlog_reported_and_recaught(&log);
 }
+
+#[test]
+fn losing_only_the_commands_is_reported_by_the_plant_and_in_the_supervisors_log() {
+    let _g = serial();
+    // Every command reaching the plant in sample time [4, 4.6) s is dropped (the test hook
+    // `plant.test_drop_commands`); estimates and statuses keep flowing, so the supervisor's
+    // loop sees no gap: only the plant's /diagnostics can tell it.
+    let cfg = distributed_1khz(
+        "drop-commands",
+        14.0,
+        "plant: { test_drop_commands: { at_s: 4.0, for_s: 0.6 } }\n",
+    );
+    let out = launch(&[], &cfg).output().unwrap();
+    let log = log_of(&out);
+    assert_safe(&log, out.status.success());
+    // The driver used the horizon, then held the safe torque, and said so.
+    assert!(log.contains("plant.test_drop_commands: dropping every torque command from tick 4000"), "{log}");
+    assert!(log.contains("watchdog: no torque command for 100 ms (since tick"), "{log}");
+    assert!(log.contains("commands resumed at tick"), "{log}");
+    let dropped: u64 = log
+        .lines()
+        .find_map(|l| l.split_once("plant.test_drop_commands: ").map(|(_, r)| r))
+        .filter(|r| r.contains("commands dropped"))
+        .or_else(|| {
+            log.lines()
+                .filter_map(|l| l.split_once("plant.test_drop_commands: ").map(|(_, r)| r))
+                .find(|r| r.contains("commands dropped"))
+        })
+        .unwrap_or_else(|| panic!("no drop count:\n{log}"))
+        .split(|c: char| !c.is_ascii_digit())
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    // ~600 samples × (one command each, two during a throw) reached the plant and were dropped.
+    assert!((500..=1400).contains(&dropped), "dropped {dropped}:\n{log}");
+    assert!(counter(&log, "safe-torque samples ") >= 400, "{log}");
+    // The supervisor saw no gap in its estimates, but the plant's status told it.
+    assert!(
+        log.contains("supervisor: the plant reports commands stale since tick"),
+        "the supervisor did not report the command loss:\n{log}"
+    );
+    assert!(
+        log.contains("supervisor: the plant receives torque commands again"),
+        "{log}"
+    );
+    let reported: u64 = log
+        .lines()
+        .find_map(|l| l.split_once("stale-command stretches reported by the plant ").map(|(_, r)| r))
+        .unwrap_or_else(|| panic!("no supervisor summary:\n{log}"))
+        .trim()
+        .parse()
+        .unwrap();
+    assert!(reported >= 1, "{log}");
+}

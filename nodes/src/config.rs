@@ -175,6 +175,27 @@ pub struct PlantParams {
     /// Wait this long after start-up before the first sample, so that subscribers started
     /// beforehand (a `bag record`) have matched the plant's writers and miss nothing [s].
     pub startup_delay_s: f64,
+    /// Fault injection for tests (real time): the plant drops every torque command that
+    /// reaches it while its sample time is in `[at_s, at_s + for_s)`, as if only the commands
+    /// were lost on the bus (estimates and statuses still flow). Absent: off.
+    pub test_drop_commands: Option<DropCommands>,
+}
+
+/// `plant.test_drop_commands`: a stretch of sample time in which commands are dropped.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DropCommands {
+    /// Sample time the drop starts at [s].
+    pub at_s: f64,
+    /// How long it lasts [s].
+    pub for_s: f64,
+}
+
+impl DropCommands {
+    /// Whether a command reaching the plant at sample time `t` is dropped.
+    pub fn drops(&self, t: f64) -> bool {
+        t >= self.at_s && t < self.at_s + self.for_s
+    }
 }
 
 impl Default for PlantParams {
@@ -192,6 +213,7 @@ impl Default for PlantParams {
             report_file: None,
             deadline_slack: 0.25,
             startup_delay_s: 0.0,
+            test_drop_commands: None,
         }
     }
 }
@@ -583,6 +605,16 @@ impl LaunchConfig {
         self.realtime.validate()?;
         if !p.safe_torque.is_finite() {
             bail!("plant.safe_torque: expected a finite torque");
+        }
+        if let Some(d) = p.test_drop_commands {
+            for (key, v) in [
+                ("plant.test_drop_commands.at_s", d.at_s),
+                ("plant.test_drop_commands.for_s", d.for_s),
+            ] {
+                if !(v.is_finite() && (0.0..=86400.0).contains(&v)) {
+                    bail!("{key}: {v}: expected 0 <= value <= 86400 s");
+                }
+            }
         }
         if let Some(p) = self.realtime_priority {
             if !(1..=99).contains(&p) {
@@ -1060,6 +1092,16 @@ mod tests {
         assert_eq!(
             err("realtime: { predict_max_s: .nan }\n"),
             "realtime.predict_max_s: NaN: expected 0 <= value <= 1 s"
+        );
+        let c = parse(&format!(
+            "{BASE}plant: {{ test_drop_commands: {{ at_s: 6, for_s: 0.5 }} }}\n"
+        ))
+        .unwrap();
+        let d = c.plant.test_drop_commands.unwrap();
+        assert!(!d.drops(5.999) && d.drops(6.0) && d.drops(6.499) && !d.drops(6.5));
+        assert_eq!(
+            err("plant: { test_drop_commands: { at_s: 6, for_s: -1 } }\n"),
+            "plant.test_drop_commands.for_s: -1: expected 0 <= value <= 86400 s"
         );
         assert!(
             serde_yaml::from_str::<LaunchConfig>(&format!("{BASE}realtime: {{ stale: 1 }}\n"))

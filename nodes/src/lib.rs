@@ -10,6 +10,7 @@
 pub mod alloc_probe;
 pub mod bagging;
 pub mod command_gaps;
+pub mod command_watch;
 pub mod config;
 pub mod convert;
 pub mod dds;

@@ -195,6 +195,9 @@ struct Report {
     counted_samples: u64,
     /// Acknowledgements sent (requests are few; a repeated id is answered from here).
     answered: Vec<DisturbanceAck>,
+    /// `plant.test_drop_commands`: commands dropped, and whether the drop has begun.
+    test_dropped: u64,
+    test_drop_started: bool,
     /// Stretches without a fresh command (real time) and which controller nodes sent commands.
     gaps: CommandGaps,
     /// The controller node of each law (a command names its law; the launch config says which
@@ -644,6 +647,12 @@ pub fn run(
         "torque written to the driver: max |u| {:.4} N·m (limit {}), non-finite {}",
         report.max_abs_torque, sc.plant.hardware.torque_limit, report.non_finite_written
     );
+    if setup.launch.config.plant.test_drop_commands.is_some() {
+        info!(
+            "plant.test_drop_commands: {} torque commands dropped (fault injection)",
+            report.test_dropped
+        );
+    }
     if crate::alloc_probe::installed() {
         info!(
             "loop path: {} heap allocations over {} samples ({} layout)",
@@ -995,6 +1004,13 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
     true
 }
 
+/// Makes [`diagnostics_1hz`] publish at its next call (a long command gap began or ended).
+fn force_diagnostics(last: &mut Instant) {
+    if let Some(t) = Instant::now().checked_sub(Duration::from_secs(1)) {
+        *last = t;
+    }
+}
+
 /// The plant's and the process's nodes' /diagnostics, once a second.
 fn diagnostics_1hz(
     ts: f64,
@@ -1012,6 +1028,23 @@ fn diagnostics_1hz(
     }
 }
 
+/// `plant.test_drop_commands`: whether the commands reaching the plant before tick `k` are
+/// dropped (a test's command-only loss; counted, said once when it starts).
+fn test_drop(setup: &Setup, report: &mut Report, k: u64) -> bool {
+    let Some(d) = setup.launch.config.plant.test_drop_commands else {
+        return false;
+    };
+    let drops = d.drops(setup.clock.t(k));
+    if drops && !report.test_drop_started {
+        report.test_drop_started = true;
+        warn!(
+            "plant.test_drop_commands: dropping every torque command from tick {k} for {:.3} s (fault injection)",
+            d.for_s
+        );
+    }
+    drops
+}
+
 /// Takes the commands that reached the plant: into the safety layer, latency of those that
 /// answer a sample published before tick `k`.
 fn take_commands(
@@ -1020,7 +1053,12 @@ fn take_commands(
     report: &mut Report,
     k: u64,
     pub_wall: &[i64; RING],
+    drop_all: bool,
 ) {
+    if drop_all {
+        report.test_dropped += host.inbox.len() as u64;
+        host.inbox.clear();
+    }
     for i in 0..host.inbox.len() {
         let c = host.inbox[i];
         if safety.on_command_with(c.k, c.torque, &c.horizon).is_err() {
@@ -1111,8 +1149,9 @@ fn realtime(pl: &mut PlantLoop) -> bool {
         }
         // Everything that arrived during the period.
         host.pump();
+        let drop_all = test_drop(setup, report, k);
         let meter = AllocMeter::begin();
-        take_commands(host, safety, report, k, &pub_wall);
+        take_commands(host, safety, report, k, &pub_wall, drop_all);
         meter.end(report);
         // The deadline wait: a command for k − 1 still on its way over DDS may take the
         // slack of this period (in-process commands are there already or not at all).
@@ -1121,7 +1160,7 @@ fn realtime(pl: &mut PlantLoop) -> bool {
             while Instant::now() < until {
                 host.reactor.wait(until);
                 host.pump();
-                take_commands(host, safety, report, k, &pub_wall);
+                take_commands(host, safety, report, k, &pub_wall, drop_all);
                 if safety.latest_sample().is_some_and(|s| s >= k - 1) {
                     break;
                 }
@@ -1147,6 +1186,9 @@ fn realtime(pl: &mut PlantLoop) -> bool {
                 g.newest_before.map_or("none".to_string(), |s| s.to_string()),
                 p.safe_torque
             );
+            // /diagnostics says it now, not up to a second later (the supervisor's process
+            // watches for it: a command-only loss is invisible on its own loop).
+            force_diagnostics(&mut last_diag);
         }
         let long_gap = ended.filter(|g| g.ticks >= long_gap_ticks);
         if let Some(g) = ended {
@@ -1162,6 +1204,7 @@ fn realtime(pl: &mut PlantLoop) -> bool {
                 k - 1,
                 g.ticks
             );
+            force_diagnostics(&mut last_diag);
         }
         match (why, in_watchdog) {
             (Some(_), false) => {

@@ -1088,6 +1088,12 @@ impl Host {
                     }
                     mp.jumps = Some(dds::publisher(node, &ns, topics::JUMPS)?);
                     mp.print_jumps = true;
+                    if !setup.lockstep() {
+                        if let Some(pn) = cfg.nodes.iter().find(|(_, s)| s.kind == NodeKind::Plant) {
+                            let sub = dds::subscription(node, &ns, topics::DIAGNOSTICS)?;
+                            crate::command_watch::spawn(sub, format!("{ns}/{}", pn.0));
+                        }
+                    }
                 }
                 NodeKind::Controller => {
                     cmd = Some(dds::publisher(node, &ns, topics::TORQUE_COMMAND)?);
@@ -1653,8 +1659,10 @@ impl Stage for SupervisorNode {
         let s = &self.stage.supervisor;
         if self.realtime {
             println!(
-                "supervisor: starved-loop faults (rule 12) {}, stale estimates skipped {}",
-                self.starved, self.fresh.skipped_total
+                "supervisor: starved-loop faults (rule 12) {}, stale estimates skipped {}, stale-command stretches reported by the plant {}",
+                self.starved,
+                self.fresh.skipped_total,
+                crate::command_watch::REPORTED.load(std::sync::atomic::Ordering::Relaxed)
             );
         }
         println!(
