@@ -104,23 +104,23 @@ mod tests {
     fn a_backlog_of_stale_samples_is_skipped_and_counted_as_missing() {
         let mut f = Freshness::new(0.05);
         assert!(matches!(f.admit(10, Some(0.0005)), Admit::Step { missed: 0, .. }));
-        // A 1 s stop of the node: samples 11..=1010 queued, read at once after SIGCONT, the
-        // oldest 1 s old, the newest 40 fresh again; 1011 was lost.
-        for k in 11..=970u64 {
+        // A 1 s stop of the node: the queued samples read at once after SIGCONT, 11 is 1 s old,
+        // each later one 1 ms younger: 11..=960 (1 s .. 51 ms) stale, 961..=971 lost.
+        for k in 11..=960u64 {
             let age = 1.0 - (k - 11) as f64 * 0.001;
             assert_eq!(f.admit(k, Some(age)), Admit::Skip, "sample {k}, age {age}");
         }
-        assert_eq!(f.skipped_total, 960);
+        assert_eq!(f.skipped_total, 950);
         assert_eq!(
             f.admit(972, Some(0.03)),
-            Admit::Step { missed: 961, stale: 960, oldest_stale_s: 1.0 }
+            Admit::Step { missed: 961, stale: 950, oldest_stale_s: 1.0 }
         );
         // The counts start over after a stepped sample.
         assert_eq!(
             f.admit(973, Some(0.0004)),
             Admit::Step { missed: 0, stale: 0, oldest_stale_s: 0.0 }
         );
-        assert_eq!(f.skipped_total, 960);
+        assert_eq!(f.skipped_total, 950);
     }
 
     #[test]
