@@ -3,7 +3,10 @@
 //! parallel are unaffected), and a killed controller. The driver applies a command's predicted
 //! horizon for missing samples, then the safe torque; the observer predicts through missing
 //! measurements; the supervisor reports a starved loop (rule 12) and recovers through the
-//! swing-up once traffic returns. Each test < ~40 s; the 10-run campaign per layout is
+//! swing-up once traffic returns. A stopped supervisor (or split control container) skips its
+//! backlog of estimates stale on arrival and reports rule 12 with that reason; a loss of the
+//! commands alone (`plant.test_drop_commands`) is reported by the plant and in the supervisor's
+//! log. Each test < ~40 s; the 10-run campaign per layout is
 //! `tools/bench-faults-realtime` (docs/reliability.md).
 
 mod common;
