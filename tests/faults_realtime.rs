@@ -3,7 +3,10 @@
 //! parallel are unaffected), and a killed controller. The driver applies a command's predicted
 //! horizon for missing samples, then the safe torque; the observer predicts through missing
 //! measurements; the supervisor reports a starved loop (rule 12) and recovers through the
-//! swing-up once traffic returns. Each test < ~40 s; the 10-run campaign per layout is
+//! swing-up once traffic returns. A stopped supervisor (or split control container) skips its
+//! backlog of estimates stale on arrival and reports rule 12 with that reason; a loss of the
+//! commands alone (`plant.test_drop_commands`) is reported by the plant and in the supervisor's
+//! log. Each test < ~40 s; the 10-run campaign per layout is
 //! `tools/bench-faults-realtime` (docs/reliability.md).
 
 mod common;
@@ -201,4 +204,146 @@ fn a_killed_catch_controller_gets_the_safe_torque_is_restarted_and_the_arm_is_he
     // enough for κ_u to keep it (measured: a 123 ms gap, no jump) or it fell (rule 8) and the
     // swing-up caught it again.
     assert_held(&log);
+}
+
+/// Signals (by id) every process of this launch whose command line has `what --config CFG`.
+fn signal(what: &str, cfg: &PathBuf, sig: &str) -> usize {
+    let pattern = format!("{what} --config {}", cfg.display());
+    let pgrep = Command::new("pgrep")
+        .args(["-f", "--", &pattern])
+        .output()
+        .unwrap();
+    let pids: Vec<String> = String::from_utf8_lossy(&pgrep.stdout)
+        .split_whitespace()
+        .map(str::to_string)
+        .collect();
+    for pid in &pids {
+        let _ = Command::new("kill").args([sig, pid]).status();
+    }
+    pids.len()
+}
+
+/// SIGSTOP of `what` 6 s after the launch starts (the arm is caught by then), SIGCONT 1 s later.
+fn stop_for_a_second(what: &str, cfg: &PathBuf) -> String {
+    let child = launch(&[], cfg).spawn().unwrap();
+    std::thread::sleep(Duration::from_secs(6));
+    assert!(signal(what, cfg, "-STOP") > 0, "{what} not running");
+    std::thread::sleep(Duration::from_secs(1));
+    signal(what, cfg, "-CONT");
+    let out = child.wait_with_output().unwrap();
+    let log = log_of(&out);
+    assert_safe(&log, out.status.success());
+    log
+}
+
+/// After the stop, the supervisor found its queued estimates stale, skipped them, reported the
+/// starved loop (rule 12) with that reason after the catch, and the arm was caught again and held.
+fn assert_stale_backlog_reported_and_recaught(log: &str) {
+    let jumps = logged_jumps(log);
+    let caught = jumps
+        .iter()
+        .position(|j| j.2 == -3 && j.3 == 4)
+        .unwrap_or_else(|| panic!("never caught before the stop:\n{log}"));
+    let starved = jumps[caught..]
+        .iter()
+        .position(|j| j.3 == 12)
+        .map(|p| p + caught)
+        .unwrap_or_else(|| panic!("no rule-12 jump after the catch: {jumps:?}\n{log}"));
+    assert!(
+        log.contains("stale on arrival (up to"),
+        "the reason (stale backlog) not said:\n{log}"
+    );
+    let skipped: u64 = log
+        .lines()
+        .find_map(|l| l.split_once("stale estimates skipped ").map(|(_, r)| r))
+        .unwrap_or_else(|| panic!("no supervisor summary:\n{log}"))
+        .split(|c: char| !c.is_ascii_digit())
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    // A 1 s stop: most of its ~1000 queued estimates arrive older than 50 ms.
+    assert!(skipped >= 300, "stale estimates skipped {skipped}:\n{log}");
+    assert!(
+        jumps[starved..].iter().any(|j| j.2 == -3 && j.3 == 4),
+        "not caught again after the stop: {jumps:?}\n{log}"
+    );
+    assert_held(log);
+}
+
+#[test]
+fn a_stopped_supervisor_skips_its_stale_backlog_reports_rule_12_and_the_arm_is_held() {
+    let _g = serial();
+    let cfg = distributed_1khz("stop-supervisor", 16.0, "");
+    let log = stop_for_a_second("node supervisor", &cfg);
+    assert_stale_backlog_reported_and_recaught(&log);
+}
+
+#[test]
+fn a_stopped_control_container_at_2khz_skips_its_stale_backlog_and_the_arm_is_held() {
+    let _g = serial();
+    // The split layout at 2 kHz (the design of the scenario): plant | observer, supervisor and
+    // controllers in one container, whose estimates are computed in-process from joint_states
+    // that arrived late: they inherit that age.
+    let cfg = launch_config(
+        "stop-control",
+        "name: t\nnamespace: /pendubot\nlocalhost_only: true\nclock: realtime\nrate_hz: 2000\nlayout: split\nduration: 16.0\nscenario: ROOT/launch-configs/scenarios/swing-up-from-rest.yaml\n",
+    );
+    let log = stop_for_a_second("container control", &cfg);
+    assert_stale_backlog_reported_and_recaught(&log);
+}
+
+#[test]
+fn losing_only_the_commands_is_reported_by_the_plant_and_in_the_supervisors_log() {
+    let _g = serial();
+    // Every command reaching the plant in sample time [4, 4.6) s is dropped (the test hook
+    // `plant.test_drop_commands`); estimates and statuses keep flowing, so the supervisor's
+    // loop sees no gap: only the plant's /diagnostics can tell it.
+    let cfg = distributed_1khz(
+        "drop-commands",
+        14.0,
+        "plant: { test_drop_commands: { at_s: 4.0, for_s: 0.6 } }\n",
+    );
+    let out = launch(&[], &cfg).output().unwrap();
+    let log = log_of(&out);
+    assert_safe(&log, out.status.success());
+    // The driver used the horizon, then held the safe torque, and said so.
+    assert!(log.contains("plant.test_drop_commands: dropping every torque command from tick 4000"), "{log}");
+    assert!(log.contains("watchdog: no torque command for 100 ms (since tick"), "{log}");
+    assert!(log.contains("commands resumed at tick"), "{log}");
+    let dropped: u64 = log
+        .lines()
+        .find_map(|l| l.split_once("plant.test_drop_commands: ").map(|(_, r)| r))
+        .filter(|r| r.contains("commands dropped"))
+        .or_else(|| {
+            log.lines()
+                .filter_map(|l| l.split_once("plant.test_drop_commands: ").map(|(_, r)| r))
+                .find(|r| r.contains("commands dropped"))
+        })
+        .unwrap_or_else(|| panic!("no drop count:\n{log}"))
+        .split(|c: char| !c.is_ascii_digit())
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    // ~600 samples × (one command each, two during a throw) reached the plant and were dropped.
+    assert!((500..=1400).contains(&dropped), "dropped {dropped}:\n{log}");
+    assert!(counter(&log, "safe-torque samples ") >= 400, "{log}");
+    // The supervisor saw no gap in its estimates, but the plant's status told it.
+    assert!(
+        log.contains("supervisor: the plant reports commands stale since tick"),
+        "the supervisor did not report the command loss:\n{log}"
+    );
+    assert!(
+        log.contains("supervisor: the plant receives torque commands again"),
+        "{log}"
+    );
+    let reported: u64 = log
+        .lines()
+        .find_map(|l| l.split_once("stale-command stretches reported by the plant ").map(|(_, r)| r))
+        .unwrap_or_else(|| panic!("no supervisor summary:\n{log}"))
+        .trim()
+        .parse()
+        .unwrap();
+    assert!(reported >= 1, "{log}");
 }
