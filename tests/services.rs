@@ -4,7 +4,7 @@
 //! `operator_services_take_effect_at_their_samples`: one lockstep swing-up whose plant waits
 //! while `pendubot service` lists the services and their types, is refused an unknown type, a
 //! wrong field and a node that does not answer, then schedules (`--at T`)
-//! - `supervisor/calibrate` at C (the arm held at rest): the jump q → 4 by rule 13 at exactly
+//! - `supervisor/calibrate` at C (the arm held at rest): the jump q → 4 by rule 16 at exactly
 //!   t = C, rule 9 → 0 T_calib later, and the arm is swung up and caught at the upright (rule 4);
 //! - `catch_controller/redesign` at R (κ_u active): the catch laws recomputed off the loop for
 //!   the plant and the current weights (the design's gains, bit for bit), swapped at sample
@@ -136,7 +136,7 @@ fn operator_services_take_effect_at_their_samples() {
     assert_eq!(
         section(&log, "calibrate").trim(),
         format!(
-            "requester: making request: std_srvs.srv.Trigger_Request()\n\nresponse:\nstd_srvs.srv.Trigger_Response(success=True, message='calibrate: enter q = 4 (rule 13): takes effect at sample {} (t = {CALIBRATE_AT:.4} s)')\nexit=0",
+            "requester: making request: std_srvs.srv.Trigger_Request()\n\nresponse:\nstd_srvs.srv.Trigger_Response(success=True, message='calibrate: enter q = 4 (rule 16): takes effect at sample {} (t = {CALIBRATE_AT:.4} s)')\nexit=0",
             k(CALIBRATE_AT)
         ),
         "{all}"
@@ -160,7 +160,7 @@ fn operator_services_take_effect_at_their_samples() {
     // Each took effect at its sample.
     for (node, what, t) in [
         ("catch_controller", "(redesign: kappa_u K = ", REDESIGN_AT),
-        ("supervisor", "(calibrate: enter q = 4 (rule 13))", CALIBRATE_AT),
+        ("supervisor", "(calibrate: enter q = 4 (rule 16))", CALIBRATE_AT),
         ("plant", "(hold: the safe torque", HOLD_AT),
         ("plant", "(hold released", RELEASE_AT),
     ] {
@@ -171,7 +171,7 @@ fn operator_services_take_effect_at_their_samples() {
         );
     }
 
-    // The jumps: the offline run's before C, then q → 4 by rule 13 at C, rule 9 → 0 after
+    // The jumps: the offline run's before C, then q → 4 by rule 16 at C, rule 9 → 0 after
     // T_calib, a catch at the upright before the redesign, held through it until the hold.
     let (off, _) = pendubot_json(&["sim", sc.to_str().unwrap(), "--json", "--no-output"]);
     let offline = offline_jumps(&off);
@@ -184,7 +184,7 @@ fn operator_services_take_effect_at_their_samples() {
     let after: Vec<_> = live.iter().filter(|j| t(j) >= CALIBRATE_AT).cloned().collect();
     assert!(after.len() >= 3, "{all}");
     let q_before = before.last().unwrap().2;
-    assert_eq!(after[0], (format!("{CALIBRATE_AT:.4}"), q_before, 4, 13), "{all}");
+    assert_eq!(after[0], (format!("{CALIBRATE_AT:.4}"), q_before, 4, 16), "{all}");
     let t_calib = 7.0;
     assert_eq!(after[1], (format!("{:.4}", CALIBRATE_AT + t_calib + TS), 4, 0, 9), "{all}");
     let caught = after.iter().position(|j| j.3 == 4 && j.2 == -3).unwrap_or_else(|| panic!("not caught at the upright after the calibration:\n{all}"));
@@ -226,7 +226,7 @@ fn cyclone_python() -> Option<String> {
 /// tests/ros2_service_peer.py, not our code) calls `/pendubot/supervisor/calibrate` with the
 /// exact ROS 2 names and types (`rq/pendubot/supervisor/calibrateRequest`,
 /// `std_srvs::srv::dds_::Trigger_Request_`), scheduled by `apply_at` through the standard
-/// `set_parameters`: the supervisor jumps to q = 4 by rule 13 at exactly that sample.
+/// `set_parameters`: the supervisor jumps to q = 4 by rule 16 at exactly that sample.
 #[test]
 fn an_independent_dds_peer_calls_calibrate() {
     let Some(py) = cyclone_python() else {
@@ -268,16 +268,16 @@ fn an_independent_dds_peer_calls_calibrate() {
     assert_eq!(v["apply_at"][0], serde_json::json!([true, ""]), "{all}");
     assert_eq!(
         v["calibrate"],
-        serde_json::json!([true, "calibrate: enter q = 4 (rule 13): takes effect at sample 200 (t = 0.1000 s)"]),
+        serde_json::json!([true, "calibrate: enter q = 4 (rule 16): takes effect at sample 200 (t = 0.1000 s)"]),
         "{all}"
     );
     assert!(
-        launch.contains("/pendubot/supervisor: parameter change #1 (calibrate: enter q = 4 (rule 13)) took effect at sample 200 "),
+        launch.contains("/pendubot/supervisor: parameter change #1 (calibrate: enter q = 4 (rule 16)) took effect at sample 200 "),
         "{all}"
     );
     let jumps = logged_jumps(&launch);
     let at = jumps.iter().position(|j| j.0 == "0.1000").unwrap_or_else(|| panic!("no jump at 0.1 s:\n{all}"));
-    assert_eq!((jumps[at].2, jumps[at].3), (4, 13), "{all}");
+    assert_eq!((jumps[at].2, jumps[at].3), (4, 16), "{all}");
     assert_eq!(at + 1, jumps.len(), "q = 4 for the rest of the run (T_calib = 7 s):\n{all}");
     assert!(launch.contains("final q = 4 (reset)"), "{all}");
 }

@@ -280,7 +280,7 @@ fn rules_keep_their_spec_numbers_on_the_wire() {
     assert_eq!(Rule::CalibrationDone.number(), 9);
     assert_eq!(Rule::from_number(0), None);
     assert_eq!(Rule::Starved.number(), 12);
-    assert_eq!(Rule::OperatorCalibrate.number(), 13);
+    assert_eq!(Rule::OperatorCalibrate.number(), 16);
     assert_eq!(Rule::describe_number(14), "unknown rule");
     assert!(serde_yaml::from_str::<Rule>("14").is_err());
 }

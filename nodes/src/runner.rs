@@ -1666,7 +1666,7 @@ impl Stage for SupervisorNode {
     fn apply(&mut self, c: &crate::params::LiveChange) {
         match c {
             crate::params::LiveChange::Supervisor(cfg) => self.stage.supervisor.cfg = *cfg,
-            // The `calibrate` service: this sample jumps to q = 4 (rule 13).
+            // The `calibrate` service: this sample jumps to q = 4 (rule 16).
             crate::params::LiveChange::Calibrate => self.stage.supervisor.request_calibration(),
             _ => {}
         }

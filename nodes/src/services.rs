@@ -3,7 +3,7 @@
 //!
 //! | service | node | type | effect |
 //! |---|---|---|---|
-//! | `~/calibrate` | supervisor | `std_srvs/srv/Trigger` | q = 4 (κ_0: rest, re-zero) by rule 13 |
+//! | `~/calibrate` | supervisor | `std_srvs/srv/Trigger` | q = 4 (κ_0: rest, re-zero) by rule 16 |
 //! | `~/hold` | plant (driver) | `std_srvs/srv/SetBool` | true: the safe torque whatever is sent; false: release |
 //! | `~/redesign` | each controller | `std_srvs/srv/Trigger` | catch laws recomputed off the loop, swapped |
 //! | `~/set_setpoint` | the controller computing nmpc | `pendubot_msgs/srv/SetSetpoint` | the NMPC's target |
@@ -156,7 +156,7 @@ impl crate::params::Extra for Operator {
         let mut any = false;
         any |= serve_all(&self.calibrate, "calibrate", &fqn, |_| {
             info!("{fqn}: calibrate requested (operator)");
-            let r = np.post_operator(LiveChange::Calibrate, None, "calibrate: enter q = 4 (rule 13)");
+            let r = np.post_operator(LiveChange::Calibrate, None, "calibrate: enter q = 4 (rule 16)");
             trigger(r, &fqn, "calibrate")
         });
         any |= serve_all(&self.hold, "hold", &fqn, |req| {

@@ -325,7 +325,7 @@ impl Rule {
             Self::Stuck => 10,
             Self::PathUpdate => 11,
             Self::Starved => 12,
-            Self::OperatorCalibrate => 13,
+            Self::OperatorCalibrate => 16,
         }
     }
     /// The rule of a SPEC number, if there is one.
@@ -419,9 +419,9 @@ pub struct Supervisor {
     steps_in_mode: u64,
     /// Whether `step` has run once (the first sample is τ = 0 of the initial mode).
     started: bool,
-    /// An operator's calibrate request, taken by the next `step` (rule 13).
+    /// An operator's calibrate request, taken by the next `step` (rule 16).
     calibrate_requested: bool,
-    /// In q = 4 entered by rule 13: the calibration runs to its end (only rule 9 applies).
+    /// In q = 4 entered by rule 16: the calibration runs to its end (only rule 9 applies).
     operator_reset: bool,
 }
 
@@ -440,7 +440,7 @@ impl Supervisor {
     }
 
     /// The operator's calibrate request (an input of the automaton, like the estimate): the
-    /// next `step` enters q = 4 by rule 13 (after rule 11, before every other mode rule) unless
+    /// next `step` enters q = 4 by rule 16 (after rule 11, before every other mode rule) unless
     /// q = 4 already, where the request is dropped (a calibration is under way). Several
     /// requests before a step are one. A calibration entered so runs to its end: until rule 9
     /// (τ > T_calib) no other rule applies, rule 11 included (SPEC's rule 4 would re-catch an

@@ -575,7 +575,7 @@ fn mode_law_mapping_for_every_q_and_p() {
     }
 }
 
-// ---- rule 13: the operator's calibrate request ----
+// ---- rule 16: the operator's calibrate request ----
 
 #[test]
 fn rule13_operator_calibrate_enters_reset_then_rule9_resumes_the_cycle() {
@@ -586,8 +586,8 @@ fn rule13_operator_calibrate_enters_reset_then_rule9_resumes_the_cycle() {
     s.request_calibration();
     s.request_calibration(); // several requests before a step are one
     assert!(s.calibration_requested());
-    // The very next sample jumps q = 3 → 4 by rule 13, whatever the energies say.
-    let j = expect_jump(&mut s, &inside, Mode::CatchUpright, Mode::Reset, 13);
+    // The very next sample jumps q = 3 → 4 by rule 16, whatever the energies say.
+    let j = expect_jump(&mut s, &inside, Mode::CatchUpright, Mode::Reset, 16);
     assert_eq!(j.rule, Rule::OperatorCalibrate);
     assert!(!s.calibration_requested());
     assert_eq!(s.law(), Law::Kappa0);
@@ -611,14 +611,14 @@ fn rule13_takes_priority_over_the_energy_rules_but_not_over_rule11() {
     // W_u < c_u would fire rule 4 from recovery: the request wins.
     let mut s = sup(Mode::Recovery, Path::FromRestUpright);
     s.request_calibration();
-    expect_jump(&mut s, &en(0.01, 10.0, 10.0, 10.0), Mode::Recovery, Mode::Reset, 13);
-    // Near A_ur: rule 11 updates p in the same sample, then rule 13 jumps q.
+    expect_jump(&mut s, &en(0.01, 10.0, 10.0, 10.0), Mode::Recovery, Mode::Reset, 16);
+    // Near A_ur: rule 11 updates p in the same sample, then rule 16 jumps q.
     let mut s = sup(Mode::ThrowUp, Path::FromRestUpright);
     s.request_calibration();
     let out = s.step(0.0, &en(10.0, 10.0, 0.01, 10.0));
     assert_eq!(out.path_jump.map(|j| j.rule), Some(Rule::PathUpdate));
-    let j = out.mode_jump.expect("rule 13");
-    assert_eq!((j.rule.number(), j.from, j.to), (13, Mode::ThrowUp, Mode::Reset));
+    let j = out.mode_jump.expect("rule 16");
+    assert_eq!((j.rule.number(), j.from, j.to), (16, Mode::ThrowUp, Mode::Reset));
     assert_eq!(s.path(), Path::FromUprightRest);
 }
 
