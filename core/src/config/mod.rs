@@ -246,6 +246,9 @@ pub struct ControllerConfig {
     /// Known measurement delay [s] the estimate is predicted over with the nominal model and
     /// the applied torques (rounded to whole samples); 0 (default): no prediction.
     pub delay_compensation: f64,
+    /// Re-swing to the upright from any state (q = 3, rules 13–15); absent (default): off, a
+    /// lost catch goes to recovery (rule 8).
+    pub reswing: Option<crate::laws::reswing::ReswingConfig>,
 }
 
 impl Default for ControllerConfig {
@@ -264,6 +267,7 @@ impl Default for ControllerConfig {
             catch_law: CatchLaw::default(),
             nmpc: None,
             delay_compensation: 0.0,
+            reswing: None,
         }
     }
 }
@@ -316,6 +320,9 @@ impl ControllerConfig {
                 format!("{prefix}.delay_compensation"),
                 format!("{d}: expected a delay of 0 ..= 0.5 s"),
             ));
+        }
+        if let Some(r) = &self.reswing {
+            r.validate(&format!("{prefix}.reswing"))?;
         }
         Ok(())
     }

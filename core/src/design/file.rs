@@ -485,6 +485,10 @@ impl Design {
                 CatchLaw::KappaU => None,
                 CatchLaw::Nmpc => Some(MpcLaw::upright(params, nmpc_config(c, limit), ts)),
             },
+            reswing: c
+                .reswing
+                .as_ref()
+                .map(|r| crate::laws::reswing::Reswing::new(params, r, ts, limit)),
         }
     }
 
@@ -504,8 +508,9 @@ impl Design {
         let limit = scenario.plant.hardware.torque_limit;
         let laws = self.law_set(&params, c, scenario.ts, limit);
         let sup_cfg = c.supervisor.unwrap_or(self.supervisor);
-        let supervisor =
+        let mut supervisor =
             Supervisor::new(sup_cfg, scenario.ts, scenario.initial.q, scenario.initial.p);
+        supervisor.set_reswing(c.reswing.map(|r| r.timeout));
         let observer = c
             .observer
             .build_with(&params, scenario.ts, self.observer_velocity_limit);

@@ -5,6 +5,7 @@ pub mod lqr;
 pub mod mpc;
 pub mod pfl;
 pub mod reset;
+pub mod reswing;
 pub mod set;
 pub mod throw;
 
@@ -28,6 +29,8 @@ pub enum Law {
     Kappa0,
     /// The NMPC catch at the upright ([`mpc`]); replaces κ_u when `controller.catch_law: nmpc`.
     Mpc,
+    /// The re-swing to the upright from any state (q = 3, [`reswing`]; `controller.reswing`).
+    Reswing,
 }
 
 impl From<Law> for &'static str {
@@ -63,8 +66,8 @@ mod tests {
 }
 
 impl Law {
-    /// Every law, the optional ones ([`Law::Mpc`], last) included.
-    pub const EVERY: [Law; 8] = [
+    /// Every law, the optional ones ([`Law::Mpc`], [`Law::Reswing`], last) included.
+    pub const EVERY: [Law; 9] = [
         Law::KappaU,
         Law::KappaR,
         Law::KappaE,
@@ -73,6 +76,7 @@ impl Law {
         Law::Throw(ThrowKind::Up),
         Law::Kappa0,
         Law::Mpc,
+        Law::Reswing,
     ];
     /// The laws of seed 002's hybrid controller, which every controller graph must serve: all
     /// but the optional last one.
@@ -97,6 +101,7 @@ impl Law {
             Self::Throw(k) => k.name(),
             Self::Kappa0 => "kappa_0",
             Self::Mpc => "nmpc",
+            Self::Reswing => "nmpc_reswing",
         }
     }
 }

@@ -2,6 +2,7 @@
 
 use super::lqr::Lqr;
 use super::mpc::MpcLaw;
+use super::reswing::Reswing;
 use super::throw::{Throw, ThrowKind};
 use super::{energy_removal, reset::reset_torque, Law};
 use crate::model::State;
@@ -15,6 +16,9 @@ pub struct LawSet {
     pub throws: [Throw; 3],
     /// The NMPC catch ([`Law::Mpc`]); when absent that law falls back to κ_u.
     pub mpc: Option<MpcLaw>,
+    /// The re-swing NMPC ([`Law::Reswing`], `controller.reswing`); when absent that law falls
+    /// back to κ_e.
+    pub reswing: Option<Reswing>,
 }
 
 impl LawSet {
@@ -35,6 +39,11 @@ impl LawSet {
                     m.enter(x, limit);
                 }
             }
+            Law::Reswing => {
+                if let Some(r) = self.reswing.as_mut() {
+                    r.enter(x, limit);
+                }
+            }
             _ => {}
         }
     }
@@ -52,6 +61,10 @@ impl LawSet {
             Law::Mpc => match self.mpc.as_ref() {
                 Some(m) if m.target() != crate::mpc::Target::upright() => m.target().u_ref,
                 _ => self.catch_upright.torque(x),
+            },
+            Law::Reswing => match self.reswing.as_ref() {
+                Some(r) => r.predict(),
+                None => energy_removal(self.energy_removal_gain, x),
             },
         }
     }
@@ -80,6 +93,12 @@ impl LawSet {
                     })
                 }
                 None => self.catch_upright.torque(x),
+            },
+            // Before the first plan of a delayed planner: no torque (the arm moves freely
+            // for the planning latency).
+            Law::Reswing => match self.reswing.as_mut() {
+                Some(r) => r.torque(x, |_| 0.0),
+                None => energy_removal(self.energy_removal_gain, x),
             },
         }
     }

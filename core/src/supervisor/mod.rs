@@ -9,6 +9,9 @@
 //! 2. at most one jump of q, the first applicable in the order
 //!    **4, 2, 1, 3, 8, 6, 5, 7, 10, 9** — catches (→ −3, → −2) outrank throws, throws outrank
 //!    hysteresis exits and timeouts, and the stuck detector / calibration end come last.
+//!    With the re-swing on (`controller.reswing`) rule 13 stands just before 8 (and so
+//!    replaces it), 14 and 15 just before 7 (14 replaces it): **4, 2, 1, 3, 13, 8, 6, 5, 14, 15,
+//!    7, 10, 9**; rule 1 does not fire in q = 3 (the re-swing passes near A_ur / A_ru).
 //!
 //! The timer τ is reset at every jump, p-only jumps included: τ = 0 at the sample of the jump,
 //! n·Ts n samples later, so a timer rule `τ > T` fires at the first sample with n·Ts > T.
@@ -38,16 +41,20 @@ pub enum Mode {
     ThrowUp,
     /// q = 4: reset / calibration (κ_0).
     Reset,
+    /// q = 3: re-swing to the upright from any state (the re-swing NMPC); only with
+    /// `controller.reswing` (rules 13–15).
+    Reswing,
 }
 
 impl Mode {
-    pub const ALL: [Mode; 6] = [
+    pub const ALL: [Mode; 7] = [
         Mode::CatchUpright,
         Mode::CatchRest,
         Mode::Recovery,
         Mode::ThrowDown,
         Mode::ThrowUp,
         Mode::Reset,
+        Mode::Reswing,
     ];
     /// The seed's integer code.
     pub fn q(self) -> i8 {
@@ -58,6 +65,7 @@ impl Mode {
             Self::ThrowDown => 1,
             Self::ThrowUp => 2,
             Self::Reset => 4,
+            Self::Reswing => 3,
         }
     }
     pub fn name(self) -> &'static str {
@@ -68,6 +76,7 @@ impl Mode {
             Self::ThrowDown => "throw_down",
             Self::ThrowUp => "throw_up",
             Self::Reset => "reset",
+            Self::Reswing => "reswing",
         }
     }
     /// The law this mode applies on path `p`.
@@ -79,6 +88,7 @@ impl Mode {
             (Self::ThrowDown, path) => Law::Throw(path.throw_down()),
             (Self::ThrowUp, _) => Law::Throw(ThrowKind::Up),
             (Self::Reset, _) => Law::Kappa0,
+            (Self::Reswing, _) => Law::Reswing,
         }
     }
 }
@@ -88,7 +98,7 @@ impl TryFrom<i8> for Mode {
     fn try_from(q: i8) -> Result<Self, ConfigError> {
         Mode::ALL.into_iter().find(|m| m.q() == q).ok_or_else(|| {
             ConfigError::value(format!(
-                "q = {q} is not a logic mode (expected one of -3, -2, 0, 1, 2, 4)"
+                "q = {q} is not a logic mode (expected one of -3, -2, 0, 1, 2, 3, 4)"
             ))
         })
     }
@@ -284,13 +294,20 @@ pub enum Rule {
     /// samples): the active catch or throw is abandoned for the recovery mode (κ_e), from
     /// which the ordinary rules catch again (rule 4 at once if the arm is still upright).
     Starved,
+    /// 13: W_u > c_u_exit with the re-swing on (`controller.reswing`): the upright catch is
+    /// lost, re-swing to the upright from where the arm is (q = 3) instead of rule 8.
+    LostUprightReswing,
+    /// 14: the throw-up timer expired with the re-swing on: re-swing (q = 3) instead of rule 7.
+    ThrowUpReswing,
+    /// 15: the re-swing timer (`controller.reswing.timeout`) expired: recovery (κ_e).
+    ReswingTimeout,
 }
 
 /// A gap of at least this long without an estimate is a starved loop (rule 12) [s].
 pub const STARVED_S: f64 = 0.1;
 
 impl Rule {
-    pub const ALL: [Rule; 12] = [
+    pub const ALL: [Rule; 15] = [
         Rule::NearUnstableThrowDown,
         Rule::CatchAtRest,
         Rule::SettledThrowUp,
@@ -303,6 +320,9 @@ impl Rule {
         Rule::Stuck,
         Rule::PathUpdate,
         Rule::Starved,
+        Rule::LostUprightReswing,
+        Rule::ThrowUpReswing,
+        Rule::ReswingTimeout,
     ];
     /// The SPEC's rule number (1..=11; 12 is the starved-loop fault of real time), as reports and messages carry it.
     pub fn number(self) -> u8 {
@@ -319,6 +339,9 @@ impl Rule {
             Self::Stuck => 10,
             Self::PathUpdate => 11,
             Self::Starved => 12,
+            Self::LostUprightReswing => 13,
+            Self::ThrowUpReswing => 14,
+            Self::ReswingTimeout => 15,
         }
     }
     /// The rule of a SPEC number, if there is one.
@@ -339,6 +362,9 @@ impl Rule {
             Self::Stuck => "stuck: no progress for T_reset, recalibrate",
             Self::PathUpdate => "path update near A_ur / A_ru",
             Self::Starved => "starved: no estimate for the loop, recover",
+            Self::LostUprightReswing => "W_u > c_u_exit: lost the upright catch, re-swing",
+            Self::ThrowUpReswing => "throw-up timer expired: re-swing",
+            Self::ReswingTimeout => "re-swing timer expired: recover",
         }
     }
     /// Description of a rule number from a report or message ("unknown rule" for others).
@@ -350,7 +376,7 @@ impl Rule {
 impl TryFrom<u8> for Rule {
     type Error = ConfigError;
     fn try_from(n: u8) -> Result<Self, ConfigError> {
-        Rule::from_number(n).ok_or_else(|| ConfigError::value(format!("rule {n}: expected 1..=12")))
+        Rule::from_number(n).ok_or_else(|| ConfigError::value(format!("rule {n}: expected 1..=15")))
     }
 }
 
@@ -411,6 +437,8 @@ pub struct Supervisor {
     steps_in_mode: u64,
     /// Whether `step` has run once (the first sample is τ = 0 of the initial mode).
     started: bool,
+    /// Re-swing on (`controller.reswing`): its timeout [s] (rules 13–15); None: off.
+    reswing: Option<f64>,
 }
 
 impl Supervisor {
@@ -422,7 +450,16 @@ impl Supervisor {
             p: p0,
             steps_in_mode: 0,
             started: false,
+            reswing: None,
         }
+    }
+    /// Turns the re-swing (q = 3, rules 13–15) on with its timeout [s], or off (None).
+    pub fn set_reswing(&mut self, timeout: Option<f64>) {
+        self.reswing = timeout;
+    }
+    /// The re-swing timeout, when the re-swing is on.
+    pub fn reswing(&self) -> Option<f64> {
+        self.reswing
     }
     pub fn mode(&self) -> Mode {
         self.q
@@ -455,6 +492,8 @@ impl Supervisor {
         let t = &self.cfg.timers;
         let near_ur = e.w_ur < c.c_ur_to_r;
         let near_ru = e.w_ru < c.c_ru_to_r;
+        let reswing = self.reswing.is_some();
+        let t_reswing = self.reswing.unwrap_or(f64::INFINITY);
         let throw_down_limit = match p {
             Path::FromUprightRest => t.t_ur_to_r,
             Path::FromRestUpright => t.t_ru_to_r,
@@ -472,13 +511,18 @@ impl Supervisor {
             ),
             (
                 Rule::NearUnstableThrowDown,
-                q != ThrowDown && (near_ur || near_ru),
+                !matches!(q, ThrowDown | Reswing) && (near_ur || near_ru),
                 ThrowDown,
             ),
             (
                 Rule::SettledThrowUp,
                 q == CatchRest && e.w_r < c.c_r_to_u,
                 ThrowUp,
+            ),
+            (
+                Rule::LostUprightReswing,
+                reswing && q == CatchUpright && e.w_u > c.c_u_exit,
+                Reswing,
             ),
             (
                 Rule::LostUprightCatch,
@@ -493,6 +537,16 @@ impl Supervisor {
             (
                 Rule::ThrowDownTimeout,
                 q == ThrowDown && tau > throw_down_limit,
+                Recovery,
+            ),
+            (
+                Rule::ThrowUpReswing,
+                reswing && q == ThrowUp && tau > t.t_r_to_u,
+                Reswing,
+            ),
+            (
+                Rule::ReswingTimeout,
+                q == Reswing && tau > t_reswing,
                 Recovery,
             ),
             (
