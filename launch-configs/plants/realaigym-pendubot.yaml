@@ -37,3 +37,9 @@ controller:
     thresholds: { c_u: 0.04, c_u_exit: 0.5, c_r: 3.0, c_r_exit: 6.0, c_r_to_u: 0.3, c_ur_to_r: 0.1, c_ru_to_r: 0.1 }
     timers: { t_r_to_u: 1.97, t_ur_to_r: 2.0, t_ru_to_r: 2.0, t_reset: 8.0, t_calib: 7.0 }
   design: ../designs/realaigym-pendubot.design.yaml
+  # --- R1 (issue 10, perturbations): re-swing from any state. A pulse that knocks the arm out
+  # of the upright catch (or a throw up that misses) no longer goes to recovery → rest catch →
+  # throw (5–8 s here): q = 3 swings it straight back with the NMPC (seed 004's swing/balance
+  # weights, 1 s horizon, no φ1 bounds), rule 4 hands over to κ_u below W_u = 0.4 J, and the
+  # re-swing gives up after 8 s (rule 15). docs/reliability.md has the figures.
+  reswing: { timeout: 8.0, catch_threshold: 0.4 }

@@ -510,7 +510,7 @@ impl Design {
         let sup_cfg = c.supervisor.unwrap_or(self.supervisor);
         let mut supervisor =
             Supervisor::new(sup_cfg, scenario.ts, scenario.initial.q, scenario.initial.p);
-        supervisor.set_reswing(c.reswing.map(|r| r.timeout));
+        supervisor.set_reswing(c.reswing.map(|r| r.rules()));
         let observer = c
             .observer
             .build_with(&params, scenario.ts, self.observer_velocity_limit);

@@ -29,6 +29,8 @@ use serde::{Deserialize, Serialize};
 pub struct ReswingConfig {
     /// Longest re-swing before rule 15 gives up (back to recovery) [s].
     pub timeout: f64,
+    /// Rule 4 from q = 3 catches at W_u below this (or c_u if larger) [J].
+    pub catch_threshold: f64,
     /// Loop samples a plan takes to come back (the planning latency modelled offline).
     pub latency_samples: u32,
     /// The NMPC of the re-swing (default [`ReswingConfig::default_nmpc`]); its torque limit is
@@ -39,7 +41,8 @@ pub struct ReswingConfig {
 impl Default for ReswingConfig {
     fn default() -> Self {
         Self {
-            timeout: 4.0,
+            timeout: 8.0,
+            catch_threshold: 0.2,
             latency_samples: 0,
             nmpc: None,
         }
@@ -67,7 +70,22 @@ impl ReswingConfig {
         cfg
     }
 
+    /// What the supervisor needs of it.
+    pub fn rules(&self) -> crate::supervisor::ReswingRules {
+        crate::supervisor::ReswingRules {
+            timeout: self.timeout,
+            c_catch: self.catch_threshold,
+        }
+    }
+
     pub fn validate(&self, prefix: &str) -> Result<(), ConfigError> {
+        let c = self.catch_threshold;
+        if !(c.is_finite() && c > 0.0 && c <= 100.0) {
+            return Err(ConfigError {
+                path: format!("{prefix}.catch_threshold"),
+                message: format!("{c}: expected an energy > 0 and <= 100 J"),
+            });
+        }
         let t = self.timeout;
         if !(t.is_finite() && t > 0.0 && t <= 3600.0) {
             return Err(ConfigError {

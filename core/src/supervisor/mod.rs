@@ -437,8 +437,18 @@ pub struct Supervisor {
     steps_in_mode: u64,
     /// Whether `step` has run once (the first sample is τ = 0 of the initial mode).
     started: bool,
-    /// Re-swing on (`controller.reswing`): its timeout [s] (rules 13–15); None: off.
-    reswing: Option<f64>,
+    /// Re-swing on (`controller.reswing`, rules 13–15); None: off.
+    reswing: Option<ReswingRules>,
+}
+
+/// The supervisor's part of `controller.reswing`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReswingRules {
+    /// Rule 15: the re-swing gives up after this long [s].
+    pub timeout: f64,
+    /// Rule 4 in q = 3 catches at W_u < max(c_u, this) [J]: the re-swing NMPC brings the arm
+    /// near the upright, where the catch κ_u takes over sooner than from a throw.
+    pub c_catch: f64,
 }
 
 impl Supervisor {
@@ -453,12 +463,12 @@ impl Supervisor {
             reswing: None,
         }
     }
-    /// Turns the re-swing (q = 3, rules 13–15) on with its timeout [s], or off (None).
-    pub fn set_reswing(&mut self, timeout: Option<f64>) {
-        self.reswing = timeout;
+    /// Turns the re-swing (q = 3, rules 13–15) on, or off (None).
+    pub fn set_reswing(&mut self, rules: Option<ReswingRules>) {
+        self.reswing = rules;
     }
-    /// The re-swing timeout, when the re-swing is on.
-    pub fn reswing(&self) -> Option<f64> {
+    /// The re-swing rules, when the re-swing is on.
+    pub fn reswing(&self) -> Option<ReswingRules> {
         self.reswing
     }
     pub fn mode(&self) -> Mode {
@@ -493,7 +503,11 @@ impl Supervisor {
         let near_ur = e.w_ur < c.c_ur_to_r;
         let near_ru = e.w_ru < c.c_ru_to_r;
         let reswing = self.reswing.is_some();
-        let t_reswing = self.reswing.unwrap_or(f64::INFINITY);
+        let t_reswing = self.reswing.map_or(f64::INFINITY, |r| r.timeout);
+        let c_catch = match (q, self.reswing) {
+            (Reswing, Some(r)) => c.c_u.max(r.c_catch),
+            _ => c.c_u,
+        };
         let throw_down_limit = match p {
             Path::FromUprightRest => t.t_ur_to_r,
             Path::FromRestUpright => t.t_ru_to_r,
@@ -501,7 +515,7 @@ impl Supervisor {
         let candidates = [
             (
                 Rule::CatchAtUpright,
-                q != CatchUpright && e.w_u < c.c_u,
+                q != CatchUpright && e.w_u < c_catch,
                 CatchUpright,
             ),
             (
