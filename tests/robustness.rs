@@ -118,3 +118,67 @@ fn bad_arguments_are_named() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--ts"), "{err}");
 }
+
+/// A scenario on the benchmark pendubot (its plant file's plant and controller, measured
+/// velocities) starting from `state` in logic mode `q`, optionally without the re-swing.
+fn knocked_scenario(dir: &std::path::Path, tag: &str, state: [f64; 4], q: i64, reswing: bool) -> String {
+    let root = repo_root();
+    let text = std::fs::read_to_string(root.join("launch-configs/plants/realaigym-pendubot.yaml")).unwrap();
+    let mut pf: serde_yaml::Value = serde_yaml::from_str(&text).unwrap();
+    let design = root
+        .join("launch-configs/designs/realaigym-pendubot.design.yaml")
+        .canonicalize()
+        .unwrap();
+    let ctrl = pf["controller"].as_mapping_mut().unwrap();
+    ctrl.insert("design".into(), design.display().to_string().into());
+    assert!(ctrl.contains_key("reswing"), "the benchmark plant re-swings");
+    if !reswing {
+        ctrl.remove("reswing");
+    }
+    let mut plant = pf["plant"].clone();
+    plant["sensing"] = serde_yaml::from_str("{ measured_velocity: true }").unwrap();
+    let scenario = serde_yaml::to_string(&serde_json::json!({
+        "name": format!("knocked-{tag}"),
+        "description": "knocked out of the upright catch",
+        "duration": 3.0,
+        "ts": 0.002,
+        "initial": { "state": state, "q": q, "p": 1 },
+    }))
+    .unwrap();
+    let mut s: serde_yaml::Value = serde_yaml::from_str(&scenario).unwrap();
+    s["plant"] = plant;
+    s["controller"] = pf["controller"].clone();
+    let path = dir.join(format!("{tag}.yaml"));
+    std::fs::write(&path, serde_yaml::to_string(&s).unwrap()).unwrap();
+    path.display().to_string()
+}
+
+/// The re-swing (controller.reswing, q = 3, rules 13/4): knocked out of the upright catch by a
+/// pulse, the benchmark pendubot is back in the catch within 1.5 s and held; without the
+/// re-swing (recovery → rest catch → throw) the same states are not caught in 3 s.
+#[test]
+fn knocked_out_of_the_catch_the_reswing_catches_within_1_5_s() {
+    let dir = scratch_dir("reswing");
+    let knocks: [[f64; 4]; 4] = [
+        [0.4, 5.0, -0.8, -8.0],
+        [-1.0, -6.0, 2.0, 10.0],
+        [2.0, 3.0, -1.0, 4.0],
+        [0.0, 0.0, 0.0, 15.0],
+    ];
+    for (i, x) in knocks.iter().enumerate() {
+        // Started in the catch (q = −3): rule 13 fires at once, then rule 4 catches.
+        let p = knocked_scenario(&dir, &format!("on{i}"), *x, -3, true);
+        let (v, out) = pendubot_json(&["sim", &p, "--json", "--no-output"]);
+        assert!(out.status.success(), "{v}");
+        let jumps = mode_jumps(&v);
+        assert_eq!(jumps.first().map(|j| (j.0, j.1, j.2)), Some((-3, 3, 13)), "{x:?}: {jumps:?}");
+        assert_eq!(jumps.last().map(|j| (j.0, j.1, j.2)), Some((3, -3, 4)), "{x:?}: {jumps:?}");
+        assert_eq!(v["caught"], true, "{x:?}: {v}");
+        let t = v["catch_time_s"].as_f64().unwrap();
+        assert!(t < 1.5, "{x:?}: caught at {t} s");
+        let off = knocked_scenario(&dir, &format!("off{i}"), *x, 0, false);
+        let (v, out) = pendubot_json(&["sim", &off, "--json", "--no-output"]);
+        assert!(out.status.success(), "{v}");
+        assert_eq!(v["caught"], false, "{x:?} without the re-swing: {v}");
+    }
+}

@@ -267,7 +267,8 @@ fn throws_have_one_vocabulary() {
 #[test]
 fn rules_keep_their_spec_numbers_on_the_wire() {
     let numbers: Vec<u8> = Rule::ALL.iter().map(|r| r.number()).collect();
-    assert_eq!(numbers, (1..=12).collect::<Vec<u8>>());
+    // 13–15: the re-swing (controller.reswing).
+    assert_eq!(numbers, (1..=15).collect::<Vec<u8>>());
     for r in Rule::ALL {
         assert_eq!(Rule::from_number(r.number()), Some(r));
         assert_eq!(

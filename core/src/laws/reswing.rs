@@ -19,6 +19,7 @@
 
 use super::mpc::{MpcLaw, MpcSolver};
 use crate::error::ConfigError;
+use crate::model::integrate::rk4_step;
 use crate::model::{Params, State};
 use crate::mpc::{NmpcConfig, Target};
 use serde::{Deserialize, Serialize};
@@ -117,6 +118,10 @@ pub struct Reswing {
 struct Delayed {
     solver: MpcSolver,
     latency: u32,
+    params: Params,
+    ts: f64,
+    /// The torque this law answered last (held over the latency by the prediction).
+    last_u: f64,
     /// A plan in flight and the samples left until it is handed back.
     in_flight: Option<(super::mpc::MpcPlan, u32)>,
 }
@@ -136,6 +141,9 @@ impl Clone for Reswing {
             law.detach().map(|solver| Delayed {
                 solver,
                 latency: d.latency,
+                params: d.params,
+                ts: d.ts,
+                last_u: 0.0,
                 in_flight: None,
             })
         });
@@ -150,6 +158,9 @@ impl Reswing {
             law.detach().map(|solver| Delayed {
                 solver,
                 latency: cfg.latency_samples,
+                params: *params,
+                ts,
+                last_u: 0.0,
                 in_flight: None,
             })
         } else {
@@ -161,6 +172,7 @@ impl Reswing {
     pub fn enter(&mut self, x: &State, limit: f64) {
         if let Some(d) = self.delayed.as_mut() {
             d.in_flight = None;
+            d.last_u = 0.0;
         }
         self.law.enter(x, limit);
         // The entry's request was asked at this sample, before its torque: back `latency`
@@ -174,7 +186,15 @@ impl Reswing {
         let Some(d) = self.delayed.as_mut() else {
             return;
         };
-        if let Some(req) = self.law.take_request() {
+        if let Some(mut req) = self.law.take_request() {
+            // Causal: the plan is for the state `latency` samples ahead (when it will be back),
+            // predicted with the nominal model and the last torque held; the law answers from
+            // that sample on with the plan plus its feedback on the deviation.
+            let ahead = d.latency;
+            for _ in 0..ahead {
+                req.x = rk4_step(&d.params, &req.x, d.last_u, [0.0; 2], d.ts);
+            }
+            req.sample += ahead as u64;
             let plan = d.solver.solve(&req);
             d.solver.prepare();
             d.in_flight = Some((plan, d.latency - early));
@@ -195,6 +215,9 @@ impl Reswing {
             }
         }
         let u = self.law.torque_or(x, fallback);
+        if let Some(d) = self.delayed.as_mut() {
+            d.last_u = u;
+        }
         // A request of this sample (asked before its torque was answered) is checked from
         // the next sample on: one sample of its latency has passed by then.
         self.pump(1);

@@ -531,8 +531,9 @@ fn mode_codes_round_trip_and_reject_invalid() {
         assert_eq!(i8::from(m), m.q());
     }
     let codes: Vec<i8> = Mode::ALL.iter().map(|m| m.q()).collect();
-    assert_eq!(codes, vec![-3, -2, 0, 1, 2, 4]);
-    for bad in [i8::MIN, -4, -1, 3, 5, i8::MAX] {
+    // q = 3 is the re-swing (controller.reswing, rules 13–15).
+    assert_eq!(codes, vec![-3, -2, 0, 1, 2, 4, 3]);
+    for bad in [i8::MIN, -4, -1, 5, i8::MAX] {
         assert!(Mode::try_from(bad).is_err(), "q = {bad}");
     }
 }
@@ -566,6 +567,7 @@ fn mode_law_mapping_for_every_q_and_p() {
         ),
         (2, Throw(ThrowKind::Up), Throw(ThrowKind::Up)),
         (4, Kappa0, Kappa0),
+        (3, Reswing, Reswing),
     ];
     for (q, l1, l2) in expect {
         let m = Mode::try_from(q).unwrap();
@@ -573,4 +575,68 @@ fn mode_law_mapping_for_every_q_and_p() {
         assert_eq!(m.law(Path::FromRestUpright), l2, "q = {q}, p = 2");
         assert_eq!(sup(m, Path::FromRestUpright).law(), l2);
     }
+}
+
+// ---- the re-swing (controller.reswing): q = 3, rules 13–15 ----
+
+fn sup_reswing(q: Mode) -> Supervisor {
+    let mut s = sup(q, Path::FromUprightRest);
+    s.set_reswing(Some(ReswingRules {
+        timeout: 3.0,
+        c_catch: 0.4,
+    }));
+    s
+}
+
+#[test]
+fn rule13_lost_upright_catch_reswings_instead_of_rule8() {
+    let mut s = sup_reswing(Mode::CatchUpright);
+    // W_u just at c_u_exit: no jump; above it: rule 13 to q = 3 (not rule 8 to recovery).
+    hold(&mut s, &en(0.55, 10.0, 10.0, 10.0), 5);
+    expect_jump(&mut s, &en(0.6, 10.0, 10.0, 10.0), Mode::CatchUpright, Mode::Reswing, 13);
+    assert_eq!(s.law(), Law::Reswing);
+    // Off: rule 8 as before.
+    let mut s = sup(Mode::CatchUpright, Path::FromUprightRest);
+    expect_jump(&mut s, &en(0.6, 10.0, 10.0, 10.0), Mode::CatchUpright, Mode::Recovery, 8);
+}
+
+#[test]
+fn rule14_missed_throw_up_reswings_instead_of_rule7() {
+    let mut s = sup_reswing(Mode::ThrowUp);
+    expect_timeout(&mut s, &FAR, Timers::default().t_r_to_u, Mode::Reswing, 14);
+}
+
+#[test]
+fn rule15_reswing_timeout_goes_to_recovery() {
+    let mut s = sup_reswing(Mode::Reswing);
+    expect_timeout(&mut s, &FAR, 3.0, Mode::Recovery, 15);
+}
+
+#[test]
+fn rule4_from_reswing_catches_at_its_own_threshold() {
+    // Above max(c_u, c_catch) = 0.4: no catch; below: rule 4 to the upright catch.
+    let mut s = sup_reswing(Mode::Reswing);
+    hold(&mut s, &en(0.41, 10.0, 10.0, 10.0), 20);
+    expect_jump(&mut s, &en(0.39, 10.0, 10.0, 10.0), Mode::Reswing, Mode::CatchUpright, 4);
+    // Elsewhere rule 4 keeps c_u (0.08): recovery at W_u = 0.39 does not catch.
+    let mut s = sup_reswing(Mode::Recovery);
+    hold(&mut s, &en(0.39, 10.0, 10.0, 10.0), 20);
+    expect_jump(&mut s, &en(0.07, 10.0, 10.0, 10.0), Mode::Recovery, Mode::CatchUpright, 4);
+}
+
+#[test]
+fn reswing_passes_near_a_ur_and_a_ru_without_throwing_down_nor_catching_at_rest() {
+    // Rules 1 and 2 do not interrupt the re-swing (it swings through A_ur / A_ru and low W_r).
+    let mut s = sup_reswing(Mode::Reswing);
+    hold(&mut s, &en(10.0, 0.05, 0.01, 10.0), 20);
+    let mut s = sup_reswing(Mode::Reswing);
+    hold(&mut s, &en(10.0, 10.0, 10.0, 10.0), 1);
+    // Near A_ru only the path follows (rule 11), q stays.
+    let out = s.step(0.5, &en(10.0, 10.0, 10.0, 0.01));
+    assert_eq!(out.mode_jump, None);
+    assert_eq!(out.path_jump.map(|j| j.rule.number()), Some(11));
+    hold(&mut s, &en(10.0, 10.0, 10.0, 0.01), 20);
+    // The starved-loop fault abandons it like any catch or throw (rule 12).
+    let j = s.starve(2.0).expect("rule 12");
+    assert_eq!((j.from, j.to, j.rule.number()), (Mode::Reswing, Mode::Recovery, 12));
 }
