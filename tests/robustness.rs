@@ -100,7 +100,10 @@ fn reduced_protocol_on_the_benchmark_pendubot() {
     // The 20 ms prediction of the estimate (controller.delay_compensation) holds every delay
     // level of the measured feed (0.799 overall measured here).
     assert_eq!(get("delay"), 1.0);
-    assert!(measured.2 >= 0.75, "overall {}", measured.2);
+    // The re-swing (controller.reswing, q = 3) re-catches the arm after the pulses: 6 of 6
+    // profiles here (0.957 overall measured); at most one may fail.
+    assert!(get("perturbation") >= 5.0 / 6.0 - 1e-9, "perturbation {}", get("perturbation"));
+    assert!(measured.2 >= 0.9, "overall {}", measured.2);
     // Seeded: the same command gives the same scores and the same failed runs.
     let (again, _) = pendubot_json(&args);
     assert_eq!(scores(&again), s);
