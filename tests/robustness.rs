@@ -180,8 +180,9 @@ fn knocked_out_of_the_catch_the_reswing_catches_within_1_5_s() {
         let t = v["catch_time_s"].as_f64().unwrap();
         assert!(t < 1.5, "{x:?}: caught at {t} s");
         let off = knocked_scenario(&dir, &format!("off{i}"), *x, 0, false);
-        let (v, out) = pendubot_json(&["sim", &off, "--json", "--no-output"]);
-        assert!(out.status.success(), "{v}");
+        // (`pendubot sim` exits non-zero when the run ends uncaught.)
+        let (v, _) = pendubot_json(&["sim", &off, "--json", "--no-output"]);
         assert_eq!(v["caught"], false, "{x:?} without the re-swing: {v}");
+        assert!(mode_jumps(&v).iter().all(|j| j.1 != 3), "{x:?}: {v}");
     }
 }

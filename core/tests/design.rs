@@ -281,8 +281,10 @@ fn rules_keep_their_spec_numbers_on_the_wire() {
     assert_eq!(Rule::CalibrationDone.number(), 9);
     assert_eq!(Rule::from_number(0), None);
     assert_eq!(Rule::Starved.number(), 12);
-    assert_eq!(Rule::describe_number(13), "unknown rule");
-    assert!(serde_yaml::from_str::<Rule>("13").is_err());
+    assert_eq!(Rule::LostUprightReswing.number(), 13);
+    assert_eq!(Rule::ReswingTimeout.number(), 15);
+    assert_eq!(Rule::describe_number(16), "unknown rule");
+    assert!(serde_yaml::from_str::<Rule>("16").is_err());
 }
 
 #[test]
