@@ -241,13 +241,14 @@ fn unknown_keys_are_rejected() {
 
 #[test]
 fn invalid_logic_mode_is_rejected_with_the_valid_codes() {
-    let yaml = "name: t\nduration: 1.0\ninitial: { state: [3.1, 0, 0, 0], q: 3 }\n";
-    let e = serde_yaml::from_str::<Scenario>(yaml).expect_err("q = 3 is not a mode");
+    // (q = 3 is the re-swing of `controller.reswing` since R1.)
+    let yaml = "name: t\nduration: 1.0\ninitial: { state: [3.1, 0, 0, 0], q: 5 }\n";
+    let e = serde_yaml::from_str::<Scenario>(yaml).expect_err("q = 5 is not a mode");
     let msg = e.to_string();
-    for code in ["-3", "-2", "0", "1", "2", "4"] {
+    for code in ["-3", "-2", "0", "1", "2", "3", "4"] {
         assert!(msg.contains(code), "message does not list {code}: {msg}");
     }
-    assert!(msg.contains("-3, -2, 0, 1, 2, 4"), "{msg}");
+    assert!(msg.contains("-3, -2, 0, 1, 2, 3, 4"), "{msg}");
     // Valid codes parse.
     let yaml = "name: t\nduration: 1.0\ninitial: { state: [3.1, 0, 0, 0], q: -2, p: 2 }\n";
     let s: Scenario = serde_yaml::from_str(yaml).unwrap();
@@ -256,4 +257,26 @@ fn invalid_logic_mode_is_rejected_with_the_valid_codes() {
     // Bad path code.
     let yaml = "name: t\nduration: 1.0\ninitial: { state: [3.1, 0, 0, 0], p: 3 }\n";
     assert!(serde_yaml::from_str::<Scenario>(yaml).is_err());
+}
+
+#[test]
+fn reswing_keys_are_validated_at_their_path() {
+    let with = |r: &str| format!("{MINIMAL}controller: {{ reswing: {r} }}\n");
+    let s: Scenario = serde_yaml::from_str(&with("{}")).unwrap();
+    assert_eq!(s.validate(), Ok(()));
+    let r = s.controller.reswing.expect("reswing on");
+    assert_eq!((r.timeout, r.catch_threshold, r.latency_samples), (8.0, 0.2, 0));
+    for (bad, path) in [
+        ("{ timeout: 0.0 }", "controller.reswing.timeout"),
+        ("{ timeout: .nan }", "controller.reswing.timeout"),
+        ("{ catch_threshold: -0.1 }", "controller.reswing.catch_threshold"),
+        ("{ latency_samples: 1001 }", "controller.reswing.latency_samples"),
+        ("{ nmpc: { horizon: 1 } }", "controller.reswing.nmpc.horizon"),
+    ] {
+        let s: Scenario = serde_yaml::from_str(&with(bad)).unwrap();
+        assert_eq!(s.validate().unwrap_err().path, path, "{bad}");
+    }
+    assert!(serde_yaml::from_str::<Scenario>(&with("{ timout: 1.0 }")).is_err());
+    // Absent: off.
+    assert_eq!(serde_yaml::from_str::<Scenario>(MINIMAL).unwrap().controller.reswing, None);
 }
