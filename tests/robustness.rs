@@ -100,7 +100,10 @@ fn reduced_protocol_on_the_benchmark_pendubot() {
     // The 20 ms prediction of the estimate (controller.delay_compensation) holds every delay
     // level of the measured feed (0.799 overall measured here).
     assert_eq!(get("delay"), 1.0);
-    assert!(measured.2 >= 0.75, "overall {}", measured.2);
+    // The re-swing (controller.reswing, q = 3) re-catches the arm after the pulses: 6 of 6
+    // profiles here (0.957 overall measured); at most one may fail.
+    assert!(get("perturbation") >= 5.0 / 6.0 - 1e-9, "perturbation {}", get("perturbation"));
+    assert!(measured.2 >= 0.9, "overall {}", measured.2);
     // Seeded: the same command gives the same scores and the same failed runs.
     let (again, _) = pendubot_json(&args);
     assert_eq!(scores(&again), s);
@@ -137,4 +140,69 @@ fn levels_table_marks_each_level() {
         assert_eq!(f[3], format!("{passing}/5"), "{row}");
     }
     assert!(rows.iter().any(|r| r.contains(" model ") && r.contains(" m2r2 ")), "{text}");
+}
+
+/// A scenario on the benchmark pendubot (its plant file's plant and controller, measured
+/// velocities) starting from `state` in logic mode `q`, optionally without the re-swing.
+fn knocked_scenario(dir: &std::path::Path, tag: &str, state: [f64; 4], q: i64, reswing: bool) -> String {
+    let root = repo_root();
+    let text = std::fs::read_to_string(root.join("launch-configs/plants/realaigym-pendubot.yaml")).unwrap();
+    let mut pf: serde_yaml::Value = serde_yaml::from_str(&text).unwrap();
+    let design = root
+        .join("launch-configs/designs/realaigym-pendubot.design.yaml")
+        .canonicalize()
+        .unwrap();
+    let ctrl = pf["controller"].as_mapping_mut().unwrap();
+    ctrl.insert("design".into(), design.display().to_string().into());
+    assert!(ctrl.contains_key("reswing"), "the benchmark plant re-swings");
+    if !reswing {
+        ctrl.remove("reswing");
+    }
+    let mut plant = pf["plant"].clone();
+    plant["sensing"] = serde_yaml::from_str("{ measured_velocity: true }").unwrap();
+    let scenario = serde_yaml::to_string(&serde_json::json!({
+        "name": format!("knocked-{tag}"),
+        "description": "knocked out of the upright catch",
+        "duration": 3.0,
+        "ts": 0.002,
+        "initial": { "state": state, "q": q, "p": 1 },
+    }))
+    .unwrap();
+    let mut s: serde_yaml::Value = serde_yaml::from_str(&scenario).unwrap();
+    s["plant"] = plant;
+    s["controller"] = pf["controller"].clone();
+    let path = dir.join(format!("{tag}.yaml"));
+    std::fs::write(&path, serde_yaml::to_string(&s).unwrap()).unwrap();
+    path.display().to_string()
+}
+
+/// The re-swing (controller.reswing, q = 3, rules 13/4): knocked out of the upright catch by a
+/// pulse, the benchmark pendubot is back in the catch within 1.5 s and held; without the
+/// re-swing (recovery → rest catch → throw) the same states are not caught in 3 s.
+#[test]
+fn knocked_out_of_the_catch_the_reswing_catches_within_1_5_s() {
+    let dir = scratch_dir("reswing");
+    let knocks: [[f64; 4]; 4] = [
+        [0.4, 5.0, -0.8, -8.0],
+        [-1.0, -6.0, 2.0, 10.0],
+        [2.0, 3.0, -1.0, 4.0],
+        [0.0, 0.0, 0.0, 15.0],
+    ];
+    for (i, x) in knocks.iter().enumerate() {
+        // Started in the catch (q = −3): rule 13 fires at once, then rule 4 catches.
+        let p = knocked_scenario(&dir, &format!("on{i}"), *x, -3, true);
+        let (v, out) = pendubot_json(&["sim", &p, "--json", "--no-output"]);
+        assert!(out.status.success(), "{v}");
+        let jumps = mode_jumps(&v);
+        assert_eq!(jumps.first().map(|j| (j.0, j.1, j.2)), Some((-3, 3, 13)), "{x:?}: {jumps:?}");
+        assert_eq!(jumps.last().map(|j| (j.0, j.1, j.2)), Some((3, -3, 4)), "{x:?}: {jumps:?}");
+        assert_eq!(v["caught"], true, "{x:?}: {v}");
+        let t = v["catch_time_s"].as_f64().unwrap();
+        assert!(t < 1.5, "{x:?}: caught at {t} s");
+        let off = knocked_scenario(&dir, &format!("off{i}"), *x, 0, false);
+        // (`pendubot sim` exits non-zero when the run ends uncaught.)
+        let (v, _) = pendubot_json(&["sim", &off, "--json", "--no-output"]);
+        assert_eq!(v["caught"], false, "{x:?} without the re-swing: {v}");
+        assert!(mode_jumps(&v).iter().all(|j| j.1 != 3), "{x:?}: {v}");
+    }
 }

@@ -267,7 +267,8 @@ fn throws_have_one_vocabulary() {
 #[test]
 fn rules_keep_their_spec_numbers_on_the_wire() {
     let numbers: Vec<u8> = Rule::ALL.iter().map(|r| r.number()).collect();
-    assert_eq!(numbers, (1..=13).collect::<Vec<u8>>());
+    // 13–15: the re-swing (controller.reswing); 16: the operator calibrate.
+    assert_eq!(numbers, (1..=16).collect::<Vec<u8>>());
     for r in Rule::ALL {
         assert_eq!(Rule::from_number(r.number()), Some(r));
         assert_eq!(
@@ -281,8 +282,10 @@ fn rules_keep_their_spec_numbers_on_the_wire() {
     assert_eq!(Rule::from_number(0), None);
     assert_eq!(Rule::Starved.number(), 12);
     assert_eq!(Rule::OperatorCalibrate.number(), 16);
-    assert_eq!(Rule::describe_number(14), "unknown rule");
-    assert!(serde_yaml::from_str::<Rule>("14").is_err());
+    assert_eq!(Rule::LostUprightReswing.number(), 13);
+    assert_eq!(Rule::ReswingTimeout.number(), 15);
+    assert_eq!(Rule::describe_number(17), "unknown rule");
+    assert!(serde_yaml::from_str::<Rule>("17").is_err());
 }
 
 #[test]

@@ -256,6 +256,9 @@ pub struct ControllerConfig {
     /// is added to the time-varying LQR (W_u: the nominal model's energy relative to the
     /// upright, [J]). 0 (default): none. 0 ..= 100.
     pub tracking_energy_gain: f64,
+    /// Re-swing to the upright from any state (q = 3, rules 13–15); absent (default): off, a
+    /// lost catch goes to recovery (rule 8).
+    pub reswing: Option<crate::laws::reswing::ReswingConfig>,
 }
 
 impl Default for ControllerConfig {
@@ -276,6 +279,7 @@ impl Default for ControllerConfig {
             nmpc_changes: Vec::new(),
             delay_compensation: 0.0,
             tracking_energy_gain: 0.0,
+            reswing: None,
         }
     }
 }
@@ -335,6 +339,9 @@ impl ControllerConfig {
                 format!("{prefix}.tracking_energy_gain"),
                 format!("{k}: expected a gain of 0 ..= 100"),
             ));
+        }
+        if let Some(r) = &self.reswing {
+            r.validate(&format!("{prefix}.reswing"))?;
         }
         Ok(())
     }

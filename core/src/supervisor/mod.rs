@@ -9,6 +9,9 @@
 //! 2. at most one jump of q, the first applicable in the order
 //!    **4, 2, 1, 3, 8, 6, 5, 7, 10, 9** — catches (→ −3, → −2) outrank throws, throws outrank
 //!    hysteresis exits and timeouts, and the stuck detector / calibration end come last.
+//!    With the re-swing on (`controller.reswing`) rule 13 stands just before 8 (and so
+//!    replaces it), 14 and 15 just before 7 (14 replaces it): **4, 2, 1, 3, 13, 8, 6, 5, 14, 15,
+//!    7, 10, 9**; rule 1 does not fire in q = 3 (the re-swing passes near A_ur / A_ru).
 //!
 //! The timer τ is reset at every jump, p-only jumps included: τ = 0 at the sample of the jump,
 //! n·Ts n samples later, so a timer rule `τ > T` fires at the first sample with n·Ts > T.
@@ -38,16 +41,20 @@ pub enum Mode {
     ThrowUp,
     /// q = 4: reset / calibration (κ_0).
     Reset,
+    /// q = 3: re-swing to the upright from any state (the re-swing NMPC); only with
+    /// `controller.reswing` (rules 13–15).
+    Reswing,
 }
 
 impl Mode {
-    pub const ALL: [Mode; 6] = [
+    pub const ALL: [Mode; 7] = [
         Mode::CatchUpright,
         Mode::CatchRest,
         Mode::Recovery,
         Mode::ThrowDown,
         Mode::ThrowUp,
         Mode::Reset,
+        Mode::Reswing,
     ];
     /// The seed's integer code.
     pub fn q(self) -> i8 {
@@ -58,6 +65,7 @@ impl Mode {
             Self::ThrowDown => 1,
             Self::ThrowUp => 2,
             Self::Reset => 4,
+            Self::Reswing => 3,
         }
     }
     pub fn name(self) -> &'static str {
@@ -68,6 +76,7 @@ impl Mode {
             Self::ThrowDown => "throw_down",
             Self::ThrowUp => "throw_up",
             Self::Reset => "reset",
+            Self::Reswing => "reswing",
         }
     }
     /// The law this mode applies on path `p`.
@@ -79,6 +88,7 @@ impl Mode {
             (Self::ThrowDown, path) => Law::Throw(path.throw_down()),
             (Self::ThrowUp, _) => Law::Throw(ThrowKind::Up),
             (Self::Reset, _) => Law::Kappa0,
+            (Self::Reswing, _) => Law::Reswing,
         }
     }
 }
@@ -88,7 +98,7 @@ impl TryFrom<i8> for Mode {
     fn try_from(q: i8) -> Result<Self, ConfigError> {
         Mode::ALL.into_iter().find(|m| m.q() == q).ok_or_else(|| {
             ConfigError::value(format!(
-                "q = {q} is not a logic mode (expected one of -3, -2, 0, 1, 2, 4)"
+                "q = {q} is not a logic mode (expected one of -3, -2, 0, 1, 2, 3, 4)"
             ))
         })
     }
@@ -288,13 +298,20 @@ pub enum Rule {
     /// q = 4 enters q = 4 (κ_0: the arm goes to rest, rule 9 re-zeroes after T_calib and the
     /// normal cycle resumes from q = 0).
     OperatorCalibrate,
+    /// 13: W_u > c_u_exit with the re-swing on (`controller.reswing`): the upright catch is
+    /// lost, re-swing to the upright from where the arm is (q = 3) instead of rule 8.
+    LostUprightReswing,
+    /// 14: the throw-up timer expired with the re-swing on: re-swing (q = 3) instead of rule 7.
+    ThrowUpReswing,
+    /// 15: the re-swing timer (`controller.reswing.timeout`) expired: recovery (κ_e).
+    ReswingTimeout,
 }
 
 /// A gap of at least this long without an estimate is a starved loop (rule 12) [s].
 pub const STARVED_S: f64 = 0.1;
 
 impl Rule {
-    pub const ALL: [Rule; 13] = [
+    pub const ALL: [Rule; 16] = [
         Rule::NearUnstableThrowDown,
         Rule::CatchAtRest,
         Rule::SettledThrowUp,
@@ -308,9 +325,12 @@ impl Rule {
         Rule::PathUpdate,
         Rule::Starved,
         Rule::OperatorCalibrate,
+        Rule::LostUprightReswing,
+        Rule::ThrowUpReswing,
+        Rule::ReswingTimeout,
     ];
-    /// The SPEC's rule number (1..=11; 12 is the starved-loop fault of real time, 13 the
-    /// operator's calibrate request), as reports and messages carry it.
+    /// The SPEC's rule number (1..=11; 12 is the starved-loop fault of real time, 13-15 the
+    /// re-swing's, 16 the operator's calibrate request), as reports and messages carry it.
     pub fn number(self) -> u8 {
         match self {
             Self::NearUnstableThrowDown => 1,
@@ -326,6 +346,9 @@ impl Rule {
             Self::PathUpdate => 11,
             Self::Starved => 12,
             Self::OperatorCalibrate => 16,
+            Self::LostUprightReswing => 13,
+            Self::ThrowUpReswing => 14,
+            Self::ReswingTimeout => 15,
         }
     }
     /// The rule of a SPEC number, if there is one.
@@ -347,6 +370,9 @@ impl Rule {
             Self::PathUpdate => "path update near A_ur / A_ru",
             Self::Starved => "starved: no estimate for the loop, recover",
             Self::OperatorCalibrate => "operator calibrate: reset and re-zero",
+            Self::LostUprightReswing => "W_u > c_u_exit: lost the upright catch, re-swing",
+            Self::ThrowUpReswing => "throw-up timer expired: re-swing",
+            Self::ReswingTimeout => "re-swing timer expired: recover",
         }
     }
     /// Description of a rule number from a report or message ("unknown rule" for others).
@@ -358,7 +384,7 @@ impl Rule {
 impl TryFrom<u8> for Rule {
     type Error = ConfigError;
     fn try_from(n: u8) -> Result<Self, ConfigError> {
-        Rule::from_number(n).ok_or_else(|| ConfigError::value(format!("rule {n}: expected 1..=13")))
+        Rule::from_number(n).ok_or_else(|| ConfigError::value(format!("rule {n}: expected 1..=16")))
     }
 }
 
@@ -423,6 +449,18 @@ pub struct Supervisor {
     calibrate_requested: bool,
     /// In q = 4 entered by rule 16: the calibration runs to its end (only rule 9 applies).
     operator_reset: bool,
+    /// Re-swing on (`controller.reswing`, rules 13–15); None: off.
+    reswing: Option<ReswingRules>,
+}
+
+/// The supervisor's part of `controller.reswing`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReswingRules {
+    /// Rule 15: the re-swing gives up after this long [s].
+    pub timeout: f64,
+    /// Rule 4 in q = 3 catches at W_u < max(c_u, this) [J]: the re-swing NMPC brings the arm
+    /// near the upright, where the catch κ_u takes over sooner than from a throw.
+    pub c_catch: f64,
 }
 
 impl Supervisor {
@@ -436,7 +474,16 @@ impl Supervisor {
             started: false,
             calibrate_requested: false,
             operator_reset: false,
+            reswing: None,
         }
+    }
+    /// Turns the re-swing (q = 3, rules 13–15) on, or off (None).
+    pub fn set_reswing(&mut self, rules: Option<ReswingRules>) {
+        self.reswing = rules;
+    }
+    /// The re-swing rules, when the re-swing is on.
+    pub fn reswing(&self) -> Option<ReswingRules> {
+        self.reswing
     }
 
     /// The operator's calibrate request (an input of the automaton, like the estimate): the
@@ -484,6 +531,12 @@ impl Supervisor {
         let t = &self.cfg.timers;
         let near_ur = e.w_ur < c.c_ur_to_r;
         let near_ru = e.w_ru < c.c_ru_to_r;
+        let reswing = self.reswing.is_some();
+        let t_reswing = self.reswing.map_or(f64::INFINITY, |r| r.timeout);
+        let c_catch = match (q, self.reswing) {
+            (Reswing, Some(r)) => c.c_u.max(r.c_catch),
+            _ => c.c_u,
+        };
         let throw_down_limit = match p {
             Path::FromUprightRest => t.t_ur_to_r,
             Path::FromRestUpright => t.t_ru_to_r,
@@ -491,7 +544,7 @@ impl Supervisor {
         let candidates = [
             (
                 Rule::CatchAtUpright,
-                q != CatchUpright && e.w_u < c.c_u,
+                q != CatchUpright && e.w_u < c_catch,
                 CatchUpright,
             ),
             (
@@ -501,13 +554,18 @@ impl Supervisor {
             ),
             (
                 Rule::NearUnstableThrowDown,
-                q != ThrowDown && (near_ur || near_ru),
+                !matches!(q, ThrowDown | Reswing) && (near_ur || near_ru),
                 ThrowDown,
             ),
             (
                 Rule::SettledThrowUp,
                 q == CatchRest && e.w_r < c.c_r_to_u,
                 ThrowUp,
+            ),
+            (
+                Rule::LostUprightReswing,
+                reswing && q == CatchUpright && e.w_u > c.c_u_exit,
+                Reswing,
             ),
             (
                 Rule::LostUprightCatch,
@@ -522,6 +580,16 @@ impl Supervisor {
             (
                 Rule::ThrowDownTimeout,
                 q == ThrowDown && tau > throw_down_limit,
+                Recovery,
+            ),
+            (
+                Rule::ThrowUpReswing,
+                reswing && q == ThrowUp && tau > t.t_r_to_u,
+                Reswing,
+            ),
+            (
+                Rule::ReswingTimeout,
+                q == Reswing && tau > t_reswing,
                 Recovery,
             ),
             (

@@ -531,8 +531,9 @@ fn mode_codes_round_trip_and_reject_invalid() {
         assert_eq!(i8::from(m), m.q());
     }
     let codes: Vec<i8> = Mode::ALL.iter().map(|m| m.q()).collect();
-    assert_eq!(codes, vec![-3, -2, 0, 1, 2, 4]);
-    for bad in [i8::MIN, -4, -1, 3, 5, i8::MAX] {
+    // q = 3 is the re-swing (controller.reswing, rules 13–15).
+    assert_eq!(codes, vec![-3, -2, 0, 1, 2, 4, 3]);
+    for bad in [i8::MIN, -4, -1, 5, i8::MAX] {
         assert!(Mode::try_from(bad).is_err(), "q = {bad}");
     }
 }
@@ -566,6 +567,7 @@ fn mode_law_mapping_for_every_q_and_p() {
         ),
         (2, Throw(ThrowKind::Up), Throw(ThrowKind::Up)),
         (4, Kappa0, Kappa0),
+        (3, Reswing, Reswing),
     ];
     for (q, l1, l2) in expect {
         let m = Mode::try_from(q).unwrap();
@@ -578,7 +580,7 @@ fn mode_law_mapping_for_every_q_and_p() {
 // ---- rule 16: the operator's calibrate request ----
 
 #[test]
-fn rule13_operator_calibrate_enters_reset_then_rule9_resumes_the_cycle() {
+fn rule16_operator_calibrate_enters_reset_then_rule9_resumes_the_cycle() {
     let mut s = sup(Mode::CatchUpright, Path::FromRestUpright);
     // Inside the upright basin: nothing fires on its own.
     let inside = en(0.01, 10.0, 10.0, 10.0);
@@ -586,7 +588,7 @@ fn rule13_operator_calibrate_enters_reset_then_rule9_resumes_the_cycle() {
     s.request_calibration();
     s.request_calibration(); // several requests before a step are one
     assert!(s.calibration_requested());
-    // The very next sample jumps q = 3 → 4 by rule 16, whatever the energies say.
+    // The very next sample jumps q = −3 → 4 by rule 16, whatever the energies say.
     let j = expect_jump(&mut s, &inside, Mode::CatchUpright, Mode::Reset, 16);
     assert_eq!(j.rule, Rule::OperatorCalibrate);
     assert!(!s.calibration_requested());
@@ -607,7 +609,7 @@ fn a_reset_entered_by_rule10_keeps_the_spec_rules() {
 }
 
 #[test]
-fn rule13_takes_priority_over_the_energy_rules_but_not_over_rule11() {
+fn rule16_takes_priority_over_the_energy_rules_but_not_over_rule11() {
     // W_u < c_u would fire rule 4 from recovery: the request wins.
     let mut s = sup(Mode::Recovery, Path::FromRestUpright);
     s.request_calibration();
@@ -623,11 +625,75 @@ fn rule13_takes_priority_over_the_energy_rules_but_not_over_rule11() {
 }
 
 #[test]
-fn rule13_during_a_calibration_is_dropped() {
+fn rule16_during_a_calibration_is_dropped() {
     let mut s = sup(Mode::Reset, Path::FromRestUpright);
     hold(&mut s, &FAR, 10);
     s.request_calibration();
     hold(&mut s, &FAR, 1);
     assert!(!s.calibration_requested());
     assert_eq!(s.steps_in_mode(), 10, "τ runs on: the calibration under way is not restarted");
+}
+
+// ---- the re-swing (controller.reswing): q = 3, rules 13–15 ----
+
+fn sup_reswing(q: Mode) -> Supervisor {
+    let mut s = sup(q, Path::FromUprightRest);
+    s.set_reswing(Some(ReswingRules {
+        timeout: 3.0,
+        c_catch: 0.4,
+    }));
+    s
+}
+
+#[test]
+fn rule13_lost_upright_catch_reswings_instead_of_rule8() {
+    let mut s = sup_reswing(Mode::CatchUpright);
+    // W_u just at c_u_exit: no jump; above it: rule 13 to q = 3 (not rule 8 to recovery).
+    hold(&mut s, &en(0.55, 10.0, 10.0, 10.0), 5);
+    expect_jump(&mut s, &en(0.6, 10.0, 10.0, 10.0), Mode::CatchUpright, Mode::Reswing, 13);
+    assert_eq!(s.law(), Law::Reswing);
+    // Off: rule 8 as before.
+    let mut s = sup(Mode::CatchUpright, Path::FromUprightRest);
+    expect_jump(&mut s, &en(0.6, 10.0, 10.0, 10.0), Mode::CatchUpright, Mode::Recovery, 8);
+}
+
+#[test]
+fn rule14_missed_throw_up_reswings_instead_of_rule7() {
+    let mut s = sup_reswing(Mode::ThrowUp);
+    expect_timeout(&mut s, &FAR, Timers::default().t_r_to_u, Mode::Reswing, 14);
+}
+
+#[test]
+fn rule15_reswing_timeout_goes_to_recovery() {
+    let mut s = sup_reswing(Mode::Reswing);
+    expect_timeout(&mut s, &FAR, 3.0, Mode::Recovery, 15);
+}
+
+#[test]
+fn rule4_from_reswing_catches_at_its_own_threshold() {
+    // Above max(c_u, c_catch) = 0.4: no catch; below: rule 4 to the upright catch.
+    let mut s = sup_reswing(Mode::Reswing);
+    hold(&mut s, &en(0.41, 10.0, 10.0, 10.0), 20);
+    expect_jump(&mut s, &en(0.39, 10.0, 10.0, 10.0), Mode::Reswing, Mode::CatchUpright, 4);
+    // Elsewhere rule 4 keeps c_u (0.08): recovery at W_u = 0.39 does not catch.
+    let mut s = sup_reswing(Mode::Recovery);
+    hold(&mut s, &en(0.39, 10.0, 10.0, 10.0), 20);
+    expect_jump(&mut s, &en(0.07, 10.0, 10.0, 10.0), Mode::Recovery, Mode::CatchUpright, 4);
+}
+
+#[test]
+fn reswing_passes_near_a_ur_and_a_ru_without_throwing_down_nor_catching_at_rest() {
+    // Rules 1 and 2 do not interrupt the re-swing (it swings through A_ur / A_ru and low W_r).
+    let mut s = sup_reswing(Mode::Reswing);
+    hold(&mut s, &en(10.0, 0.05, 0.01, 10.0), 20);
+    let mut s = sup_reswing(Mode::Reswing);
+    hold(&mut s, &en(10.0, 10.0, 10.0, 10.0), 1);
+    // Near A_ru only the path follows (rule 11), q stays.
+    let out = s.step(0.5, &en(10.0, 10.0, 10.0, 0.01));
+    assert_eq!(out.mode_jump, None);
+    assert_eq!(out.path_jump.map(|j| j.rule.number()), Some(11));
+    hold(&mut s, &en(10.0, 10.0, 10.0, 0.01), 20);
+    // The starved-loop fault abandons it like any catch or throw (rule 12).
+    let j = s.starve(2.0).expect("rule 12");
+    assert_eq!((j.from, j.to, j.rule.number()), (Mode::Reswing, Mode::Recovery, 12));
 }
