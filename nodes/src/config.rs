@@ -63,6 +63,11 @@ pub struct NodeSpec {
     /// Running alone: lock its process's memory (mlockall).
     #[serde(default)]
     pub lock_memory: Option<bool>,
+    /// Managed nodes (plant, controllers): brought to `active` at start (the launcher's
+    /// configure → activate); false: configured and left `inactive` (`pendubot lifecycle set
+    /// NODE activate` starts it). Only for the managed kinds.
+    #[serde(default = "yes")]
+    pub autostart: bool,
 }
 
 /// The shipped groupings of a graph's nodes into processes (`layout:`).
@@ -175,6 +180,10 @@ pub struct PlantParams {
     /// Wait this long after start-up before the first sample, so that subscribers started
     /// beforehand (a `bag record`) have matched the plant's writers and miss nothing [s].
     pub startup_delay_s: f64,
+    /// The highest value the driver's live parameter `torque_limit` may be raised to at run
+    /// time [N·m] (at least the scenario's `plant.hardware.torque_limit`). Absent: lowering
+    /// only.
+    pub torque_limit_max: Option<f64>,
 }
 
 impl Default for PlantParams {
@@ -192,6 +201,7 @@ impl Default for PlantParams {
             report_file: None,
             deadline_slack: 0.25,
             startup_delay_s: 0.0,
+            torque_limit_max: None,
         }
     }
 }
@@ -265,6 +275,10 @@ pub struct LaunchConfig {
     /// `ROS_SECURITY_KEYSTORE`, `ROS_SECURITY_STRATEGY`.
     #[serde(default)]
     pub security: Option<SecurityParams>,
+    /// Parameter files (the `pendubot param dump` / `ros2 param dump` YAML, relative to this
+    /// file), applied to their nodes before they are configured, in effect from sample 0.
+    #[serde(default)]
+    pub parameters: Vec<String>,
 }
 
 /// The `security:` key of a launch config.
@@ -384,6 +398,7 @@ pub fn default_nodes() -> BTreeMap<String, NodeSpec> {
         realtime_priority: None,
         cpu_affinity: None,
         lock_memory: None,
+        autostart: true,
     };
     BTreeMap::from([
         ("plant".to_string(), node(NodeKind::Plant, &[])),
@@ -445,6 +460,11 @@ impl LoadedLaunch {
 
     fn resolve(&self, p: &str) -> PathBuf {
         files::resolve(&self.path, p)
+    }
+
+    /// A path of the launch config, relative to the launch file.
+    pub fn resolve_path(&self, p: &str) -> PathBuf {
+        self.resolve(p)
     }
 }
 
@@ -535,6 +555,16 @@ impl LaunchConfig {
         if !p.safe_torque.is_finite() {
             bail!("plant.safe_torque: expected a finite torque");
         }
+        if let Some(m) = p.torque_limit_max {
+            if !(m.is_finite() && m > 0.0) {
+                bail!("plant.torque_limit_max: {m}: expected a finite limit > 0 N·m (absent: the driver's torque_limit may only be lowered)");
+            }
+        }
+        for (i, f) in self.parameters.iter().enumerate() {
+            if f.trim().is_empty() {
+                bail!("parameters[{i}]: expected a parameter file (pendubot param dump NODE -o FILE)");
+            }
+        }
         if let Some(p) = self.realtime_priority {
             if !(1..=99).contains(&p) {
                 bail!("realtime_priority: {p}: expected a SCHED_FIFO priority 1..=99");
@@ -568,6 +598,9 @@ impl LaunchConfig {
             }
             if spec.kind == NodeKind::Controller && spec.laws.is_empty() {
                 bail!("nodes.{name}.laws: a controller must compute at least one law");
+            }
+            if !spec.autostart && !matches!(spec.kind, NodeKind::Plant | NodeKind::Controller) {
+                bail!("nodes.{name}.autostart: only managed nodes (kind plant or controller) have a lifecycle; a {:?} node always runs", spec.kind);
             }
             check_process_options(
                 &format!("nodes.{name}"),

@@ -72,6 +72,9 @@ pub enum Override {
     Stale,
     /// The command was NaN/∞ (NaN from a controller means "no command").
     NonFinite,
+    /// The driver is not active (lifecycle: unconfigured or inactive): safe torque, whatever
+    /// the controllers send.
+    Inactive,
 }
 
 /// Counters the driver reports on diagnostics and at exit.
@@ -83,12 +86,16 @@ pub struct SafetyCounters {
     pub stale: u64,
     /// Samples whose own command was missing and a controller's predicted horizon was applied.
     pub horizon: u64,
+    /// Samples the driver was not active (lifecycle) and applied the safe torque.
+    pub inactive: u64,
 }
 
 /// The driver's safety layer (pure: no clock, the sample index is the time base).
 #[derive(Debug, Clone)]
 pub struct Safety {
     limit: f64,
+    /// The configured safe torque (before clipping to the current limit).
+    safe_config: f64,
     watchdog_periods: u64,
     safe_torque: f64,
     latest: Option<(u64, f64)>,
@@ -104,6 +111,7 @@ impl Safety {
     pub fn new(limit: f64, watchdog_periods: u32, safe_torque: f64) -> Self {
         Self {
             limit,
+            safe_config: safe_torque,
             watchdog_periods: watchdog_periods as u64,
             safe_torque: safe_torque.clamp(-limit, limit),
             latest: None,
@@ -117,6 +125,37 @@ impl Safety {
     pub fn with_horizon(mut self, periods: u32) -> Self {
         self.horizon_periods = (periods as usize).min(HORIZON);
         self
+    }
+
+    /// The saturation limit now [N·m].
+    pub fn limit(&self) -> f64 {
+        self.limit
+    }
+
+    /// A new saturation limit (a live `torque_limit`, checked by the parameter layer: finite,
+    /// > 0); the safe torque is clipped to it as at start.
+    pub fn set_limit(&mut self, limit: f64) {
+        if limit.is_finite() && limit > 0.0 {
+            self.limit = limit;
+            self.safe_torque = self.safe_config.clamp(-limit, limit);
+        }
+    }
+
+    /// The safe torque (within the current limit).
+    pub fn safe_torque(&self) -> f64 {
+        self.safe_torque
+    }
+
+    /// The lifecycle gate, after [`Self::torque_for`]: an inactive driver applies the safe
+    /// torque (counted in `counters.inactive`), an active one passes `(u, why)` through. Kept
+    /// apart from the other overrides (hold, watchdog): any of them gives the safe torque.
+    pub fn gate(&mut self, active: bool, u: (f64, Option<Override>)) -> (f64, Option<Override>) {
+        if active {
+            u
+        } else {
+            self.counters.inactive += 1;
+            (self.safe_torque, Some(Override::Inactive))
+        }
     }
 
     /// A command arrived for `sample`. Non-finite values are rejected (counted) and never
@@ -279,6 +318,26 @@ mod tests {
         assert_eq!(s.torque_for(1).0, 1.0, "ZOH");
         assert_eq!(s.torque_for(2), (0.0, Some(Override::Stale)));
         assert_eq!(s.counters.horizon, 0);
+    }
+
+    #[test]
+    fn an_inactive_driver_applies_the_safe_torque_and_a_new_limit_applies_at_once() {
+        let mut s = Safety::new(2.0, 2, 0.5);
+        s.on_command(0, 1.5).unwrap();
+        let u = s.torque_for(0);
+        assert_eq!(s.gate(true, u), (1.5, None));
+        let u = s.torque_for(0);
+        assert_eq!(s.gate(false, u), (0.5, Some(Override::Inactive)));
+        assert_eq!(s.counters.inactive, 1);
+        s.set_limit(0.25);
+        assert_eq!(s.limit(), 0.25);
+        assert_eq!(s.torque_for(0), (0.25, None), "saturated to the new limit");
+        let u = s.torque_for(0);
+        assert_eq!(s.gate(false, u).0, 0.25, "safe torque clipped to the new limit");
+        s.set_limit(f64::NAN);
+        assert_eq!(s.limit(), 0.25, "a non-finite limit is ignored");
+        s.set_limit(3.0);
+        assert_eq!(s.safe_torque(), 0.5, "the configured safe torque again");
     }
 
     #[test]

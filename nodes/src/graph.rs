@@ -67,6 +67,16 @@ impl Setup {
                 );
             }
         }
+        if let Some(m) = c.plant.torque_limit_max {
+            let l = scenario.plant.hardware.torque_limit;
+            if m < l {
+                bail!(
+                    "{}: plant.torque_limit_max: {m} N·m: expected at least the scenario's plant.hardware.torque_limit ({l} N·m of {})",
+                    path.display(),
+                    sc_path.display()
+                );
+            }
+        }
         let design_file = launch.design_path().or_else(|| loaded.design_path());
         let design = match design_file {
             // Unified mode runs the NMPC alone: the design's laws are not used, so any design

@@ -69,11 +69,15 @@ impl Running {
     }
 }
 
+/// `lifecycle`: Some(file) for the first start (the launcher drives the lifecycle and creates
+/// the file once every managed node is up); None for a restart (the process brings its
+/// managed nodes up itself).
 fn spawn(
     exe: &Path,
     config: &Path,
     p: &ProcessSpec,
     ready: Option<&Path>,
+    lifecycle: Option<&Path>,
     tx: &mpsc::Sender<String>,
 ) -> Result<Child> {
     let what = if p.container { "container" } else { "node" };
@@ -83,10 +87,20 @@ fn spawn(
         OsStr::new("--config"),
     ];
     // Set only by a recording launch: one inherited from the launcher's environment is cleared.
-    let env: Vec<(&str, &OsStr)> = vec![(
-        RECORD_READY_ENV,
-        ready.map_or(OsStr::new(""), Path::as_os_str),
-    )];
+    let env: Vec<(&str, &OsStr)> = vec![
+        (
+            RECORD_READY_ENV,
+            ready.map_or(OsStr::new(""), Path::as_os_str),
+        ),
+        (
+            crate::bringup::MODE_ENV,
+            OsStr::new(if lifecycle.is_some() { "launcher" } else { "self" }),
+        ),
+        (
+            crate::bringup::READY_ENV,
+            lifecycle.map_or(OsStr::new(""), Path::as_os_str),
+        ),
+    ];
     spawn_env(exe, &args, config, &p.name, &env, tx)
 }
 
@@ -216,8 +230,11 @@ pub fn launch_recording(
     sink: &mut dyn FnMut(&str),
 ) -> Result<LaunchOutcome> {
     let loaded = LoadedLaunch::load(config)?;
-    // Validate the whole setup once here, so a bad scenario fails before anything starts.
-    crate::graph::Setup::load(config)?;
+    // Validate the whole setup once here, so a bad scenario (or parameter file) fails before
+    // anything starts.
+    let setup = crate::graph::Setup::load(config)?;
+    crate::bringup::validate_files(&setup)?;
+    drop(setup);
     let stop = crate::stop_flag()?;
     let cfg = &loaded.config;
     let config: PathBuf = config
@@ -305,15 +322,40 @@ pub fn launch_recording(
     };
     let mut order = cfg.processes();
     order.sort_by_key(|p| has_plant(p));
+    // The lifecycle bring-up: the plant starts sample 0 once this file exists.
+    let lifecycle_ready = std::env::temp_dir().join(format!(
+        "pendubot-lifecycle-ready-{}-{}",
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.subsec_nanos())
+    ));
+    let _ = std::fs::remove_file(&lifecycle_ready);
     for p in order {
         running.push(Running {
             name: p.name.clone(),
             plant: has_plant(&p),
-            child: spawn(exe, &config, &p, ready.as_deref(), &tx)?,
+            child: spawn(exe, &config, &p, ready.as_deref(), Some(&lifecycle_ready), &tx)?,
             spec: p,
             restarts: 0,
         });
     }
+    // Configure → activate every managed node over its lifecycle services, off this thread.
+    let (up_tx, up_rx) = mpsc::channel::<Result<(), String>>();
+    {
+        let (config, tx, stop) = (config.clone(), tx.clone(), stop.clone());
+        std::thread::Builder::new()
+            .name("lifecycle".into())
+            .spawn(move || {
+                let log = |line: String| {
+                    let _ = tx.send(line);
+                };
+                let r = crate::bringup::bring_up(&config, &log, &stop).map_err(|e| format!("{e:#}"));
+                let _ = up_tx.send(r);
+            })
+            .context("cannot start the lifecycle bring-up thread")?;
+    }
+    let mut brought_up = false;
     sink(&format!(
         "launch: {} — {} nodes in {} processes ({} layout) in {} ({:?} clock)",
         cfg.name,
@@ -339,6 +381,29 @@ pub fn launch_recording(
             outcome.interrupted = true;
             sink("launch: signal received, stopping all nodes");
             break;
+        }
+        if !brought_up {
+            match up_rx.try_recv() {
+                Ok(Ok(())) => {
+                    brought_up = true;
+                    if let Err(e) = std::fs::write(&lifecycle_ready, b"up\n") {
+                        sink(&format!("launch: cannot write {}: {e}", lifecycle_ready.display()));
+                        outcome.failures.push(("lifecycle".into(), e.to_string()));
+                        break 'supervise;
+                    }
+                    sink("launch: lifecycle: every managed node is at its target state: the plant starts");
+                }
+                Ok(Err(why)) => {
+                    sink(&format!("launch: {why}: stopping"));
+                    outcome.failures.push(("lifecycle".into(), why));
+                    break 'supervise;
+                }
+                Err(mpsc::TryRecvError::Empty) => {}
+                Err(mpsc::TryRecvError::Disconnected) => {
+                    outcome.failures.push(("lifecycle".into(), "the bring-up thread ended without a result".into()));
+                    break 'supervise;
+                }
+            }
         }
         if let Some((r, _)) = recorder.as_mut() {
             if let Ok(Some(status)) = r.try_wait() {
@@ -396,7 +461,7 @@ pub fn launch_recording(
                     "launch: {what} {} failed ({why}); restart {}/{}",
                     r.name, r.restarts, spec.max_restarts
                 ));
-                r.child = spawn(exe, &config, spec, ready.as_deref(), &tx)?;
+                r.child = spawn(exe, &config, spec, ready.as_deref(), None, &tx)?;
                 i += 1;
                 continue;
             }
@@ -414,6 +479,7 @@ pub fn launch_recording(
             }
         }
     }
+    let _ = std::fs::remove_file(&lifecycle_ready);
     if let Some(child) = bridge {
         // Not a process of the graph: never restarted, its end never ends the launch.
         running.push(Running::helper("foxglove", child));

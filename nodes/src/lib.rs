@@ -9,6 +9,7 @@
 
 pub mod alloc_probe;
 pub mod bagging;
+pub mod bringup;
 pub mod command_gaps;
 pub mod config;
 pub mod convert;

@@ -181,9 +181,17 @@ pub struct Managed {
     get: Server<Empty, GetStateResponse>,
     available: Server<Empty, GetAvailableTransitionsResponse>,
     events: Publisher<TransitionEvent>,
+    /// The plant/driver (applies torque), not a controller (publishes commands).
+    driver: bool,
 }
 
 impl Managed {
+    /// This managed node is the driver (only the log lines differ).
+    pub fn driver(mut self) -> Self {
+        self.driver = true;
+        self
+    }
+
     pub fn new(node: &mut Node, fqn: &str, state: Arc<Lifecycle>) -> anyhow::Result<Self> {
         let pkg = "lifecycle_msgs";
         let full = format!("{fqn}/transition_event");
@@ -212,6 +220,7 @@ impl Managed {
             )?,
             events,
             state,
+            driver: false,
         })
     }
 
@@ -233,12 +242,12 @@ impl Managed {
             self.fqn,
             state_label(from),
             state_label(goal),
-            if goal == State::ACTIVE {
-                " (computing and publishing torque commands)"
-            } else if from == State::ACTIVE {
-                " (no torque commands: the plant applies its safe torque for this node's laws)"
-            } else {
-                ""
+            match (self.driver, goal == State::ACTIVE, from == State::ACTIVE) {
+                (false, true, _) => " (computing and publishing torque commands)",
+                (false, false, true) => " (no torque commands: the plant applies its safe torque for this node's laws)",
+                (true, true, _) => " (applying the controllers' commands from the next sample)",
+                (true, false, true) => " (the safe torque from the next sample)",
+                _ => "",
             }
         );
         let ev = TransitionEvent {

@@ -66,6 +66,8 @@ pub enum LiveChange {
         catch_rest: Lqr,
         torque_limit: f64,
     },
+    /// The driver's saturation limit [N·m] (`torque_limit` of the plant/driver node).
+    DriverLimit(f64),
 }
 
 const SLOTS: usize = 16;
@@ -249,6 +251,7 @@ impl Decl {
 /// What the live parameters of a node change.
 #[derive(Debug, Clone)]
 enum Owner {
+    #[allow(dead_code)]
     None,
     Supervisor {
         cfg: SupervisorConfig,
@@ -267,6 +270,20 @@ enum Owner {
         /// The hardware torque limit (the laws' limit may only go down from it).
         hardware_limit: f64,
     },
+    /// The plant/driver node: its saturation limit.
+    Driver {
+        params: DriverParams,
+        /// `plant.torque_limit_max` of the launch config: raising allowed up to it; None:
+        /// lowering only.
+        max: Option<f64>,
+    },
+}
+
+/// The live parameters of the driver node.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DriverParams {
+    torque_limit: f64,
 }
 
 /// The live parameters of a controller node (their JSON image is the parameter tree).
@@ -489,18 +506,12 @@ impl NodeParams {
             }
             NodeKind::Plant => {
                 decls.insert(
-                    "torque_limit".to_string(),
-                    Decl::fixed(
-                        double(sc.plant.hardware.torque_limit),
-                        "Driver saturation [N·m]",
-                        "the driver's limit is fixed for the run in this version; lower the controllers' torque_limit instead",
-                    ),
-                );
-                decls.insert(
                     "safe_torque".to_string(),
                     Decl::fixed(double(setup.launch.config.plant.safe_torque), "Torque applied without a valid command [N·m]", "a safety setting of the driver"),
                 );
-                (Owner::None, String::new(), None)
+                let dp = DriverParams { torque_limit: sc.plant.hardware.torque_limit };
+                let max = setup.launch.config.plant.torque_limit_max;
+                (Owner::Driver { params: dp, max }, String::new(), Some(serde_json::to_value(dp)?))
             }
         };
         if let Some(image) = &image {
@@ -530,6 +541,19 @@ impl NodeParams {
                     Owner::Controller { hardware_limit, .. } if pname == "torque_limit" => {
                         d.constraints = format!("lowering only: 0 < torque_limit <= {hardware_limit} (the hardware limit)");
                         d.float_range = Some((0.0, *hardware_limit));
+                    }
+                    Owner::Driver { params, max } if pname == "torque_limit" => {
+                        d.description = "Driver saturation [N·m]: every torque written to the motor is clipped to it (applied at a sample boundary)".into();
+                        match max {
+                            Some(m) => {
+                                d.constraints = format!("0 < torque_limit <= {m} (plant.torque_limit_max); lowering always allowed");
+                                d.float_range = Some((0.0, *m));
+                            }
+                            None => {
+                                d.constraints = format!("lowering only: 0 < torque_limit <= the current limit (start: {}); raising needs plant.torque_limit_max in the launch config", params.torque_limit);
+                                d.float_range = Some((0.0, params.torque_limit));
+                            }
+                        }
                     }
                     _ => {}
                 }
@@ -626,6 +650,7 @@ impl NodeParams {
                 Owner::Supervisor { cfg, .. } => serde_json::to_value(cfg),
                 Owner::Observer { cfg } => serde_json::to_value(cfg),
                 Owner::Controller { laws, .. } => serde_json::to_value(laws),
+                Owner::Driver { params, .. } => serde_json::to_value(params),
                 Owner::None => return Err(format!("{} has no live parameters; nothing changed", self.fqn)),
             }
             .map_err(|e| e.to_string())?;
@@ -762,6 +787,30 @@ fn candidate(owner: &mut Owner, image: Json) -> Result<LiveChange, String> {
                 catch_rest: rest,
                 torque_limit: l,
             })
+        }
+        Owner::Driver { params, max } => {
+            let new: DriverParams = serde_json::from_value(image).map_err(|e| e.to_string())?;
+            let (l, now) = (new.torque_limit, params.torque_limit);
+            if !(l.is_finite() && l > 0.0) {
+                return Err(format!("torque_limit = {l}: expected a limit > 0 N·m; nothing changed"));
+            }
+            if l > now {
+                match max {
+                    None => {
+                        return Err(format!(
+                            "torque_limit = {l}: raising the driver's limit (now {now} N·m) is not allowed: the launch config has no plant.torque_limit_max (lowering only); nothing changed"
+                        ))
+                    }
+                    Some(m) if l > *m => {
+                        return Err(format!(
+                            "torque_limit = {l}: above plant.torque_limit_max = {m} N·m of the launch config; nothing changed"
+                        ))
+                    }
+                    Some(_) => {}
+                }
+            }
+            *params = new;
+            Ok(LiveChange::DriverLimit(l))
         }
         Owner::None => Err("no live parameters".into()),
     }
@@ -1075,38 +1124,60 @@ pub fn serve(
 ) -> Result<ServiceThread> {
     let mut nodes = Vec::new();
     let mut extras: Vec<Box<dyn Extra>> = Vec::new();
+    // The launch's parameter files (validated by the launcher), applied before configure.
+    let files = crate::bringup::launch_entries(setup)?;
     for name in &proc.nodes {
-        let kind = setup.launch.config.node(name)?.kind;
-        if kind == NodeKind::Controller {
+        let spec = setup.launch.config.node(name)?;
+        let kind = spec.kind;
+        let fqn = qualified(setup.namespace(), name);
+        let mb = Arc::new(Mailbox::new(setup.lockstep()));
+        // Managed nodes (lifecycle_msgs): the controllers and the plant/driver.
+        let mut managed = None;
+        if crate::bringup::managed(kind) {
             let state = Arc::new(crate::lifecycle::Lifecycle::new());
-            if host.attach_lifecycle(name, state.clone()) {
-                let fqn = qualified(setup.namespace(), name);
+            let attached = if kind == NodeKind::Plant {
+                host.driver = Some(crate::bringup::DriverGate::new(&fqn, setup.scenario.ts, state.clone(), mb.clone()));
+                true
+            } else {
+                host.attach_lifecycle(name, state.clone())
+            };
+            if attached {
                 let m = crate::lifecycle::Managed::new(ep.node(name)?, &fqn, state)?;
-                // What a lifecycle launcher does: configure, then activate.
-                m.transition(crate::lifecycle::Transition::CONFIGURE, "configure");
-                m.transition(crate::lifecycle::Transition::ACTIVATE, "activate");
-                extras.push(Box::new(m));
+                managed = Some(if kind == NodeKind::Plant { m.driver() } else { m });
             }
         }
         let mb = if kind == NodeKind::Plant {
-            None
+            Some(mb)
         } else {
-            let mb = Arc::new(Mailbox::new(setup.lockstep()));
             host.attach_mailbox(name, mb.clone()).then_some(mb)
         };
-        let np = NodeParams::of(setup, name, kind, mb)?;
-        let fqn = np.fqn.clone();
+        let mut np = NodeParams::of(setup, name, kind, mb)?;
+        crate::bringup::apply_files(&files, name, &mut np)?;
         let srv = {
             let ctx = ep.ctx.clone();
             let node = ep.node(name)?;
             Servers::new(&ctx, node, &fqn)?
         };
         nodes.push((np, srv));
+        if let Some(m) = managed {
+            if crate::bringup::by_launcher() {
+                info!("{fqn}: lifecycle: unconfigured, waiting for the launcher's configure -> activate");
+            } else {
+                // Started alone (or restarted): what the launcher does, to the launch's target.
+                m.transition(crate::lifecycle::Transition::CONFIGURE, "configure");
+                if spec.autostart {
+                    m.transition(crate::lifecycle::Transition::ACTIVATE, "activate");
+                } else {
+                    info!("{fqn}: lifecycle: left inactive (autostart: false)");
+                }
+            }
+            extras.push(Box::new(m));
+        }
     }
     ServiceThread::start(nodes, extras)
 }
 
-fn qualified(ns: &str, name: &str) -> String {
+pub fn qualified(ns: &str, name: &str) -> String {
     if ns == "/" {
         format!("/{name}")
     } else {

@@ -614,13 +614,23 @@ pub fn run(
             }
         }
     }
+    // A launch whose launcher drives the lifecycle: sample 0 once every managed node is up.
+    if !crate::bringup::wait_for_bringup(
+        Duration::from_secs_f64(3.0 * p.startup_timeout_s),
+        stop,
+    )
+    .map_err(|e| e.context(format!("node {name}")))?
+    {
+        return Ok(false);
+    }
     if p.startup_delay_s > 0.0 {
         std::thread::sleep(Duration::from_secs_f64(p.startup_delay_s));
     }
+    let mut gate = pl.host.driver.take();
     let finished = if setup.lockstep() {
-        lockstep(&mut pl)
+        lockstep(&mut pl, &mut gate)
     } else {
-        realtime(&mut pl)
+        realtime(&mut pl, &mut gate)
     };
     let PlantLoop {
         host,
@@ -630,6 +640,9 @@ pub fn run(
         ..
     } = pl;
     let snap = PlantSnap::of(&report, &safety, driver.time(), host, sc.ts, true);
+    if let Some(g) = &gate {
+        info!("{}", g.summary(&safety));
+    }
     if let Some(f) = &host.filter {
         for (w, n) in f.foreign_list() {
             warn!("foreign torque_command writer {w}: {n} commands dropped, none applied");
@@ -837,7 +850,12 @@ fn serve_disturbances(setup: &Setup, io: &Io, driver: &mut dyn Driver, report: &
     }
 }
 
-fn lockstep(pl: &mut PlantLoop) -> bool {
+/// The driver's lifecycle state at sample `k` (a driver without a gate is always active).
+fn driver_active(gate: &mut Option<crate::bringup::DriverGate>, k: u64, safety: &mut Safety) -> bool {
+    gate.as_mut().is_none_or(|g| g.start_sample(k, safety))
+}
+
+fn lockstep(pl: &mut PlantLoop, gate: &mut Option<crate::bringup::DriverGate>) -> bool {
     let mut watch = pl.watch.take();
     let (setup, host, io, driver, safety, report, stop) = pl.parts();
     let p = &setup.launch.config.plant;
@@ -851,6 +869,7 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
         }
         serve_disturbances(setup, io, driver, report);
         report.observe_setpoints(driver);
+        let active = driver_active(gate, k, safety);
         let meter = AllocMeter::begin();
         let Some(y) = read(driver, k, report) else {
             // No measurement: the safe torque for this sample.
@@ -976,6 +995,8 @@ fn lockstep(pl: &mut PlantLoop) -> bool {
         if why.is_some() && answered {
             safety.counters.stale += 1;
         }
+        // Not active (lifecycle): the safe torque, whatever was commanded.
+        let (u, _why) = safety.gate(active, (u, why));
         effort = write(driver, k, u, report);
         if k > 0 {
             report.counted_samples += 1;
@@ -1037,7 +1058,7 @@ fn take_commands(
     host.inbox.clear();
 }
 
-fn realtime(pl: &mut PlantLoop) -> bool {
+fn realtime(pl: &mut PlantLoop, gate: &mut Option<crate::bringup::DriverGate>) -> bool {
     let (setup, host, io, driver, safety, report, stop) = pl.parts();
     let p = &setup.launch.config.plant;
     let n = setup.samples();
@@ -1183,7 +1204,10 @@ fn realtime(pl: &mut PlantLoop) -> bool {
             }
             _ => {}
         }
+        let active = driver_active(gate, k, safety);
         let meter = AllocMeter::begin();
+        // Not active (lifecycle): the safe torque, whatever was commanded.
+        let (u, _why) = safety.gate(active, (u, why));
         effort = write(driver, k, u, report);
         report.counted_samples += 1;
         if k == n {

@@ -884,6 +884,9 @@ pub struct Host {
     setpoints: Option<(usize, Subscription<Setpoint>)>,
     pub mirror_dropped: u64,
     last_diag: Instant,
+    /// The plant/driver's lifecycle state and live parameters (`bringup`), set by
+    /// `params::serve` in the plant's process.
+    pub driver: Option<crate::bringup::DriverGate>,
 }
 
 /// The DDS side of a process: its context and one ROS 2 node per hosted node (names kept).
@@ -1159,6 +1162,7 @@ impl Host {
             setpoints,
             mirror_dropped: 0,
             last_diag: Instant::now(),
+            driver: None,
         })
     }
 
