@@ -115,8 +115,8 @@ fn the_launcher_activates_every_managed_node_and_the_driver_follows_its_lifecycl
         param("set plant torque_limit 4.0 --at 3"),
         "echo '=== describe'".into(),
         param("describe plant torque_limit"),
-        // Into the run (the startup delay is 6 s).
-        "sleep 3".into(),
+        // Into the run (the startup delay is 6 s): the first jump is at sample 0.
+        "i=0; while ! grep -q 'rule 2' $DIR/launch.log && [ $i -lt 300 ]; do sleep 0.05; i=$((i+1)); done".into(),
         "echo '=== deactivate'".into(),
         lc("set plant deactivate"),
         "echo '=== get_inactive'".into(),
@@ -235,7 +235,7 @@ fn a_parameter_file_in_the_launch_config_round_trips_through_dump() {
     std::fs::write(&sc, &base).unwrap();
     std::fs::write(
         dir.join("mine.yaml"),
-        "/pendubot/supervisor:\n  ros__parameters:\n    thresholds:\n      c_r: 0.15\n    ts: 0.0005\nswing_controller:\n  ros__parameters:\n    energy_removal_gain: 0.3\n",
+        "/pendubot/supervisor:\n  ros__parameters:\n    thresholds:\n      c_r: 0.15\n    ts: 0.0005\nswing_controller:\n  ros__parameters:\n    energy_removal_gain: 0.3\n/pendubot/observer:\n  ros__parameters:\n    observer:\n      epsilon: 0.02\n",
     )
     .unwrap();
     let launch_cfg = |name: &str, files: &str, extra: &str| {
@@ -255,6 +255,7 @@ fn a_parameter_file_in_the_launch_config_round_trips_through_dump() {
         "echo '=== dump1'".into(),
         param("dump supervisor --output $DIR/sup1.yaml"),
         param("dump swing_controller --output $DIR/swing1.yaml"),
+        param("dump observer --output $DIR/obs1.yaml"),
     ];
     let (log, launch) = with_launch(&dir, &cfg1, &steps);
     let all = format!("{log}\n--- launch.log ---\n{launch}");
@@ -273,6 +274,7 @@ fn a_parameter_file_in_the_launch_config_round_trips_through_dump() {
     sup["thresholds"]["c_r"] = serde_yaml::Value::from(0.15);
     edited["controller"]["supervisor"] = sup;
     edited["controller"]["energy_removal_gain"] = serde_yaml::Value::from(0.3);
+    edited["controller"]["observer"] = serde_yaml::from_str("{kind: high_gain, epsilon: 0.02}").unwrap();
     let off_sc = dir.join("offline.yaml");
     std::fs::write(&off_sc, serde_yaml::to_string(&edited).unwrap()).unwrap();
     let (off, _) = pendubot_json(&["sim", off_sc.to_str().unwrap(), "--json", "--no-output"]);
@@ -283,17 +285,21 @@ fn a_parameter_file_in_the_launch_config_round_trips_through_dump() {
     assert_ne!(offline_jumps(&off), offline_jumps(&unchanged), "the file makes no difference: the test would not see it");
 
     // The dumps (every parameter, read-only ones included) as the files of a second launch.
-    let cfg2 = launch_cfg("two.yaml", "sup1.yaml, swing1.yaml", "duration: 0.1\nplant: { startup_delay_s: 4.0 }\n");
+    let cfg2 = launch_cfg("two.yaml", "sup1.yaml, swing1.yaml, obs1.yaml", "duration: 0.1\nplant: { startup_delay_s: 4.0 }\n");
     let steps = [
         "echo '=== dump2'".into(),
         param("dump supervisor --output $DIR/sup2.yaml"),
         param("dump swing_controller --output $DIR/swing2.yaml"),
+        param("dump observer --output $DIR/obs2.yaml"),
     ];
     let (log, launch) = with_launch(&dir, &cfg2, &steps);
     let all = format!("{log}\n--- launch.log ---\n{launch}");
     assert!(log.contains("launch=0"), "{all}");
     assert_eq!(std::fs::read_to_string(dir.join("sup2.yaml")).unwrap_or_default(), sup1, "{all}");
     assert_eq!(std::fs::read_to_string(dir.join("swing2.yaml")).unwrap_or_default(), swing1, "{all}");
+    let obs1 = std::fs::read_to_string(dir.join("obs1.yaml")).unwrap_or_default();
+    assert!(obs1.contains("epsilon: 0.02"), "{obs1}");
+    assert_eq!(std::fs::read_to_string(dir.join("obs2.yaml")).unwrap_or_default(), obs1, "{all}");
 }
 
 /// Parameter files are validated before anything starts: an unknown node, an unknown
