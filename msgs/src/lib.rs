@@ -12,6 +12,7 @@
 pub mod builtin_interfaces;
 pub mod diagnostic_msgs;
 pub mod geometry_msgs;
+pub mod lifecycle_msgs;
 pub mod pendubot_msgs;
 pub mod rcl_interfaces;
 pub mod rosgraph_msgs;
@@ -169,7 +170,11 @@ macro_rules! for_all_messages {
             $crate::geometry_msgs::Quaternion,
             $crate::geometry_msgs::Transform,
             $crate::geometry_msgs::TransformStamped,
-            $crate::tf2_msgs::TFMessage
+            $crate::tf2_msgs::TFMessage,
+            $crate::lifecycle_msgs::State,
+            $crate::lifecycle_msgs::Transition,
+            $crate::lifecycle_msgs::TransitionDescription,
+            $crate::lifecycle_msgs::TransitionEvent
         }
     };
 }

@@ -646,3 +646,113 @@ fn round_trips() {
         line: u32::MAX,
     });
 }
+
+/// lifecycle_msgs: the messages of `transition_event` and the service payloads of
+/// `change_state`, `get_state`, `get_available_states`, `get_available_transitions`.
+#[test]
+fn lifecycle_msgs() {
+    use pendubot_msgs::lifecycle_msgs::*;
+    let st = |id: u8| State::of(id);
+    let deactivate = || Transition {
+        id: 4,
+        label: "deactivate".into(),
+    };
+    // State / Transition: uint8 id @0, pad to 4, string length @4, text + NUL @8.
+    check(&st(3), &[&ENCAP, &[3, 0, 0, 0], &[7, 0, 0, 0], b"active\0"]);
+    check(
+        &deactivate(),
+        &[&ENCAP, &[4, 0, 0, 0], &[11, 0, 0, 0], b"deactivate\0"],
+    );
+    // TransitionDescription: the three structs back to back (alignment from the payload start).
+    let td = TransitionDescription {
+        transition: deactivate(),
+        start_state: st(3),
+        goal_state: st(2),
+    };
+    check(
+        &td,
+        &[
+            &ENCAP,
+            &[4, 0, 0, 0],   // @0 transition.id, pad
+            &[11, 0, 0, 0],  // @4 label length
+            b"deactivate\0", // @8..19
+            &[3],            // @19 start_state.id
+            &[7, 0, 0, 0],   // @20 label length
+            b"active\0",     // @24..31
+            &[2],            // @31 goal_state.id
+            &[9, 0, 0, 0],   // @32
+            b"inactive\0",   // @36..45
+        ],
+    );
+    // TransitionEvent: uint64 timestamp first.
+    check(
+        &TransitionEvent {
+            timestamp: 5,
+            transition: Transition {
+                id: 3,
+                label: "activate".into(),
+            },
+            start_state: st(2),
+            goal_state: st(3),
+        },
+        &[
+            &ENCAP,
+            &[5, 0, 0, 0, 0, 0, 0, 0], // @0 timestamp
+            &[3, 0, 0, 0],             // @8 transition.id, pad
+            &[9, 0, 0, 0],             // @12
+            b"activate\0",             // @16..25
+            &[2, 0, 0],                // @25 start_state.id, pad
+            &[9, 0, 0, 0],             // @28
+            b"inactive\0",             // @32..41
+            &[3, 0, 0],                // @41 goal_state.id, pad
+            &[7, 0, 0, 0],             // @44
+            b"active\0",               // @48..55
+        ],
+    );
+    // Services.
+    check(
+        &ChangeStateRequest {
+            transition: deactivate(),
+        },
+        &[&ENCAP, &[4, 0, 0, 0], &[11, 0, 0, 0], b"deactivate\0"],
+    );
+    check(&ChangeStateResponse { success: true }, &[&ENCAP, &[1]]);
+    check(&Empty::default(), &[&ENCAP, &[0]]);
+    check(
+        &GetStateResponse { current_state: st(3) },
+        &[&ENCAP, &[3, 0, 0, 0], &[7, 0, 0, 0], b"active\0"],
+    );
+    check(
+        &GetAvailableStatesResponse {
+            available_states: vec![st(1), st(4)],
+        },
+        &[
+            &ENCAP,
+            &[2, 0, 0, 0],       // @0 sequence length
+            &[1, 0, 0, 0],       // @4 id, pad
+            &[13, 0, 0, 0],      // @8
+            b"unconfigured\0",   // @12..25
+            &[4, 0, 0],          // @25 id, pad
+            &[10, 0, 0, 0],      // @28
+            b"finalized\0",      // @32..42
+        ],
+    );
+    check(
+        &GetAvailableTransitionsResponse {
+            available_transitions: vec![td],
+        },
+        &[
+            &ENCAP,
+            &[1, 0, 0, 0],   // @0 sequence length
+            &[4, 0, 0, 0],   // @4 transition.id, pad
+            &[11, 0, 0, 0],  // @8
+            b"deactivate\0", // @12..23
+            &[3],            // @23
+            &[7, 0, 0, 0],   // @24
+            b"active\0",     // @28..35
+            &[2],            // @35
+            &[9, 0, 0, 0],   // @36
+            b"inactive\0",   // @40..49
+        ],
+    );
+}

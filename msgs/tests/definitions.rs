@@ -183,6 +183,26 @@ fn own_texts_are_the_msg_files() {
     }
 }
 
+#[test]
+fn lifecycle_msgs_texts_are_the_msg_files() {
+    use pendubot_msgs::lifecycle_msgs::*;
+    for def in [State::DEF, Transition::DEF, TransitionDescription::DEF, TransitionEvent::DEF] {
+        let path = format!("{}/lifecycle_msgs/msg/{}.msg", env!("CARGO_MANIFEST_DIR"), def.name);
+        assert_eq!(def.text, std::fs::read_to_string(&path).unwrap(), "{path}");
+        assert!(all_definitions().iter().any(|d| d.full_name() == def.full_name()));
+    }
+    assert_eq!(TransitionEvent::dds_type_name(), "lifecycle_msgs::msg::dds_::TransitionEvent_");
+    fields_of(&State::of(State::ACTIVE));
+    fields_of(&Transition::default());
+    fields_of(&TransitionDescription::default());
+    fields_of(&TransitionEvent::default());
+    for (name, text) in SERVICES {
+        let path = format!("{}/lifecycle_msgs/srv/{name}.srv", env!("CARGO_MANIFEST_DIR"));
+        assert_eq!(text, std::fs::read_to_string(&path).unwrap(), "{path}");
+        assert_eq!(text.lines().filter(|l| *l == "---").count(), 1, "{path}: request --- response");
+    }
+}
+
 /// Declared dependencies = the message types the text references (as rosbag2 parses them),
 /// and the schema lists every nested type exactly once.
 #[test]

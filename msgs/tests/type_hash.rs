@@ -441,3 +441,25 @@ fn docs_table_is_current() {
         .or_insert_with(|| ROSOUT_LOG_HASH.into());
     assert_eq!(rows, ours, "docs/topics.md type hash table");
 }
+
+/// `lifecycle_msgs` of ROS 2 (Jazzy and later: the same definitions), as rosidl_generator_c
+/// writes them into the generated `*__description.c` / `*__struct.h` of lifecycle_msgs (also
+/// the `EXPECTED_HASH` of State that controller_manager_msgs' generated code checks).
+#[test]
+fn lifecycle_msgs_hash_as_ros2_publishes() {
+    use pendubot_msgs::lifecycle_msgs::{State, Transition, TransitionDescription, TransitionEvent};
+    for (def, published) in [
+        (State::DEF, "RIHS01_dd2d02b82f3ebc858e53c431b1e6e91f3ffc71436fc81d0715214ac6ee2107a0"),
+        (Transition::DEF, "RIHS01_c65d7b31ea134cba4f54fc867b817979be799f7452035cd35fac9b7421fb3424"),
+        (
+            TransitionDescription::DEF,
+            "RIHS01_c5f1cd4bb1ad2ba0e3329d4ac7015c52a674a72c1faf7974c37a33f4f6048b28",
+        ),
+        (
+            TransitionEvent::DEF,
+            "RIHS01_d5f8873a2f0146498f812d7885c7327ce27e463d36811d8792f35ee38c0d6c38",
+        ),
+    ] {
+        assert_eq!(def.type_hash().unwrap(), published, "{}", def.full_name());
+    }
+}

@@ -1,123 +1,32 @@
-//! ROS 2 managed-node lifecycle of the controller nodes (`lifecycle_msgs`): the
-//! `change_state`, `get_state` and `get_available_transitions` services and the
-//! `transition_event` topic under the node's name, as rclcpp_lifecycle offers them
-//! (`ros2 lifecycle get/set`, `pendubot lifecycle get/set`).
+//! ROS 2 managed-node lifecycle (`lifecycle_msgs`, types in `pendubot_msgs::lifecycle_msgs`) of
+//! the controller nodes and the plant/driver: the `change_state`, `get_state`,
+//! `get_available_states` and `get_available_transitions` services and the `transition_event`
+//! topic under the node's name, as rclcpp_lifecycle offers them (`ros2 lifecycle get/set`,
+//! `pendubot lifecycle get/set`).
 //!
 //! States: unconfigured (1) → configure → inactive (2) → activate → active (3), back with
 //! deactivate / cleanup, shutdown to finalized (4). A controller computes and publishes its
 //! torque commands only while active; when it is not, the plant gets no command for the
 //! samples of its laws and applies its safe torque (lockstep: after `command_timeout_s`; real
-//! time: the watchdog). The node configures and activates itself at start (what a lifecycle
-//! launcher does with configure → activate), announcing both on `transition_event`.
+//! time: the watchdog). The driver applies the controllers' commands only while active, the
+//! safe torque otherwise (`bringup::DriverGate`). Nodes start unconfigured; the launcher
+//! configures and activates them over these services (a process started alone, or restarted,
+//! does it itself: `bringup`), each transition announced on `transition_event`.
 //!
 //! The loop reads the state from one atomic per node (no lock, no allocation).
 
 use ros2_client::service::Server;
 use ros2_client::{Node, Publisher};
-use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::Arc;
 use tracing::{info, warn};
 
-/// `lifecycle_msgs/msg/State`.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct State {
-    pub id: u8,
-    pub label: String,
-}
-
-impl State {
-    pub const UNKNOWN: u8 = 0;
-    pub const UNCONFIGURED: u8 = 1;
-    pub const INACTIVE: u8 = 2;
-    pub const ACTIVE: u8 = 3;
-    pub const FINALIZED: u8 = 4;
-    pub fn of(id: u8) -> Self {
-        Self {
-            id,
-            label: state_label(id).into(),
-        }
-    }
-}
-
-pub fn state_label(id: u8) -> &'static str {
-    match id {
-        State::UNCONFIGURED => "unconfigured",
-        State::INACTIVE => "inactive",
-        State::ACTIVE => "active",
-        State::FINALIZED => "finalized",
-        _ => "unknown",
-    }
-}
-
-/// `lifecycle_msgs/msg/Transition`.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Transition {
-    pub id: u8,
-    pub label: String,
-}
-
-impl Transition {
-    pub const CONFIGURE: u8 = 1;
-    pub const CLEANUP: u8 = 2;
-    pub const ACTIVATE: u8 = 3;
-    pub const DEACTIVATE: u8 = 4;
-    pub const UNCONFIGURED_SHUTDOWN: u8 = 5;
-    pub const INACTIVE_SHUTDOWN: u8 = 6;
-    pub const ACTIVE_SHUTDOWN: u8 = 7;
-}
-
-/// `lifecycle_msgs/msg/TransitionDescription`.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct TransitionDescription {
-    pub transition: Transition,
-    pub start_state: State,
-    pub goal_state: State,
-}
-
-/// `lifecycle_msgs/msg/TransitionEvent`.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct TransitionEvent {
-    /// Nanoseconds (rclcpp stamps it with the node clock).
-    pub timestamp: u64,
-    pub transition: Transition,
-    pub start_state: State,
-    pub goal_state: State,
-}
-impl ros2_client::Message for TransitionEvent {}
-
-/// `lifecycle_msgs/srv/ChangeState` request / response.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct ChangeStateRequest {
-    pub transition: Transition,
-}
-impl ros2_client::Message for ChangeStateRequest {}
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct ChangeStateResponse {
-    pub success: bool,
-}
-impl ros2_client::Message for ChangeStateResponse {}
-
-/// An empty request (rosidl gives an empty structure one `uint8` member).
-#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub struct Empty {
-    pub structure_needs_at_least_one_member: u8,
-}
-impl ros2_client::Message for Empty {}
-
-/// `lifecycle_msgs/srv/GetState` response.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct GetStateResponse {
-    pub current_state: State,
-}
-impl ros2_client::Message for GetStateResponse {}
-
-/// `lifecycle_msgs/srv/GetAvailableTransitions` response.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct GetAvailableTransitionsResponse {
-    pub available_transitions: Vec<TransitionDescription>,
-}
-impl ros2_client::Message for GetAvailableTransitionsResponse {}
+// The lifecycle_msgs types (msgs/lifecycle_msgs, with their type hashes and CDR fixtures).
+pub use pendubot_msgs::lifecycle_msgs::{
+    state_label, ChangeStateRequest, ChangeStateResponse, Empty, GetAvailableStatesResponse,
+    GetAvailableTransitionsResponse, GetStateResponse, State, Transition, TransitionDescription,
+    TransitionEvent,
+};
 
 /// The transitions from `state`: (id, label, goal).
 pub fn transitions(state: u8) -> &'static [(u8, &'static str, u8)] {
@@ -180,6 +89,7 @@ pub struct Managed {
     change: Server<ChangeStateRequest, ChangeStateResponse>,
     get: Server<Empty, GetStateResponse>,
     available: Server<Empty, GetAvailableTransitionsResponse>,
+    states: Server<Empty, GetAvailableStatesResponse>,
     events: Publisher<TransitionEvent>,
     /// The plant/driver (applies torque), not a controller (publishes commands).
     driver: bool,
@@ -218,6 +128,7 @@ impl Managed {
                 pkg,
                 "GetAvailableTransitions",
             )?,
+            states: crate::params::server(node, fqn, "get_available_states", pkg, "GetAvailableStates")?,
             events,
             state,
             driver: false,
@@ -305,6 +216,18 @@ impl crate::params::Extra for Managed {
                 warn!("{}: get_available_transitions reply: {e:?}", self.fqn);
             }
         }
+        while let Ok(Some((id, _))) = self.states.receive_request() {
+            any = true;
+            let r = GetAvailableStatesResponse {
+                available_states: [State::UNCONFIGURED, State::INACTIVE, State::ACTIVE, State::FINALIZED]
+                    .into_iter()
+                    .map(State::of)
+                    .collect(),
+            };
+            if let Err(e) = self.states.send_response(id, r) {
+                warn!("{}: get_available_states reply: {e:?}", self.fqn);
+            }
+        }
         any
     }
 }
@@ -312,6 +235,8 @@ impl crate::params::Extra for Managed {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    use serde::Serialize;
 
     fn cdr<T: Serialize>(v: &T) -> Vec<u8> {
         let mut out = Vec::new();
