@@ -54,7 +54,8 @@ fn parameters_change_live_at_a_deterministic_sample() {
     let p = |args: &str| format!("{exe} param --config {c} {args} 2>&1; echo \"exit=$?\"");
     let script = [
         format!("{exe} launch {c} > {d}/launch.log 2>&1 & LAUNCH=$!"),
-        "sleep 1.5".into(),
+        // Until the launcher has brought the managed nodes up (configure -> activate).
+        format!("i=0; while ! grep -q 'every managed node is at its target state' {d}/launch.log 2>/dev/null && [ $i -lt 600 ]; do sleep 0.1; i=$((i+1)); done"),
         "echo '=== list'".into(),
         p("list supervisor"),
         "echo '=== get'".into(),
@@ -204,7 +205,8 @@ fn a_deactivated_controller_sends_nothing_and_the_plant_applies_safe_torque() {
     let l = |args: &str| format!("{exe} lifecycle --config {c} {args} 2>&1; echo \"exit=$?\"");
     let script = [
         format!("{exe} launch {c} > {d}/launch.log 2>&1 & LAUNCH=$!"),
-        "sleep 1.5".into(),
+        // Until the launcher has brought the managed nodes up (configure -> activate).
+        format!("i=0; while ! grep -q 'every managed node is at its target state' {d}/launch.log 2>/dev/null && [ $i -lt 600 ]; do sleep 0.1; i=$((i+1)); done"),
         "echo '=== get'".into(),
         l("get catch_controller"),
         "echo '=== list'".into(),
@@ -299,7 +301,7 @@ fn an_independent_dds_peer_uses_the_ros2_services() {
     // Cyclone on loopback: no multicast there, unicast discovery to 127.0.0.1.
     let uri = "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\"/></Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>30</MaxAutoParticipantIndex><Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery></Domain></CycloneDDS>";
     let script = format!(
-        "{exe} launch {c} > {d}/launch.log 2>&1 & L=$!\nsleep 2\nCYCLONEDDS_URI='{uri}' timeout 60 {py} {peer} /pendubot > {d}/peer.json 2> {d}/peer.err; echo peer=$?\nwait $L; echo launch=$?\n",
+        "{exe} launch {c} > {d}/launch.log 2>&1 & L=$!\ni=0; while ! grep -q 'every managed node is at its target state' {d}/launch.log 2>/dev/null && [ $i -lt 600 ]; do sleep 0.1; i=$((i+1)); done\nCYCLONEDDS_URI='{uri}' timeout 60 {py} {peer} /pendubot > {d}/peer.json 2> {d}/peer.err; echo peer=$?\nwait $L; echo launch=$?\n",
         c = cfg.display(),
         d = dir.display(),
         peer = root.join("tests/ros2_service_peer.py").display()

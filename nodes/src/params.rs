@@ -1224,6 +1224,51 @@ mod tests {
         (np, mb)
     }
 
+    fn driver(max: Option<f64>) -> (NodeParams, Arc<Mailbox>) {
+        let mb = Arc::new(Mailbox::new(true));
+        let mut decls = BTreeMap::new();
+        let mut d = Decl::fixed(double(10.0), "", "");
+        d.read_only = None;
+        d.key = Some(vec!["torque_limit".into()]);
+        decls.insert("torque_limit".into(), d);
+        let mut at = Decl::fixed(double(-1.0), "", "");
+        at.read_only = None;
+        decls.insert(APPLY_AT.into(), at);
+        let np = NodeParams {
+            fqn: "/t/plant".into(),
+            decls,
+            owner: Owner::Driver { params: DriverParams { torque_limit: 10.0 }, max },
+            prefix: String::new(),
+            ts: 0.001,
+            mailbox: Some(mb.clone()),
+            seq: 0,
+            waiting: BTreeMap::new(),
+        };
+        (np, mb)
+    }
+
+    #[test]
+    fn the_driver_limit_is_lowered_always_and_raised_only_within_torque_limit_max() {
+        let (mut np, mb) = driver(None);
+        let e = np.set(&[p("torque_limit", double(10.5))]).unwrap_err();
+        assert_eq!(e, "torque_limit = 10.5: raising the driver's limit (now 10 N·m) is not allowed: the launch config has no plant.torque_limit_max (lowering only); nothing changed");
+        assert!(np.set(&[p("torque_limit", double(0.0))]).unwrap_err().contains("expected a limit > 0"));
+        assert!(np.set(&[p("torque_limit", double(f64::NAN))]).is_err());
+        np.set(&[p("torque_limit", double(6.0)), p(APPLY_AT, double(0.005))]).unwrap();
+        assert_eq!(applied_at(&mb, 4), vec![]);
+        assert_eq!(applied_at(&mb, 5), vec![LiveChange::DriverLimit(6.0)]);
+        // Back to the start value is a raise from 6.
+        assert!(np.set(&[p("torque_limit", double(10.0))]).unwrap_err().contains("now 6 N·m"));
+        let (mut np, mb) = driver(Some(12.0));
+        np.set(&[p("torque_limit", double(12.0))]).unwrap();
+        assert_eq!(applied_at(&mb, 0), vec![LiveChange::DriverLimit(12.0)]);
+        assert_eq!(
+            np.set(&[p("torque_limit", double(12.5))]).unwrap_err(),
+            "torque_limit = 12.5: above plant.torque_limit_max = 12 N·m of the launch config; nothing changed"
+        );
+        assert_eq!(np.get("torque_limit"), double(12.0), "a refused value changes nothing");
+    }
+
     fn applied_at(mb: &Mailbox, k: u64) -> Vec<LiveChange> {
         let mut got = Vec::new();
         mb.start_sample(k, &mut |c| got.push(*c));
