@@ -331,18 +331,26 @@ pub fn launch_recording(
             .map_or(0, |d| d.subsec_nanos())
     ));
     let _ = std::fs::remove_file(&lifecycle_ready);
+    // A permissive secured launch (`security.enforce: false`) may have processes that joined
+    // without security, which the launcher's secured participant cannot reach: there every
+    // process brings its own managed nodes up (as a restarted one does).
+    let drive = crate::security::keystore_of(Some(&loaded))?.is_none_or(|(_, enforce)| enforce);
+    if !drive {
+        sink("launch: lifecycle: permissive DDS Security: each process configures and activates its own managed nodes");
+    }
+    let lifecycle_file = drive.then_some(lifecycle_ready.as_path());
     for p in order {
         running.push(Running {
             name: p.name.clone(),
             plant: has_plant(&p),
-            child: spawn(exe, &config, &p, ready.as_deref(), Some(&lifecycle_ready), &tx)?,
+            child: spawn(exe, &config, &p, ready.as_deref(), lifecycle_file, &tx)?,
             spec: p,
             restarts: 0,
         });
     }
     // Configure → activate every managed node over its lifecycle services, off this thread.
     let (up_tx, up_rx) = mpsc::channel::<Result<(), String>>();
-    {
+    if drive {
         let (config, tx, stop) = (config.clone(), tx.clone(), stop.clone());
         std::thread::Builder::new()
             .name("lifecycle".into())
@@ -355,7 +363,7 @@ pub fn launch_recording(
             })
             .context("cannot start the lifecycle bring-up thread")?;
     }
-    let mut brought_up = false;
+    let mut brought_up = !drive;
     sink(&format!(
         "launch: {} — {} nodes in {} processes ({} layout) in {} ({:?} clock)",
         cfg.name,
