@@ -74,6 +74,9 @@ pub enum Override {
     NonFinite,
     /// An operator holds the safe torque (the driver's `hold` service).
     Held,
+    /// The driver is not active (lifecycle: unconfigured or inactive): safe torque, whatever
+    /// the controllers send.
+    Inactive,
 }
 
 /// Counters the driver reports on diagnostics and at exit.
@@ -87,12 +90,16 @@ pub struct SafetyCounters {
     pub horizon: u64,
     /// Samples the operator's hold applied the safe torque.
     pub held: u64,
+    /// Samples the driver was not active (lifecycle) and applied the safe torque.
+    pub inactive: u64,
 }
 
 /// The driver's safety layer (pure: no clock, the sample index is the time base).
 #[derive(Debug, Clone)]
 pub struct Safety {
     limit: f64,
+    /// The configured safe torque (before clipping to the current limit).
+    safe_config: f64,
     watchdog_periods: u64,
     safe_torque: f64,
     latest: Option<(u64, f64)>,
@@ -111,6 +118,7 @@ impl Safety {
     pub fn new(limit: f64, watchdog_periods: u32, safe_torque: f64) -> Self {
         Self {
             limit,
+            safe_config: safe_torque,
             watchdog_periods: watchdog_periods as u64,
             safe_torque: safe_torque.clamp(-limit, limit),
             latest: None,
@@ -125,6 +133,37 @@ impl Safety {
     pub fn with_horizon(mut self, periods: u32) -> Self {
         self.horizon_periods = (periods as usize).min(HORIZON);
         self
+    }
+
+    /// The saturation limit now [N·m].
+    pub fn limit(&self) -> f64 {
+        self.limit
+    }
+
+    /// A new saturation limit (a live `torque_limit`, checked by the parameter layer: finite,
+    /// > 0); the safe torque is clipped to it as at start.
+    pub fn set_limit(&mut self, limit: f64) {
+        if limit.is_finite() && limit > 0.0 {
+            self.limit = limit;
+            self.safe_torque = self.safe_config.clamp(-limit, limit);
+        }
+    }
+
+    /// The safe torque (within the current limit).
+    pub fn safe_torque(&self) -> f64 {
+        self.safe_torque
+    }
+
+    /// The lifecycle gate, after [`Self::torque_for`]: an inactive driver applies the safe
+    /// torque (counted in `counters.inactive`), an active one passes `(u, why)` through. Kept
+    /// apart from the other overrides (hold, watchdog): any of them gives the safe torque.
+    pub fn gate(&mut self, active: bool, u: (f64, Option<Override>)) -> (f64, Option<Override>) {
+        if active {
+            u
+        } else {
+            self.counters.inactive += 1;
+            (self.safe_torque, Some(Override::Inactive))
+        }
     }
 
     /// A command arrived for `sample`. Non-finite values are rejected (counted) and never
@@ -317,6 +356,26 @@ mod tests {
         s.on_command(5, -2.0).unwrap();
         assert_eq!(s.torque_for(5), (-2.0, None), "released: the command again");
         assert_eq!((s.counters.held, s.counters.stale, s.counters.commands), (4, 0, 6));
+    }
+
+    #[test]
+    fn an_inactive_driver_applies_the_safe_torque_and_a_new_limit_applies_at_once() {
+        let mut s = Safety::new(2.0, 2, 0.5);
+        s.on_command(0, 1.5).unwrap();
+        let u = s.torque_for(0);
+        assert_eq!(s.gate(true, u), (1.5, None));
+        let u = s.torque_for(0);
+        assert_eq!(s.gate(false, u), (0.5, Some(Override::Inactive)));
+        assert_eq!(s.counters.inactive, 1);
+        s.set_limit(0.25);
+        assert_eq!(s.limit(), 0.25);
+        assert_eq!(s.torque_for(0), (0.25, None), "saturated to the new limit");
+        let u = s.torque_for(0);
+        assert_eq!(s.gate(false, u).0, 0.25, "safe torque clipped to the new limit");
+        s.set_limit(f64::NAN);
+        assert_eq!(s.limit(), 0.25, "a non-finite limit is ignored");
+        s.set_limit(3.0);
+        assert_eq!(s.safe_torque(), 0.5, "the configured safe torque again");
     }
 
     #[test]

@@ -77,6 +77,8 @@ pub enum LiveChange {
     Hold(bool),
     /// The NMPC's `set_setpoint` (resolved off the loop).
     Setpoint(pendubot_core::mpc::Target),
+    /// The driver's saturation limit [N·m] (`torque_limit` of the plant/driver node).
+    DriverLimit(f64),
 }
 
 const SLOTS: usize = 16;
@@ -275,6 +277,7 @@ impl Decl {
 /// What the live parameters of a node change.
 #[derive(Debug, Clone)]
 enum Owner {
+    #[allow(dead_code)]
     None,
     Supervisor {
         cfg: SupervisorConfig,
@@ -295,6 +298,20 @@ enum Owner {
         /// The node computing law nmpc: its NMPC.
         nmpc: Option<NmpcOwner>,
     },
+    /// The plant/driver node: its saturation limit.
+    Driver {
+        params: DriverParams,
+        /// `plant.torque_limit_max` of the launch config: raising allowed up to it; None:
+        /// lowering only.
+        max: Option<f64>,
+    },
+}
+
+/// The live parameters of the driver node.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DriverParams {
+    torque_limit: f64,
 }
 
 /// The NMPC of the node computing law nmpc, as the parameter thread knows it.
@@ -640,18 +657,12 @@ impl NodeParams {
             }
             NodeKind::Plant => {
                 decls.insert(
-                    "torque_limit".to_string(),
-                    Decl::fixed(
-                        double(sc.plant.hardware.torque_limit),
-                        "Driver saturation [N·m]",
-                        "the driver's limit is fixed for the run in this version; lower the controllers' torque_limit instead",
-                    ),
-                );
-                decls.insert(
                     "safe_torque".to_string(),
                     Decl::fixed(double(setup.launch.config.plant.safe_torque), "Torque applied without a valid command [N·m]", "a safety setting of the driver"),
                 );
-                (Owner::None, String::new(), None)
+                let dp = DriverParams { torque_limit: sc.plant.hardware.torque_limit };
+                let max = setup.launch.config.plant.torque_limit_max;
+                (Owner::Driver { params: dp, max }, String::new(), Some(serde_json::to_value(dp)?))
             }
         };
         if let Some(image) = &image {
@@ -689,6 +700,19 @@ impl NodeParams {
                         d.constraints = constraints;
                         if pname == "nmpc.horizon" {
                             d.int_range = Some((2, 2000));
+                        }
+                    }
+                    Owner::Driver { params, max } if pname == "torque_limit" => {
+                        d.description = "Driver saturation [N·m]: every torque written to the motor is clipped to it (applied at a sample boundary)".into();
+                        match max {
+                            Some(m) => {
+                                d.constraints = format!("0 < torque_limit <= {m} (plant.torque_limit_max); lowering always allowed");
+                                d.float_range = Some((0.0, *m));
+                            }
+                            None => {
+                                d.constraints = format!("lowering only: 0 < torque_limit <= the current limit (start: {}); raising needs plant.torque_limit_max in the launch config", params.torque_limit);
+                                d.float_range = Some((0.0, params.torque_limit));
+                            }
                         }
                     }
                     _ => {}
@@ -807,6 +831,7 @@ impl NodeParams {
                 Owner::Supervisor { cfg, .. } => serde_json::to_value(cfg),
                 Owner::Observer { cfg } => serde_json::to_value(cfg),
                 Owner::Controller { laws, .. } => serde_json::to_value(laws),
+                Owner::Driver { params, .. } => serde_json::to_value(params),
                 Owner::None => return Err(format!("{} has no live parameters; nothing changed", self.fqn)),
             }
             .map_err(|e| e.to_string())?;
@@ -905,7 +930,7 @@ impl NodeParams {
             Owner::Supervisor { cfg, .. } => serde_json::to_value(cfg),
             Owner::Observer { cfg } => serde_json::to_value(cfg),
             Owner::Controller { laws, .. } => serde_json::to_value(laws),
-            Owner::None => return,
+            Owner::Driver { .. } | Owner::None => return,
         };
         let Ok(image) = image else { return };
         let mut out = Vec::new();
@@ -1114,6 +1139,30 @@ fn candidate(owner: &mut Owner, image: Json) -> Result<Vec<(LiveChange, Option<N
             }
             *laws = laws_new;
             Ok(out)
+        }
+        Owner::Driver { params, max } => {
+            let new: DriverParams = serde_json::from_value(image).map_err(|e| e.to_string())?;
+            let (l, now) = (new.torque_limit, params.torque_limit);
+            if !(l.is_finite() && l > 0.0) {
+                return Err(format!("torque_limit = {l}: expected a limit > 0 N·m; nothing changed"));
+            }
+            if l > now {
+                match max {
+                    None => {
+                        return Err(format!(
+                            "torque_limit = {l}: raising the driver's limit (now {now} N·m) is not allowed: the launch config has no plant.torque_limit_max (lowering only); nothing changed"
+                        ))
+                    }
+                    Some(m) if l > *m => {
+                        return Err(format!(
+                            "torque_limit = {l}: above plant.torque_limit_max = {m} N·m of the launch config; nothing changed"
+                        ))
+                    }
+                    Some(_) => {}
+                }
+            }
+            *params = new;
+            Ok(vec![(LiveChange::DriverLimit(l), None)])
         }
         Owner::None => Err("no live parameters".into()),
     }
@@ -1460,26 +1509,34 @@ pub fn serve(
 ) -> Result<ServiceThread> {
     let mut nodes = Vec::new();
     let mut extras: Vec<Box<dyn Extra>> = Vec::new();
+    // The launch's parameter files (validated by the launcher), applied before configure.
+    let files = crate::bringup::launch_entries(setup)?;
     for name in &proc.nodes {
-        let kind = setup.launch.config.node(name)?.kind;
-        if kind == NodeKind::Controller {
+        let spec = setup.launch.config.node(name)?;
+        let kind = spec.kind;
+        let fqn = qualified(setup.namespace(), name);
+        let mb = Arc::new(Mailbox::new(setup.lockstep()));
+        // Managed nodes (lifecycle_msgs): the controllers and the plant/driver.
+        let mut managed = None;
+        if crate::bringup::managed(kind) {
             let state = Arc::new(crate::lifecycle::Lifecycle::new());
-            if host.attach_lifecycle(name, state.clone()) {
-                let fqn = qualified(setup.namespace(), name);
+            let attached = if kind == NodeKind::Plant {
+                host.driver = Some(crate::bringup::DriverGate::new(&fqn, setup.scenario.ts, state.clone()));
+                true
+            } else {
+                host.attach_lifecycle(name, state.clone())
+            };
+            if attached {
                 let m = crate::lifecycle::Managed::new(ep.node(name)?, &fqn, state)?;
-                // What a lifecycle launcher does: configure, then activate.
-                m.transition(crate::lifecycle::Transition::CONFIGURE, "configure");
-                m.transition(crate::lifecycle::Transition::ACTIVATE, "activate");
-                extras.push(Box::new(m));
+                managed = Some(if kind == NodeKind::Plant { m.driver() } else { m });
             }
         }
         let mb = if kind == NodeKind::Plant {
-            // The plant's loop takes operator requests (`hold`) through its own mailbox.
-            let mb = Arc::new(Mailbox::new(setup.lockstep()));
+            // One mailbox for the plant: live parameters (torque_limit) and operator
+            // requests (`hold`), applied at the start of a sample by `services::plant_sample`.
             host.plant_mailbox = Some(mb.clone());
             Some(mb)
         } else {
-            let mb = Arc::new(Mailbox::new(setup.lockstep()));
             host.attach_mailbox(name, mb.clone()).then_some(mb)
         };
         let mut np = NodeParams::of(setup, name, kind, mb, host.nmpc_workspaces(name))?;
@@ -1489,7 +1546,7 @@ pub fn serve(
                 np.schedule_nmpc(&schedule)?;
             }
         }
-        let fqn = np.fqn.clone();
+        crate::bringup::apply_files(&files, name, &mut np)?;
         let srv = {
             let ctx = ep.ctx.clone();
             let node = ep.node(name)?;
@@ -1499,11 +1556,25 @@ pub fn serve(
             extras.push(Box::new(op));
         }
         nodes.push((np, srv));
+        if let Some(m) = managed {
+            if crate::bringup::by_launcher() {
+                info!("{fqn}: lifecycle: unconfigured, waiting for the launcher's configure -> activate");
+            } else {
+                // Started alone (or restarted): what the launcher does, to the launch's target.
+                m.transition(crate::lifecycle::Transition::CONFIGURE, "configure");
+                if spec.autostart {
+                    m.transition(crate::lifecycle::Transition::ACTIVATE, "activate");
+                } else {
+                    info!("{fqn}: lifecycle: left inactive (autostart: false)");
+                }
+            }
+            extras.push(Box::new(m));
+        }
     }
     ServiceThread::start(nodes, extras)
 }
 
-fn qualified(ns: &str, name: &str) -> String {
+pub fn qualified(ns: &str, name: &str) -> String {
     if ns == "/" {
         format!("/{name}")
     } else {
@@ -1549,6 +1620,52 @@ mod tests {
             operator_at: None,
         };
         (np, mb)
+    }
+
+    fn driver(max: Option<f64>) -> (NodeParams, Arc<Mailbox>) {
+        let mb = Arc::new(Mailbox::new(true));
+        let mut decls = BTreeMap::new();
+        let mut d = Decl::fixed(double(10.0), "", "");
+        d.read_only = None;
+        d.key = Some(vec!["torque_limit".into()]);
+        decls.insert("torque_limit".into(), d);
+        let mut at = Decl::fixed(double(-1.0), "", "");
+        at.read_only = None;
+        decls.insert(APPLY_AT.into(), at);
+        let np = NodeParams {
+            fqn: "/t/plant".into(),
+            decls,
+            owner: Owner::Driver { params: DriverParams { torque_limit: 10.0 }, max },
+            prefix: String::new(),
+            ts: 0.001,
+            mailbox: Some(mb.clone()),
+            seq: 0,
+            waiting: BTreeMap::new(),
+            operator_at: None,
+        };
+        (np, mb)
+    }
+
+    #[test]
+    fn the_driver_limit_is_lowered_always_and_raised_only_within_torque_limit_max() {
+        let (mut np, mb) = driver(None);
+        let e = np.set(&[p("torque_limit", double(10.5))]).unwrap_err();
+        assert_eq!(e, "torque_limit = 10.5: raising the driver's limit (now 10 N·m) is not allowed: the launch config has no plant.torque_limit_max (lowering only); nothing changed");
+        assert!(np.set(&[p("torque_limit", double(0.0))]).unwrap_err().contains("expected a limit > 0"));
+        assert!(np.set(&[p("torque_limit", double(f64::NAN))]).is_err());
+        np.set(&[p("torque_limit", double(6.0)), p(APPLY_AT, double(0.005))]).unwrap();
+        assert_eq!(applied_at(&mb, 4), vec![]);
+        assert_eq!(applied_at(&mb, 5), vec![LiveChange::DriverLimit(6.0)]);
+        // Back to the start value is a raise from 6.
+        assert!(np.set(&[p("torque_limit", double(10.0))]).unwrap_err().contains("now 6 N·m"));
+        let (mut np, mb) = driver(Some(12.0));
+        np.set(&[p("torque_limit", double(12.0))]).unwrap();
+        assert_eq!(applied_at(&mb, 0), vec![LiveChange::DriverLimit(12.0)]);
+        assert_eq!(
+            np.set(&[p("torque_limit", double(12.5))]).unwrap_err(),
+            "torque_limit = 12.5: above plant.torque_limit_max = 12 N·m of the launch config; nothing changed"
+        );
+        assert_eq!(np.get("torque_limit"), double(12.0), "a refused value changes nothing");
     }
 
     fn applied_at(mb: &Mailbox, k: u64) -> Vec<LiveChange> {

@@ -42,8 +42,11 @@ type Srv<Req, Resp> = Server<Wire<Req>, Wire<Resp>>;
 pub fn plant_sample(mb: Option<&Mailbox>, k: u64, safety: &mut Safety) {
     if let Some(mb) = mb {
         mb.start_sample(k, &mut |c| {
-            if let LiveChange::Hold(on) = *c {
-                safety.set_hold(on);
+            match *c {
+                LiveChange::Hold(on) => safety.set_hold(on),
+                // The driver's live `torque_limit` (lowering only unless the config allows).
+                LiveChange::DriverLimit(l) => safety.set_limit(l),
+                _ => {}
             }
         });
     }
