@@ -86,11 +86,18 @@ fn bad_joint_and_mode_codes_are_explained() {
         "initial: { state: [3.1, 0.0, 0.0, 0.0] }",
         "initial: { state: [3.1, 0.0, 0.0, 0.0], q: 3 }",
     );
+    // q = 3 (the re-swing) only with controller.reswing.
     let (_, err) = rejected("mode.yaml", &text);
     assert!(
-        err.contains("initial") && err.contains("-3, -2, 0, 1, 2, 4"),
+        err.contains("initial.q") && err.contains("controller.reswing") && err.contains("-3, -2, 0, 1, 2, 4"),
         "{err}"
     );
+    let text = good().replace(
+        "initial: { state: [3.1, 0.0, 0.0, 0.0] }",
+        "initial: { state: [3.1, 0.0, 0.0, 0.0], q: 5 }",
+    );
+    let (_, err) = rejected("mode5.yaml", &text);
+    assert!(err.contains("initial") && err.contains("-3, -2, 0, 1, 2, 3, 4"), "{err}");
 }
 
 #[test]

@@ -446,6 +446,19 @@ impl Target {
             .map(|r| r.current_state.id))
     }
 
+    /// The node's state, asked again until it answers (a request or its reply can be lost on
+    /// the bus: an unanswered get_state is not "some other state") or `deadline` passes.
+    fn known_state(&self, deadline: Instant) -> Result<u8> {
+        loop {
+            if let Some(s) = self.state(Duration::from_secs(1))? {
+                return Ok(s);
+            }
+            if Instant::now() > deadline {
+                bail!("lifecycle: {} did not answer get_state in time", self.fqn);
+            }
+        }
+    }
+
     /// Runs `transition` (id, label) to `goal`; a lost request is detected with get_state (a
     /// change_state request is never sent twice for a transition that happened).
     fn transition(&self, id: u8, label: &str, goal: u8, deadline: Instant) -> Result<()> {
@@ -458,16 +471,20 @@ impl Target {
             };
             let r = call(&self.change, req, Duration::from_secs(2))
                 .with_context(|| format!("{}/change_state", self.fqn))?;
-            let now = self.state(Duration::from_secs(1))?;
+            if let Some(ChangeStateResponse { success: true }) = r {
+                return Ok(());
+            }
+            // No reply, or a refusal: what state is the node in? (A reply lost after the
+            // transition happened is a success; a resent request for it would be refused.)
+            let now = self.known_state(deadline)?;
             match r {
-                Some(ChangeStateResponse { success: true }) => return Ok(()),
+                _ if now == goal => return Ok(()),
                 Some(ChangeStateResponse { success: false }) => bail!(
                     "lifecycle: {label} of {} refused (its state is {}): see the node's log lines",
                     self.fqn,
-                    now.map_or("unknown".to_string(), |s| state_label(s).to_string())
+                    state_label(now)
                 ),
-                None if now == Some(goal) => return Ok(()),
-                None => {}
+                _ => {}
             }
             if Instant::now() > deadline {
                 bail!(
@@ -559,15 +576,28 @@ pub fn bring_up(config: &Path, log: &dyn Fn(String), stop: &AtomicBool) -> Resul
     std::thread::sleep(Duration::from_millis(300));
     let deadline = Instant::now() + wait;
     for t in &targets {
-        if t.state(Duration::from_secs(1))? == Some(State::UNCONFIGURED) {
+        if t.known_state(deadline)? == State::UNCONFIGURED {
             t.transition(Transition::CONFIGURE, "configure", State::INACTIVE, deadline)?;
             log(format!("launch: lifecycle: {}: configure -> inactive", t.fqn));
         }
     }
     for t in targets.iter().filter(|t| t.autostart) {
-        if t.state(Duration::from_secs(1))? == Some(State::INACTIVE) {
+        if t.known_state(deadline)? == State::INACTIVE {
             t.transition(Transition::ACTIVATE, "activate", State::ACTIVE, deadline)?;
             log(format!("launch: lifecycle: {}: activate -> active", t.fqn));
+        }
+    }
+    // Every node at its target state, confirmed, before the plant may start sample 0.
+    for t in &targets {
+        let goal = if t.autostart { State::ACTIVE } else { State::INACTIVE };
+        let s = t.known_state(deadline)?;
+        if s != goal {
+            bail!(
+                "lifecycle: {} is {} after the bring-up, expected {}",
+                t.fqn,
+                state_label(s),
+                state_label(goal)
+            );
         }
     }
     for t in targets.iter().filter(|t| !t.autostart) {

@@ -413,6 +413,12 @@ impl Scenario {
         }
         self.plant.validate("plant")?;
         self.controller.validate("controller")?;
+        if self.initial.q == crate::supervisor::Mode::Reswing && self.controller.reswing.is_none() {
+            return Err(err(
+                "initial.q".to_string(),
+                "3: the re-swing mode needs controller.reswing (expected one of -3, -2, 0, 1, 2, 4 without it)",
+            ));
+        }
         for (i, d) in self.disturbances.iter().enumerate() {
             d.check()
                 .map_err(|e| e.under(&format!("disturbances[{i}]")))?;
