@@ -96,14 +96,16 @@ fn reduced_protocol_on_the_benchmark_pendubot() {
     let get = |name: &str| measured.1.iter().find(|c| c.0 == name).unwrap().1;
     assert_eq!(get("torque_noise"), 1.0);
     assert_eq!(get("torque_response"), 1.0);
-    assert!(get("model") >= 0.6, "model {}", get("model"));
+    // The re-swing NMPC's velocity damping (R3, controller.reswing.nmpc) re-catches most
+    // missed throws under link-2 errors: 40 of 50 here (0.6 before it).
+    assert!(get("model") >= 0.75, "model {}", get("model"));
     // The 20 ms prediction of the estimate (controller.delay_compensation) holds every delay
     // level of the measured feed (0.799 overall measured here).
     assert_eq!(get("delay"), 1.0);
     // The re-swing (controller.reswing, q = 3) re-catches the arm after the pulses: 6 of 6
-    // profiles here (0.957 overall measured); at most one may fail.
+    // profiles here (0.967 overall measured with R3's damped re-swing); at most one may fail.
     assert!(get("perturbation") >= 5.0 / 6.0 - 1e-9, "perturbation {}", get("perturbation"));
-    assert!(measured.2 >= 0.9, "overall {}", measured.2);
+    assert!(measured.2 >= 0.95, "overall {}", measured.2);
     // Seeded: the same command gives the same scores and the same failed runs.
     let (again, _) = pendubot_json(&args);
     assert_eq!(scores(&again), s);
@@ -184,5 +186,78 @@ fn knocked_out_of_the_catch_the_reswing_catches_within_1_5_s() {
         let (v, _) = pendubot_json(&["sim", &off, "--json", "--no-output"]);
         assert_eq!(v["caught"], false, "{x:?} without the re-swing: {v}");
         assert!(mode_jumps(&v).iter().all(|j| j.1 != 3), "{x:?}: {v}");
+    }
+}
+
+/// The benchmark's swing-up from rest (10 s, measured velocities, q = 0) on the benchmark
+/// pendubot's plant file with a model error `mismatch`; `default_nmpc` drops the plant file's
+/// `controller.reswing.nmpc` (the re-swing then uses the default NMPC, seed 004's weights).
+fn model_error_scenario(
+    dir: &std::path::Path,
+    tag: &str,
+    mismatch: serde_json::Value,
+    default_nmpc: bool,
+) -> String {
+    let root = repo_root();
+    let text = std::fs::read_to_string(root.join("launch-configs/plants/realaigym-pendubot.yaml")).unwrap();
+    let mut pf: serde_yaml::Value = serde_yaml::from_str(&text).unwrap();
+    let design = root
+        .join("launch-configs/designs/realaigym-pendubot.design.yaml")
+        .canonicalize()
+        .unwrap();
+    let ctrl = pf["controller"].as_mapping_mut().unwrap();
+    ctrl.insert("design".into(), design.display().to_string().into());
+    let reswing = ctrl.get_mut("reswing").and_then(|r| r.as_mapping_mut()).unwrap();
+    assert!(reswing.contains_key("nmpc"), "the benchmark plant tunes its re-swing NMPC");
+    if default_nmpc {
+        reswing.remove("nmpc");
+    }
+    let mut plant = pf["plant"].clone();
+    plant["sensing"] = serde_yaml::from_str("{ measured_velocity: true }").unwrap();
+    plant["mismatch"] = serde_yaml::to_value(&mismatch).unwrap();
+    let scenario = serde_yaml::to_string(&serde_json::json!({
+        "name": format!("model-{tag}"),
+        "description": "swing-up from rest under a model error",
+        "duration": 10.0,
+        "ts": 0.002,
+        "initial": { "state": [std::f64::consts::PI, 0.0, 0.0, 0.0], "q": 0, "p": 1 },
+    }))
+    .unwrap();
+    let mut s: serde_yaml::Value = serde_yaml::from_str(&scenario).unwrap();
+    s["plant"] = plant;
+    s["controller"] = pf["controller"].clone();
+    let path = dir.join(format!("{tag}.yaml"));
+    std::fs::write(&path, serde_yaml::to_string(&s).unwrap()).unwrap();
+    path.display().to_string()
+}
+
+/// The benchmark's success box around the upright on a run summary's final state
+/// ([φ1, φ̇1, φ2, φ̇2]: |φ1|, |φ2| < 0.35 rad wrapped, |φ̇1|, |φ̇2| < 1 rad/s).
+fn ends_upright(v: &Value) -> bool {
+    let x: Vec<f64> = v["final_state"].as_array().unwrap().iter().map(|a| a.as_f64().unwrap()).collect();
+    let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+    wrap(x[0]).abs() < 0.35 && wrap(x[2]).abs() < 0.35 && x[1].abs() < 1.0 && x[3].abs() < 1.0
+}
+
+/// The re-swing NMPC's elbow-velocity damping (the benchmark plant's `controller.reswing.nmpc`,
+/// φ̇2 weight 10): with a wrong link 2 the first throw misses and rule 14 hands over to the
+/// re-swing, which then ends upright within the benchmark's 10 s; with the default re-swing
+/// NMPC (φ̇2 weight 1) the same runs end in a limit cycle (link 2 whirling or the arm turning).
+#[test]
+fn with_a_wrong_link_2_the_damped_reswing_ends_upright() {
+    let dir = scratch_dir("model-error");
+    let cases = [
+        ("i2-0.8", serde_json::json!({ "i2": 0.8 })),
+        ("b2-neg0.05", serde_json::json!({ "viscous": [0.0, -0.05] })),
+    ];
+    for (tag, m) in cases {
+        let p = model_error_scenario(&dir, tag, m.clone(), false);
+        let (v, _) = pendubot_json(&["sim", &p, "--json", "--no-output"]);
+        let jumps = mode_jumps(&v);
+        assert!(jumps.iter().any(|j| j.1 == 3 && j.2 == 14), "{tag}: {jumps:?}");
+        assert!(ends_upright(&v), "{tag} with the damped re-swing: {v}");
+        let p = model_error_scenario(&dir, &format!("{tag}-default"), m, true);
+        let (v, _) = pendubot_json(&["sim", &p, "--json", "--no-output"]);
+        assert!(!ends_upright(&v), "{tag} with the default re-swing NMPC: {v}");
     }
 }

@@ -42,16 +42,17 @@ controller:
   # throw (5–8 s here): q = 3 swings it straight back with the NMPC (seed 004's swing/balance
   # weights, 1 s horizon, no φ1 bounds), rule 4 hands over to κ_u below W_u = 0.4 J, and the
   # re-swing gives up after 8 s (rule 15). docs/reliability.md has the figures.
-  # R3 (issue 10, model criterion): the re-swing NMPC's weights on the elbow velocity φ̇2 are
-  # 10 instead of seed 004's 1 (swing and balance sets; everything else as the default re-swing
-  # NMPC: no φ1 bounds, no push). With a wrong link 2 the default weights leave the arm in a
-  # limit cycle (link 1 held up, link 2 whirling, or the whole arm turning at 5–10 rad/s) that
-  # the 1 s horizon never breaks; damping φ̇2 breaks it (model criterion 74.8 % → 82.4 %).
+  # R3 (issue 10, model criterion): the re-swing NMPC damps both velocities, weight 10 on φ̇1
+  # and φ̇2 instead of seed 004's 1 (swing and balance sets; everything else as the default
+  # re-swing NMPC: no φ1 bounds, no push). With a wrong link 2 the default weights leave the arm
+  # in a limit cycle (link 1 held up with link 2 whirling, or the whole arm turning at
+  # 5–10 rad/s) that the 1 s horizon never breaks; the damping breaks it (`bench robustness`,
+  # measured feed: model 74.8 % → 81.9 %, overall 0.947 → 0.970; docs/reliability.md).
   reswing:
     timeout: 8.0
     catch_threshold: 0.4
     nmpc:
       phi1_bounds: null
       initial_push: 0.0
-      swing: { q: [200.0, 200.0, 1.0, 200.0, 200.0, 10.0, 1.5], r: 0.75 }
-      balance: { q: [2000.0, 2000.0, 1.0, 100.0, 100.0, 10.0, 800.0], r: 0.75 }
+      swing: { q: [200.0, 200.0, 10.0, 200.0, 200.0, 10.0, 1.5], r: 0.75 }
+      balance: { q: [2000.0, 2000.0, 10.0, 100.0, 100.0, 10.0, 800.0], r: 0.75 }
