@@ -396,7 +396,8 @@ fn lockstep_graph_waits_for_a_stopped_observer_and_equals_the_offline_run() {
         ),
     );
     let mut launch = Launch::start(&cfg);
-    launch.wait_for("plant: 30000 samples", Duration::from_secs(60));
+    // (The launcher brings the managed nodes up before sample 0.)
+    launch.wait_for("starting at sample 0", Duration::from_secs(60));
     // Discovery and sample 0 take a moment; 30 000 lockstep samples take 5-15 s here.
     std::thread::sleep(Duration::from_millis(800));
     let pid = node_pid("observer", &cfg);

@@ -194,7 +194,7 @@ fn a_recorder_that_joined_late_says_so() {
     // The recorder starts once the plant is running: it misses the start.
     let out = in_netns(&format!(
         "{exe} launch {c} > {d}/launch.log 2>&1 & L=$!\n\
-         for i in $(seq 1 200); do grep -q 'plant: 16000 samples' {d}/launch.log && break; sleep 0.05; done\n\
+         for i in $(seq 1 200); do grep -q 'starting at sample 0' {d}/launch.log && break; sleep 0.05; done\n\
          sleep 0.5\n\
          {exe} bag record --all -o {b} --config {c} > {d}/record.log 2>&1 & R=$!\n\
          wait $L; echo launch=$? >> {d}/launch.log\n\

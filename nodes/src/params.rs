@@ -1026,26 +1026,25 @@ impl NodeParams {
     /// parameters and the current catch weights, here (off the loop), swapped in at a sample
     /// boundary by the parameters' path.
     pub fn redesign(&mut self, at: Option<u64>) -> Result<String, String> {
-        let Owner::Controller { laws, .. } = &self.owner else {
+        let Owner::Controller { laws, params, ts, .. } = &self.owner else {
             return Err(format!("{} owns no design (a controller node does)", self.fqn));
         };
-        let image = serde_json::to_value(laws).map_err(|e| e.to_string())?;
-        let mut owner = self.owner.clone();
-        let Some(change) = candidate(&mut owner, image)?
-            .into_iter()
-            .map(|(c, _)| c)
-            .find(|c| matches!(c, LiveChange::Laws { .. }))
-        else {
-            return Err("redesign: not a law change".into());
+        // Recomputed whether or not a value changed (a parameter change only recomputes the
+        // catch laws when their weights change).
+        let up = Lqr::design(params, 0.0, 0.0, *ts, &laws.catch_weights)
+            .map_err(|e| format!("redesign: kappa_u: {e}; nothing changed"))?;
+        let rest = Lqr::design(params, std::f64::consts::PI, 0.0, *ts, &laws.catch_weights)
+            .map_err(|e| format!("redesign: kappa_r: {e}; nothing changed"))?;
+        let what = format!("redesign: kappa_u K = {:?}", up.k);
+        let change = LiveChange::Laws {
+            energy_removal_gain: laws.energy_removal_gain,
+            catch_upright: up,
+            catch_rest: rest,
+            torque_limit: laws.torque_limit,
         };
-        let LiveChange::Laws { catch_upright, .. } = &change else {
-            return Err("redesign: not a law change".into());
-        };
-        let what = format!("redesign: kappa_u K = {:?}", catch_upright.k);
-        let r = self.post_operator(change, at, &what)?;
-        self.owner = owner;
-        Ok(r)
+        self.post_operator(change, at, &what)
     }
+
 }
 
 fn brief(v: &ParameterValue) -> String {

@@ -324,10 +324,10 @@ impl Rule {
         Rule::Stuck,
         Rule::PathUpdate,
         Rule::Starved,
-        Rule::OperatorCalibrate,
         Rule::LostUprightReswing,
         Rule::ThrowUpReswing,
         Rule::ReswingTimeout,
+        Rule::OperatorCalibrate,
     ];
     /// The SPEC's rule number (1..=11; 12 is the starved-loop fault of real time, 13-15 the
     /// re-swing's, 16 the operator's calibrate request), as reports and messages carry it.
