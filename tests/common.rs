@@ -108,3 +108,23 @@ pub fn with_torque_limit(scenario: &str, limit: f64) -> String {
     assert!(text.contains(&format!("torque_limit: {limit}")));
     text
 }
+
+/// The Python interpreter with Cyclone DDS's bindings (`pip install cyclonedds`, tools/test),
+/// if any: the independent DDS peer of the ROS 2 service tests.
+pub fn cyclone_python() -> Option<String> {
+    let candidates = [
+        std::env::var("PENDUBOT_PYTHON").ok(),
+        Some(repo_root().join("target/test-venv/bin/python").to_string_lossy().to_string()),
+        Some("python3".to_string()),
+    ];
+    candidates.into_iter().flatten().find(|py| {
+        Command::new(py)
+            .args(["-c", "import cyclonedds"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    })
+}
+
+/// `CYCLONEDDS_URI` for a Cyclone DDS peer on loopback: no multicast there, unicast discovery
+/// to 127.0.0.1.
+pub const CYCLONE_LOOPBACK_URI: &str = "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\"/></Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>30</MaxAutoParticipantIndex><Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery></Domain></CycloneDDS>";

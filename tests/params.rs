@@ -258,22 +258,6 @@ fn a_deactivated_controller_sends_nothing_and_the_plant_applies_safe_torque() {
     assert_eq!(timeouts + swing, 500, "{all}");
 }
 
-/// The Python interpreter with Cyclone DDS's bindings (`pip install cyclonedds`, tools/test),
-/// if any.
-fn cyclone_python() -> Option<String> {
-    let candidates = [
-        std::env::var("PENDUBOT_PYTHON").ok(),
-        Some(repo_root().join("target/test-venv/bin/python").to_string_lossy().to_string()),
-        Some("python3".to_string()),
-    ];
-    candidates.into_iter().flatten().find(|py| {
-        Command::new(py)
-            .args(["-c", "import cyclonedds"])
-            .output()
-            .is_ok_and(|o| o.status.success())
-    })
-}
-
 /// Issue 15's goal: an independent DDS implementation (Cyclone DDS through its Python bindings,
 /// not our code) with the exact ROS 2 service names and types lists, gets and sets a supervisor
 /// threshold (an invalid one refused with the config file's reason) and deactivates the catch
@@ -298,8 +282,7 @@ fn an_independent_dds_peer_uses_the_ros2_services() {
     )
     .unwrap();
     let exe = env!("CARGO_BIN_EXE_pendubot");
-    // Cyclone on loopback: no multicast there, unicast discovery to 127.0.0.1.
-    let uri = "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\"/></Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>30</MaxAutoParticipantIndex><Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery></Domain></CycloneDDS>";
+    let uri = CYCLONE_LOOPBACK_URI;
     let script = format!(
         "{exe} launch {c} > {d}/launch.log 2>&1 & L=$!\ni=0; while ! grep -q 'every managed node is at its target state' {d}/launch.log 2>/dev/null && [ $i -lt 600 ]; do sleep 0.1; i=$((i+1)); done\nCYCLONEDDS_URI='{uri}' timeout 60 {py} {peer} /pendubot > {d}/peer.json 2> {d}/peer.err; echo peer=$?\nwait $L; echo launch=$?\n",
         c = cfg.display(),

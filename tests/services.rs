@@ -206,22 +206,6 @@ fn operator_services_take_effect_at_their_samples() {
     assert_eq!(plant_count(&launch, "commands "), samples, "{all}");
 }
 
-/// The Python interpreter with Cyclone DDS's bindings (`pip install cyclonedds`, tools/test),
-/// if any.
-fn cyclone_python() -> Option<String> {
-    let candidates = [
-        std::env::var("PENDUBOT_PYTHON").ok(),
-        Some(repo_root().join("target/test-venv/bin/python").to_string_lossy().to_string()),
-        Some("python3".to_string()),
-    ];
-    candidates.into_iter().flatten().find(|py| {
-        Command::new(py)
-            .args(["-c", "import cyclonedds"])
-            .output()
-            .is_ok_and(|o| o.status.success())
-    })
-}
-
 /// Issue 15's goal: an independent DDS implementation (Cyclone DDS through its Python bindings,
 /// tests/ros2_service_peer.py, not our code) calls `/pendubot/supervisor/calibrate` with the
 /// exact ROS 2 names and types (`rq/pendubot/supervisor/calibrateRequest`,
@@ -246,7 +230,7 @@ fn an_independent_dds_peer_calls_calibrate() {
     )
     .unwrap();
     let exe = env!("CARGO_BIN_EXE_pendubot");
-    let uri = "<CycloneDDS><Domain><General><Interfaces><NetworkInterface name=\"lo\"/></Interfaces><AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>30</MaxAutoParticipantIndex><Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery></Domain></CycloneDDS>";
+    let uri = CYCLONE_LOOPBACK_URI;
     let script = format!(
         "{exe} launch {c} > {d}/launch.log 2>&1 & L=$!\nsleep 2\nCYCLONEDDS_URI='{uri}' timeout 60 {py} {peer} /pendubot calibrate 0.1 > {d}/peer.json 2> {d}/peer.err; echo peer=$?\nwait $L; echo launch=$?\n",
         c = cfg.display(),
