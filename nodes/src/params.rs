@@ -1607,18 +1607,23 @@ mod tests {
         let mut allow = Decl::fixed(ParameterValue::Boolean(false), "", "");
         allow.read_only = None;
         decls.insert(ALLOW_OUTSIDE_DESIGN.into(), allow);
-        let np = NodeParams {
-            fqn: "/t/supervisor".into(),
+        let np = test_node("/t/supervisor", decls, Owner::Supervisor { cfg, c_basin, allow_outside: false }, 0.001, &mb);
+        (np, mb)
+    }
+
+    /// A node's parameters over `decls`, as `NodeParams::of` would set them up, for the tests.
+    fn test_node(fqn: &str, decls: BTreeMap<String, Decl>, owner: Owner, ts: f64, mb: &Arc<Mailbox>) -> NodeParams {
+        NodeParams {
+            fqn: fqn.into(),
             decls,
-            owner: Owner::Supervisor { cfg, c_basin, allow_outside: false },
+            owner,
             prefix: String::new(),
-            ts: 0.001,
+            ts,
             mailbox: Some(mb.clone()),
             seq: 0,
             waiting: BTreeMap::new(),
             operator_at: None,
-        };
-        (np, mb)
+        }
     }
 
     fn driver(max: Option<f64>) -> (NodeParams, Arc<Mailbox>) {
@@ -1631,17 +1636,7 @@ mod tests {
         let mut at = Decl::fixed(double(-1.0), "", "");
         at.read_only = None;
         decls.insert(APPLY_AT.into(), at);
-        let np = NodeParams {
-            fqn: "/t/plant".into(),
-            decls,
-            owner: Owner::Driver { params: DriverParams { torque_limit: 10.0 }, max },
-            prefix: String::new(),
-            ts: 0.001,
-            mailbox: Some(mb.clone()),
-            seq: 0,
-            waiting: BTreeMap::new(),
-            operator_at: None,
-        };
+        let np = test_node("/t/plant", decls, Owner::Driver { params: DriverParams { torque_limit: 10.0 }, max }, 0.001, &mb);
         (np, mb)
     }
 
@@ -1780,24 +1775,14 @@ mod tests {
         let mut allow = Decl::fixed(ParameterValue::Boolean(false), "", "");
         allow.read_only = None;
         decls.insert(ALLOW_OUTSIDE_DESIGN.into(), allow);
-        let np = NodeParams {
-            fqn: "/t/mpc_controller".into(),
-            decls,
-            owner: Owner::Controller {
+        let np = test_node("/t/mpc_controller", decls, Owner::Controller {
                 cfg: ControllerConfig::default(),
                 laws,
                 params: Params::p1(),
                 ts: 0.0005,
                 hardware_limit: 10.0,
                 nmpc: Some(NmpcOwner { cfg, store: store.clone(), guarded, allow_outside: false }),
-            },
-            prefix: String::new(),
-            ts: 0.0005,
-            operator_at: None,
-            mailbox: Some(mb.clone()),
-            seq: 0,
-            waiting: BTreeMap::new(),
-        };
+            }, 0.0005, &mb);
         (np, mb, store)
     }
 
