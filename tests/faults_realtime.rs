@@ -262,8 +262,11 @@ fn assert_stale_backlog_reported_and_recaught(log: &str) {
         .unwrap()
         .parse()
         .unwrap();
-    // A 1 s stop: most of its ~1000 queued estimates arrive older than 50 ms.
-    assert!(skipped >= 300, "stale estimates skipped {skipped}:\n{log}");
+    // A 1 s stop queues up to a second of estimates; how many of them survive the readers'
+    // bounded histories and arrive (older than 50 ms) depends on the load: at 2 kHz on a busy
+    // 2-core CI machine 248 did, locally ~1000. At least 100 (more than one 50 ms stale window
+    // at either rate) shows the backlog was found stale and skipped rather than served.
+    assert!(skipped >= 100, "stale estimates skipped {skipped}:\n{log}");
     assert!(
         jumps[starved..].iter().any(|j| j.2 == -3 && j.3 == 4),
         "not caught again after the stop: {jumps:?}\n{log}"

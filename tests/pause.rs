@@ -311,22 +311,30 @@ fn every_node_survives_sigstop_and_sigcont_and_commands_resume() {
                 && g.from <= c + 200
                 && g.to + 200 >= s
         });
+        if let Some(g) = caused {
+            assert_eq!(g.to + 1, g.resumed_at, "{g:?}");
+            assert_eq!(g.to + 1 - g.from, g.samples, "{g:?}");
+        }
         match (*name, caused) {
             // The plant's own pause: after SIGCONT it catches up the ticks it missed, at the
             // safe torque until its downstream nodes keep up; the gaps then say little.
             ("plant", _) => {}
-            (_, Some(g)) => {
-                assert_eq!(g.to + 1, g.resumed_at, "{g:?}");
-                assert_eq!(g.to + 1 - g.from, g.samples, "{g:?}");
-                assert!(
-                    g.ms >= 400.0,
-                    "{name} was stopped for {PAUSE:?}; the safe torque was held for {} ms only: {g:?}\n{log}",
-                    g.ms
-                );
-            }
-            // Always on the command path: the driver must have held the safe torque and said so.
+            // Always on the command path: the driver held the safe torque for most of the stop.
+            ("observer" | "supervisor", Some(g)) => assert!(
+                g.ms >= 400.0,
+                "{name} was stopped for {PAUSE:?}; the safe torque was held for {} ms only: {g:?}\n{log}",
+                g.ms
+            ),
             ("observer" | "supervisor", None) => panic!(
                 "no safe-torque gap reported for the pause of {name} (ticks ~{s}..{c}); gaps {gaps:?}\n{log}"
+            ),
+            // A controller is on the command path only while the supervisor selects its laws,
+            // which may begin late in its stop (a catch during the pause of the catch
+            // controller): the gap is as long as that overlap, and it ends once it runs again.
+            (_, Some(g)) => assert!(
+                g.resumed_at + 200 >= c,
+                "{name}'s commands resumed at tick {} while it was stopped until ~{c}: {g:?}\n{log}",
+                g.resumed_at
             ),
             // A controller whose laws were not selected while it was stopped: no gap needed.
             _ => {}
