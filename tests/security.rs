@@ -68,9 +68,11 @@ fn secured_in(tag: &str, layout: &str, extra: &str, enforce: bool) -> (PathBuf, 
 }
 
 /// Runs a bash script inside a private network namespace; its exit and the log it wrote.
+/// Runs `script` in a private network namespace, stopped after 300 s (a secured graph that
+/// stalls fails the test instead of hanging the run: the launcher's SIGTERM stops its nodes).
 fn netns_script(script: &str, log_path: &Path) -> (Output, String) {
     let out = Command::new(repo_root().join("tools/netns-run"))
-        .args(["bash", "-c", script])
+        .args(["timeout", "-k", "10", "300", "bash", "-c", script])
         .current_dir(repo_root())
         .output()
         .unwrap();
