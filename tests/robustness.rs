@@ -96,9 +96,10 @@ fn reduced_protocol_on_the_benchmark_pendubot() {
     let get = |name: &str| measured.1.iter().find(|c| c.0 == name).unwrap().1;
     assert_eq!(get("torque_noise"), 1.0);
     assert_eq!(get("torque_response"), 1.0);
-    // The re-swing NMPC's velocity damping (R3, controller.reswing.nmpc) re-catches most
-    // missed throws under link-2 errors: 40 of 50 here (0.6 before it).
-    assert!(get("model") >= 0.75, "model {}", get("model"));
+    // The re-swing NMPC's velocity damping (R3, controller.reswing.nmpc) and its identified
+    // model (controller.reswing.adapt_model) re-catch most missed throws under link-2 errors:
+    // 44 of 50 here (40 with the damping alone, 30 before it).
+    assert!(get("model") >= 0.85, "model {}", get("model"));
     // The 20 ms prediction of the estimate (controller.delay_compensation) holds every delay
     // level of the measured feed (0.799 overall measured here).
     assert_eq!(get("delay"), 1.0);
@@ -210,13 +211,14 @@ fn knocked_out_of_the_catch_the_reswing_catches_within_1_5_s() {
 }
 
 /// The benchmark's swing-up from rest (10 s, measured velocities, q = 0) on the benchmark
-/// pendubot's plant file with a model error `mismatch`; `default_nmpc` drops the plant file's
-/// `controller.reswing.nmpc` (the re-swing then uses the default NMPC, seed 004's weights).
+/// pendubot's plant file with a model error `mismatch`; the keys `drop` are removed from the
+/// plant file's `controller.reswing` (`nmpc`: the re-swing then uses the default NMPC, seed
+/// 004's weights; `adapt_model`: it plans with the nominal model).
 fn model_error_scenario(
     dir: &std::path::Path,
     tag: &str,
     mismatch: serde_json::Value,
-    default_nmpc: bool,
+    drop: &[&str],
 ) -> String {
     let root = repo_root();
     let text = std::fs::read_to_string(root.join("launch-configs/plants/realaigym-pendubot.yaml")).unwrap();
@@ -228,9 +230,9 @@ fn model_error_scenario(
     let ctrl = pf["controller"].as_mapping_mut().unwrap();
     ctrl.insert("design".into(), design.display().to_string().into());
     let reswing = ctrl.get_mut("reswing").and_then(|r| r.as_mapping_mut()).unwrap();
-    assert!(reswing.contains_key("nmpc"), "the benchmark plant tunes its re-swing NMPC");
-    if default_nmpc {
-        reswing.remove("nmpc");
+    for key in drop {
+        assert!(reswing.contains_key(*key), "the benchmark plant sets controller.reswing.{key}");
+        reswing.remove(*key);
     }
     let mut plant = pf["plant"].clone();
     plant["sensing"] = serde_yaml::from_str("{ measured_velocity: true }").unwrap();
@@ -271,13 +273,36 @@ fn with_a_wrong_link_2_the_damped_reswing_ends_upright() {
         ("b2-neg0.05", serde_json::json!({ "viscous": [0.0, -0.05] })),
     ];
     for (tag, m) in cases {
-        let p = model_error_scenario(&dir, tag, m.clone(), false);
+        // (Both on the nominal model: the damping alone.)
+        let p = model_error_scenario(&dir, tag, m.clone(), &["adapt_model"]);
         let (v, _) = pendubot_json(&["sim", &p, "--json", "--no-output"]);
         let jumps = mode_jumps(&v);
         assert!(jumps.iter().any(|j| j.1 == 3 && j.2 == 14), "{tag}: {jumps:?}");
         assert!(ends_upright(&v), "{tag} with the damped re-swing: {v}");
-        let p = model_error_scenario(&dir, &format!("{tag}-default"), m, true);
+        let p = model_error_scenario(&dir, &format!("{tag}-default"), m, &["adapt_model", "nmpc"]);
         let (v, _) = pendubot_json(&["sim", &p, "--json", "--no-output"]);
         assert!(!ends_upright(&v), "{tag} with the default re-swing NMPC: {v}");
+    }
+}
+
+/// The online identification (`controller.reswing.adapt_model`): with a light link 2 the
+/// first throw misses (rule 14) and the damped re-swing on the nominal model ends the 10 s in a
+/// limit cycle; planned with the model identified from the throw's own motion it ends upright.
+#[test]
+fn with_a_light_link_2_the_reswing_on_the_identified_model_ends_upright() {
+    let dir = scratch_dir("model-adapt");
+    let cases = [
+        ("m2-0.75", serde_json::json!({ "m2": 0.75 })),
+        ("m2r2-0.8", serde_json::json!({ "m2r2": 0.8 })),
+    ];
+    for (tag, m) in cases {
+        let p = model_error_scenario(&dir, tag, m.clone(), &[]);
+        let (v, _) = pendubot_json(&["sim", &p, "--json", "--no-output"]);
+        let jumps = mode_jumps(&v);
+        assert!(jumps.iter().any(|j| j.1 == 3 && j.2 == 14), "{tag}: {jumps:?}");
+        assert!(ends_upright(&v), "{tag} with the identified model: {v}");
+        let p = model_error_scenario(&dir, &format!("{tag}-nominal"), m, &["adapt_model"]);
+        let (v, _) = pendubot_json(&["sim", &p, "--json", "--no-output"]);
+        assert!(!ends_upright(&v), "{tag} on the nominal model: {v}");
     }
 }

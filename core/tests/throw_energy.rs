@@ -24,6 +24,11 @@ fn swing_up(i2: f64, k: f64) -> [f64; 4] {
     plant["sensing"] = serde_yaml::from_str("{ measured_velocity: true }").unwrap();
     controller["design"] = serde_yaml::Value::Null;
     controller["tracking_energy_gain"] = serde_yaml::Value::from(k);
+    // The throw alone is compared: the re-swing after a missed throw plans with the nominal
+    // model here (its identified model, `adapt_model`, catches I2 × 1.2 either way).
+    if let Some(r) = controller["reswing"].as_mapping_mut() {
+        r.remove("adapt_model");
+    }
     let mut s: serde_yaml::Value = serde_yaml::from_str(
         "{ name: t, duration: 10.0, ts: 0.002, initial: { state: [3.141592653589793, 0.0, 0.0, 0.0], q: 0, p: 1 } }",
     )

@@ -48,7 +48,13 @@ controller:
   # in a limit cycle (link 1 held up with link 2 whirling, or the whole arm turning at
   # 5–10 rad/s) that the 1 s horizon never breaks; the damping breaks it (`bench robustness`,
   # measured feed: model 74.8 % → 81.9 %, overall 0.947 → 0.970; docs/reliability.md).
+  # A1 (issue 10, model criterion): the re-swing plans with a model identified online from the
+  # arm's motion (θ1…θ5 from the power balance over 0.1 s windows, a robust fit over the last
+  # 4 s with the nominal model as prior; pendubot_core::model::identify). A light link 2 or a
+  # heavy I2 no longer leaves the re-swing in a limit cycle: model 81.9 % → 88.1 % (measured
+  # feed), perturbations unchanged at 100 %; docs/reliability.md.
   reswing:
+    adapt_model: {}
     timeout: 8.0
     catch_threshold: 0.4
     nmpc:

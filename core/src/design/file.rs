@@ -521,6 +521,11 @@ impl Design {
         stack
             .estimator
             .set_predictor(crate::stages::DelayPredictor::new(params, scenario.ts, steps));
+        if let Some(a) = c.reswing.and_then(|r| r.adapt_model) {
+            stack.estimator.set_identifier(Some(
+                crate::model::identify::EnergyIdentifier::new(&params, a, scenario.ts),
+            ));
+        }
         if scenario.unified() {
             let schedule = scenario.setpoint_schedule()?;
             let first = schedule

@@ -147,6 +147,13 @@ impl MpcSolver {
         }
     }
 
+    /// The model of the plans from the next solve on ([`Nmpc::set_params`]).
+    pub fn set_params(&mut self, params: &Params) -> bool {
+        self.nmpc
+            .as_mut()
+            .is_some_and(|n| n.set_params(*params).is_ok())
+    }
+
     /// The feedback phase of `r` (at entry with the extra Gauss–Newton iterations). Call
     /// [`prepare`](Self::prepare) after handing the plan on.
     pub fn solve(&mut self, r: &SolveRequest) -> MpcPlan {
@@ -368,6 +375,22 @@ impl MpcLaw {
         };
         self.have_plan = false;
         Some(solver)
+    }
+
+    /// A new model for the plans and the law's own prediction (an identified one); inline,
+    /// the solver's too (detached, whoever runs the solver sets it there). Refused (false,
+    /// nothing changed) if the model is invalid.
+    pub fn set_params(&mut self, params: &Params) -> bool {
+        if params.check().is_err() {
+            return false;
+        }
+        if let Solves::Inline(s) = &mut self.solves {
+            if !s.set_params(params) {
+                return false;
+            }
+        }
+        self.params = *params;
+        true
     }
 
     /// The NMPC configuration in effect.

@@ -19,6 +19,7 @@
 
 use super::mpc::{MpcLaw, MpcSolver};
 use crate::error::ConfigError;
+use crate::model::identify::ModelAdaptation;
 use crate::model::integrate::rk4_step;
 use crate::model::{Params, State};
 use crate::mpc::{NmpcConfig, Target};
@@ -37,6 +38,9 @@ pub struct ReswingConfig {
     /// The NMPC of the re-swing (default [`ReswingConfig::default_nmpc`]); its torque limit is
     /// capped by the hardware's.
     pub nmpc: Option<NmpcConfig>,
+    /// Identify θ1…θ5 online from the arm's motion ([`crate::model::identify`]) and plan the
+    /// re-swing with the identified model (absent: the nominal model).
+    pub adapt_model: Option<ModelAdaptation>,
 }
 
 impl Default for ReswingConfig {
@@ -46,6 +50,7 @@ impl Default for ReswingConfig {
             catch_threshold: 0.2,
             latency_samples: 0,
             nmpc: None,
+            adapt_model: None,
         }
     }
 }
@@ -102,6 +107,9 @@ impl ReswingConfig {
         }
         if let Some(n) = &self.nmpc {
             n.validate(&format!("{prefix}.nmpc"))?;
+        }
+        if let Some(a) = &self.adapt_model {
+            a.validate(&format!("{prefix}.adapt_model"))?;
         }
         Ok(())
     }
@@ -199,6 +207,19 @@ impl Reswing {
             d.solver.prepare();
             d.in_flight = Some((plan, d.latency - early));
         }
+    }
+
+    /// Plans with `params` from the next solve on (the identified model,
+    /// [`ReswingConfig::adapt_model`]); false if it is refused (invalid), nothing changed.
+    pub fn set_params(&mut self, params: &Params) -> bool {
+        if !self.law.set_params(params) {
+            return false;
+        }
+        if let Some(d) = self.delayed.as_mut() {
+            d.solver.set_params(params);
+            d.params = *params;
+        }
+        true
     }
 
     /// Torque at estimate `x`; before the first plan of an entry (latency > 0), `fallback`.

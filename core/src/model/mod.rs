@@ -3,6 +3,7 @@
 pub mod derivatives;
 pub mod dynamics;
 pub mod energy;
+pub mod identify;
 pub mod integrate;
 pub mod linearize;
 pub mod params;

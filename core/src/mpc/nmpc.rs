@@ -303,6 +303,14 @@ impl Nmpc {
     }
 
     /// New target: takes effect at the next `prepare`; the weights restart from the swing set.
+    /// The model the plan is predicted and linearised with from the next solve on (an
+    /// identified model, `controller.reswing.adapt_model`); an invalid one is refused.
+    pub fn set_params(&mut self, params: Params) -> Result<(), ConfigError> {
+        params.check()?;
+        self.params = params;
+        Ok(())
+    }
+
     pub fn set_target(&mut self, target: Target) {
         if target != self.target {
             self.target = target;

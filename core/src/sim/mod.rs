@@ -132,6 +132,7 @@ pub fn build(scenario: &Scenario, mut stack: ControlStack) -> Run {
     let ts = scenario.ts;
     // The delay predictor stays outermost, after any feed wrapping of the observer.
     let predictor = stack.estimator.take_predictor();
+    let identifier = stack.estimator.take_identifier();
     let velocity_cell = if pc.sensing.measured_velocity {
         let cell = Arc::new(VelocityCell::default());
         stack.estimator = EstimatorStage::new(Box::new(MeasuredVelocity::new(cell.clone())), ts);
@@ -151,6 +152,7 @@ pub fn build(scenario: &Scenario, mut stack: ControlStack) -> Run {
         None
     };
     stack.estimator.set_predictor(predictor);
+    stack.estimator.set_identifier(identifier);
     Run {
         nmpc_changes: scenario.nmpc_schedule().unwrap_or_default(),
         nmpc_next: 0,

@@ -17,6 +17,7 @@ pub use stack::{ControlSample, ControlStack};
 use crate::laws::reset::{AngleOffsets, RestEstimator};
 use crate::laws::set::LawSet;
 use crate::laws::Law;
+use crate::model::identify::EnergyIdentifier;
 use crate::model::{Energies, Params, State};
 use crate::observers::Observer;
 use crate::supervisor::{Jump, Mode, Path, Supervisor};
@@ -36,6 +37,9 @@ pub struct EstimatorStage {
     /// The longest stretch of missing measurements predicted through [s] (default
     /// [`PREDICT_MAX_S`], the launch's `realtime.predict_max_s`).
     predict_max_s: f64,
+    /// Online identification of the model (`controller.reswing.adapt_model`) from the
+    /// observer's estimates (before the delay prediction: the state the torque acted on).
+    identifier: Option<EnergyIdentifier>,
 }
 
 /// Samples of torque commands a controller predicts beyond the one it answers (the horizon
@@ -112,7 +116,24 @@ impl EstimatorStage {
             last: None,
             predictor: None,
             predict_max_s: PREDICT_MAX_S,
+            identifier: None,
         }
+    }
+    /// Identifies the model online from the estimates ([`EnergyIdentifier`]).
+    pub fn set_identifier(&mut self, identifier: Option<EnergyIdentifier>) {
+        self.identifier = identifier;
+    }
+    /// Takes the identifier out (to move it onto another stage wrapping this one's observer).
+    pub fn take_identifier(&mut self) -> Option<EnergyIdentifier> {
+        self.identifier.take()
+    }
+    /// The online identification, if on.
+    pub fn identifier(&self) -> Option<&EnergyIdentifier> {
+        self.identifier.as_ref()
+    }
+    /// The identified model, when a window has refined it since the last call.
+    pub fn take_model_update(&mut self) -> Option<Params> {
+        self.identifier.as_mut().and_then(|id| id.take_update())
     }
     /// The longest stretch of missing measurements [`Self::bridge`] predicts through [s]
     /// (0: none, every gap restarts the observer).
@@ -132,6 +153,9 @@ impl EstimatorStage {
     pub fn bridge(&mut self, missed: u64, u: f64) -> Bridge {
         if missed == 0 {
             return Bridge::None;
+        }
+        if let Some(id) = self.identifier.as_mut() {
+            id.restart_window();
         }
         let max = (self.predict_max_s / self.ts).round() as u64;
         match (self.model.as_ref(), self.last) {
@@ -189,6 +213,9 @@ impl EstimatorStage {
         };
         // The observer's own estimate starts a prediction through missing measurements.
         self.last = Some(x);
+        if let Some(id) = self.identifier.as_mut() {
+            id.push(&x, u);
+        }
         match &mut self.predictor {
             Some(p) => p.predict(&x, u),
             None => x,
@@ -202,6 +229,9 @@ impl EstimatorStage {
             offsets[1] - self.offsets.0[1],
         ];
         if delta != [0.0, 0.0] {
+            if let Some(id) = self.identifier.as_mut() {
+                id.restart_window();
+            }
             self.observer.shift_angles(delta);
             self.offsets = AngleOffsets(offsets);
         }
@@ -425,6 +455,14 @@ impl ControllerStage {
             last: None,
             model: None,
         }
+    }
+    /// The re-swing plans with `params` from now on (an identified model,
+    /// [`EstimatorStage::take_model_update`]); false if there is no re-swing or it refused.
+    pub fn set_reswing_model(&mut self, params: &Params) -> bool {
+        self.laws
+            .reswing
+            .as_mut()
+            .is_some_and(|r| r.set_params(params))
     }
     /// The model and period the horizon is predicted with.
     pub fn set_model(&mut self, params: Params, ts: f64) {

@@ -62,6 +62,9 @@ impl ControlStack {
     #[inline]
     pub fn step(&mut self, t: f64, raw: [f64; 2], jumps: &mut Vec<Jump>) -> ControlSample {
         let x_hat = self.estimator.step(raw, self.u_prev);
+        if let Some(model) = self.estimator.take_model_update() {
+            self.controller.set_reswing_model(&model);
+        }
         let d = self.supervision.step(t, x_hat);
         jumps.extend(d.path_jump.iter().chain(d.mode_jump.iter()).copied());
         let u = self.controller.step(&d);
