@@ -368,3 +368,33 @@ fn secured_distributed_graph_ignores_an_unauthenticated_attacker_and_records_eve
         assert_eq!(listen["status_seen"].as_u64(), Some(0), "{listen}");
     }
 }
+
+/// The CI stall of the attack test above (docs/security.md, "Defence in depth"): the plant's
+/// `ros_discovery_info` reader heard nothing from one controller (a lost key exchange of that
+/// one reader/writer pair), so every command of that controller was dropped and the lockstep
+/// graph held sim time for good. Here the plant's first reader is made deaf on purpose
+/// (`PENDUBOT_TEST_DEAF_DISCOVERY_READERS=1`): after 5 s it re-subscribes with a new reader,
+/// every controller's announcement arrives, and the run still equals the offline one.
+#[test]
+fn secured_lockstep_plant_resubscribes_when_a_controllers_discovery_data_is_missing() {
+    let (_ks, cfg) = secured_in("deaf", "distributed", "", true);
+    let dir = cfg.parent().unwrap().to_path_buf();
+    let log_path = dir.join("launch.log");
+    let exe = env!("CARGO_BIN_EXE_pendubot");
+    let script = format!(
+        "PENDUBOT_TEST_DEAF_DISCOVERY_READERS=1 {exe} launch {cfg} > {log} 2>&1\n",
+        cfg = cfg.display(),
+        log = log_path.display(),
+    );
+    let (out, log) = netns_script(&script, &log_path);
+    assert!(out.status.success(), "secured distributed launch failed:\n{log}");
+    assert!(
+        log.contains("s: re-subscribed to it with a new reader (2 so far)"),
+        "no re-subscription after 5 s:\n{log}"
+    );
+    assert!(log.contains("every controller node's ros_discovery_info arrived after"), "{log}");
+    assert!(!log.contains("starting anyway"), "{log}");
+    assert_equals_offline(&log);
+    let summary = log.lines().find(|l| l.contains("plant: loop latency")).unwrap_or_else(|| panic!("{log}"));
+    assert!(summary.contains("timeouts 0"), "{summary}");
+}

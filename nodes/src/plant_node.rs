@@ -39,6 +39,23 @@ use tracing::{error, info, warn};
 
 /// How often a lockstep stall (no command for the current sample) is reported.
 const STALL_REPORT: Duration = Duration::from_secs(1);
+/// While a controller node's `ros_discovery_info` has not arrived (its commands are all
+/// dropped), the plant replaces its reader of that topic this often
+/// ([`WriterFilter::resubscribe`]): under DDS Security a lost key exchange leaves one
+/// (reader, writer) pair deaf for good, and a new reader gets a new one.
+const RESUBSCRIBE_EVERY: Duration = Duration::from_secs(5);
+
+/// [`WriterFilter::resubscribe`], said in the log.
+fn resubscribe_discovery(f: &mut crate::writer_filter::WriterFilter, name: &str, waited_s: f64) {
+    let missing = f.unannounced();
+    match f.resubscribe() {
+        Ok(()) => warn!(
+            "{name}: no ros_discovery_info from controller node(s) {missing:?} after {waited_s:.1} s: re-subscribed to it with a new reader ({} so far)",
+            f.readers_created()
+        ),
+        Err(e) => warn!("{name}: re-subscribing to ros_discovery_info failed: {e:#}"),
+    }
+}
 
 /// The lockstep re-publication interval: RFC 6298's retransmission timeout over the round
 /// trips of samples answered at their first publication (Karn: re-published samples are not
@@ -605,20 +622,35 @@ pub fn run(
     // WriterFilter::all_controllers_announced). Bounded by plant.startup_timeout_s.
     if setup.lockstep() {
         if let Some(f) = pl.host.filter.as_mut() {
-            let deadline = std::time::Instant::now() + Duration::from_secs_f64(p.startup_timeout_s);
+            let start = std::time::Instant::now();
+            let deadline = start + Duration::from_secs_f64(p.startup_timeout_s);
+            let mut last_sub = start;
             while !f.all_controllers_announced() {
                 if stop.load(std::sync::atomic::Ordering::Relaxed) {
                     return Ok(false);
                 }
-                if std::time::Instant::now() >= deadline {
+                let now = std::time::Instant::now();
+                if now >= deadline {
                     warn!(
-                        "{name}: no ros_discovery_info from controller node(s) {:?} within {:.1} s (plant.startup_timeout_s): starting anyway, their commands are dropped until it arrives",
+                        "{name}: no ros_discovery_info from controller node(s) {:?} within {:.1} s (plant.startup_timeout_s): starting anyway, their commands are dropped until it arrives (re-subscribing every {} s while sim time waits)",
                         f.unannounced(),
-                        p.startup_timeout_s
+                        p.startup_timeout_s,
+                        RESUBSCRIBE_EVERY.as_secs()
                     );
                     break;
                 }
+                if now - last_sub >= RESUBSCRIBE_EVERY {
+                    resubscribe_discovery(f, &name, (now - start).as_secs_f64());
+                    last_sub = now;
+                }
                 std::thread::sleep(Duration::from_millis(5));
+            }
+            if f.readers_created() > 1 && f.unannounced().is_empty() {
+                info!(
+                    "{name}: every controller node's ros_discovery_info arrived after {:.2} s ({} re-subscription(s))",
+                    start.elapsed().as_secs_f64(),
+                    f.readers_created() - 1
+                );
             }
         }
     }
@@ -913,6 +945,7 @@ fn lockstep(pl: &mut PlantLoop, gate: &mut Option<crate::bringup::DriverGate>) -
         let mut resent = 0u32;
         let mut answered = false;
         let mut next_report = t_pub + STALL_REPORT;
+        let mut last_resubscribe = t_pub;
         loop {
             host.pump();
             let meter = AllocMeter::begin();
@@ -968,6 +1001,16 @@ fn lockstep(pl: &mut PlantLoop, gate: &mut Option<crate::bringup::DriverGate>) -
                 host.plant_diagnostics(snap, false);
                 next_report = now + STALL_REPORT;
             }
+            // A controller whose discovery data never arrived has all its commands dropped:
+            // ask for it again with a new reader (WriterFilter::resubscribe).
+            if now - last_resubscribe >= RESUBSCRIBE_EVERY {
+                last_resubscribe = now;
+                if let Some(f) = host.filter.as_mut() {
+                    if !f.all_controllers_announced() {
+                        resubscribe_discovery(f, &format!("sample {k}"), (now - t_pub).as_secs_f64());
+                    }
+                }
+            }
             if now - last_send >= timer.interval(resent) {
                 report.published += 1;
                 host.republish(sample);
@@ -977,6 +1020,7 @@ fn lockstep(pl: &mut PlantLoop, gate: &mut Option<crate::bringup::DriverGate>) -
             }
             let mut wake = (last_send + timer.interval(resent))
                 .min(next_report)
+                .min(last_resubscribe + RESUBSCRIBE_EVERY)
                 .min(host.next_wake(now));
             if let Some(g) = give_up {
                 wake = wake.min(t_pub + g);

@@ -1036,7 +1036,7 @@ impl Host {
                         .filter(|(_, s)| s.kind == NodeKind::Controller)
                         .map(|(n, _)| n.clone())
                         .collect();
-                    filter = Some(WriterFilter::new(&ctx, node, &ns, controllers)?);
+                    filter = Some(WriterFilter::new(&ctx, &ns, controllers)?);
                     DdsIn::Command(subscribe(node, &ns, topics::TORQUE_COMMAND, r, token)?)
                 }
             };

@@ -12,7 +12,8 @@
 //! Security (docs/security.md) is what authenticates participants.
 
 use anyhow::{anyhow, Result};
-use ros2_client::{Context, MessageTypeName, Node, Subscription};
+use ros2_client::{Context, MessageTypeName};
+use rustdds::no_key::DataReaderCdr;
 use serde::{Deserialize, Serialize};
 
 /// `rmw_dds_common/msg/Gid` (Jazzy: 16 bytes).
@@ -37,14 +38,46 @@ pub struct ParticipantEntitiesInfoMsg {
     pub node_entities_info_seq: Vec<NodeEntitiesInfoMsg>,
 }
 
+/// Test hook: the first N `ros_discovery_info` readers of the plant discard every sample
+/// (a deaf reader, as under a lost DDS Security key exchange), so that
+/// `WriterFilter::resubscribe` can be tested (tests/security.rs).
+pub const DEAF_READERS_ENV: &str = "PENDUBOT_TEST_DEAF_DISCOVERY_READERS";
+
 /// Distinct foreign writers remembered (more are counted, not listed).
 const MAX_LISTED: usize = 32;
+
+/// One DDS reader of `ros_discovery_info` (its own subscriber, so that it can be replaced).
+struct DiscoveryReader {
+    reader: DataReaderCdr<ParticipantEntitiesInfoMsg>,
+    _subscriber: rustdds::Subscriber,
+}
+
+impl DiscoveryReader {
+    fn new(ctx: &Context, topic: &rustdds::Topic, qos: &rustdds::QosPolicies) -> Result<Self> {
+        let subscriber = ctx
+            .domain_participant()
+            .create_subscriber(qos)
+            .map_err(|e| anyhow!("cannot create the ros_discovery_info subscriber: {e:?}"))?;
+        let reader = subscriber
+            .create_datareader_no_key_cdr::<ParticipantEntitiesInfoMsg>(topic, Some(qos.clone()))
+            .map_err(|e| anyhow!("cannot subscribe to ros_discovery_info: {e:?}"))?;
+        Ok(Self { reader, _subscriber: subscriber })
+    }
+}
 
 /// The plant's filter of DDS torque commands by writer.
 pub struct WriterFilter {
     namespace: String,
     controllers: Vec<String>,
-    discovery: Subscription<ParticipantEntitiesInfoMsg>,
+    ctx: Context,
+    topic: rustdds::Topic,
+    qos: rustdds::QosPolicies,
+    discovery: DiscoveryReader,
+    /// Readers of `ros_discovery_info` created so far (1 + re-subscriptions).
+    readers_created: u32,
+    /// Test hook (`PENDUBOT_TEST_DEAF_DISCOVERY_READERS`): the first this many readers
+    /// discard what they receive, as a reader whose key exchange was lost would.
+    deaf_readers: u32,
     /// Per participant: the writer GIDs of our controller nodes it announced.
     announced: Vec<([u8; 16], Vec<[u8; 16]>)>,
     /// GUID prefixes of the participants (processes) whose latest announcement names one of
@@ -73,9 +106,9 @@ pub struct FilterSnap {
 }
 
 impl WriterFilter {
-    /// Subscribes to `ros_discovery_info` with `node`; `controllers` are the controller nodes
-    /// of the launch config (in `namespace`).
-    pub fn new(ctx: &Context, node: &mut Node, namespace: &str, controllers: Vec<String>) -> Result<Self> {
+    /// Subscribes to `ros_discovery_info` in the participant of `ctx`; `controllers` are the
+    /// controller nodes of the launch config (in `namespace`).
+    pub fn new(ctx: &Context, namespace: &str, controllers: Vec<String>) -> Result<Self> {
         let qos = ros2_client::QosProfile::subscription_default()
             .reliability_reliable(ros2_client::qos::WhenFull::Wait(std::time::Duration::ZERO))
             .durability(ros2_client::qos::Durability::TransientLocal)
@@ -90,13 +123,20 @@ impl WriterFilter {
                 &qos,
             )
             .map_err(|e| anyhow!("cannot create the topic ros_discovery_info: {e:?}"))?;
-        let discovery = node
-            .create_subscription(&topic, Some(qos))
-            .map_err(|e| anyhow!("cannot subscribe to ros_discovery_info: {e:?}"))?;
+        let qos: rustdds::QosPolicies = (&qos).into();
+        let discovery = DiscoveryReader::new(ctx, &topic, &qos)?;
         Ok(Self {
             namespace: namespace.trim_end_matches('/').to_string(),
             controllers,
+            ctx: ctx.clone(),
+            topic,
+            qos,
             discovery,
+            readers_created: 1,
+            deaf_readers: std::env::var(DEAF_READERS_ENV)
+                .ok()
+                .and_then(|v| v.trim().parse().ok())
+                .unwrap_or(0),
             announced: Vec::new(),
             hosts: Vec::new(),
             trusted: Vec::new(),
@@ -110,8 +150,9 @@ impl WriterFilter {
     pub fn refresh(&mut self) -> bool {
         let mut changed = false;
         loop {
-            let info = match self.discovery.take() {
-                Ok(Some((m, _))) => m,
+            let info = match self.discovery.reader.take_next_sample() {
+                Ok(Some(_)) if self.readers_created <= self.deaf_readers => continue,
+                Ok(Some(s)) => s.into_value(),
                 Ok(None) => break,
                 Err(e) => {
                     crate::warn_limited!("reading ros_discovery_info: {e:?}");
@@ -178,6 +219,26 @@ impl WriterFilter {
     pub fn all_controllers_announced(&mut self) -> bool {
         self.refresh();
         self.controllers.iter().all(|c| self.seen.contains(c))
+    }
+
+    /// Replaces the `ros_discovery_info` reader by a new one (a new reader GUID: a new
+    /// discovery match with every announcing writer, and under DDS Security a new key exchange
+    /// in both directions; the writers are transient-local, so their latest announcement
+    /// arrives again). What was read so far is kept. For a controller whose announcement has
+    /// not arrived long after start-up: with DDS Security, a (reader, writer) pair whose key
+    /// exchange was lost stays deaf for good in RustDDS 0.15.1 (docs/security.md), while the
+    /// same controller's torque commands do arrive (another pair) and would all be dropped.
+    pub fn resubscribe(&mut self) -> Result<()> {
+        // Read what the old reader holds before it goes.
+        self.refresh();
+        self.discovery = DiscoveryReader::new(&self.ctx, &self.topic, &self.qos)?;
+        self.readers_created += 1;
+        Ok(())
+    }
+
+    /// `ros_discovery_info` readers created so far (1 + the re-subscriptions).
+    pub fn readers_created(&self) -> u32 {
+        self.readers_created
     }
 
     /// The controller nodes not announced yet.
