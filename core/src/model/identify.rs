@@ -86,7 +86,12 @@ impl ModelAdaptation {
         positive("window", self.window, 10.0, "a duration [s]")?;
         positive("memory", self.memory, 3600.0, "a duration [s]")?;
         positive("prior", self.prior, 10.0, "a relative standard deviation")?;
-        positive("friction_prior", self.friction_prior, 100.0, "a standard deviation")?;
+        positive(
+            "friction_prior",
+            self.friction_prior,
+            100.0,
+            "a standard deviation",
+        )?;
         positive("equation_std", self.equation_std, 100.0, "an energy [J]")?;
         if !(self.bound.is_finite() && self.bound > 1.0 && self.bound <= 100.0) {
             return Err(ConfigError {
@@ -169,7 +174,8 @@ pub struct EnergyIdentifier {
 impl EnergyIdentifier {
     pub fn new(nominal: &Params, cfg: ModelAdaptation, ts: f64) -> Self {
         let per_window = ((cfg.window / ts).round() as usize).max(1);
-        let capacity = ((cfg.memory / (per_window as f64 * ts)).round() as usize).clamp(1, MAX_WINDOWS);
+        let capacity =
+            ((cfg.memory / (per_window as f64 * ts)).round() as usize).clamp(1, MAX_WINDOWS);
         let t = &nominal.theta;
         let mut prior_mean = Vec9::zeros();
         let mut prior_info = Vec9::zeros();
@@ -466,7 +472,11 @@ mod tests {
         let e = c.validate("controller.reswing.adapt_model").unwrap_err();
         assert_eq!(e.path, "controller.reswing.adapt_model.memory");
         c.memory = 100.0;
-        assert!(c.validate("x").unwrap_err().message.contains("at most 64 windows"));
+        assert!(c
+            .validate("x")
+            .unwrap_err()
+            .message
+            .contains("at most 64 windows"));
         let mut c = ModelAdaptation::default();
         c.bound = 1.0;
         assert!(c.validate("x").unwrap_err().path.ends_with("bound"));
