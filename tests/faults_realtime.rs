@@ -262,11 +262,19 @@ fn assert_stale_backlog_reported_and_recaught(log: &str) {
         .unwrap()
         .parse()
         .unwrap();
-    // A 1 s stop queues up to a second of estimates; how many of them survive the readers'
-    // bounded histories and arrive (older than 50 ms) depends on the load: at 2 kHz on a busy
-    // 2-core CI machine 248 did, locally ~1000. At least 100 (more than one 50 ms stale window
-    // at either rate) shows the backlog was found stale and skipped rather than served.
-    assert!(skipped >= 100, "stale estimates skipped {skipped}:\n{log}");
+    // A 1 s stop queues up to a second of estimates; how many of them survive the sockets'
+    // buffers and the readers' bounded histories and arrive depends on the load (at 2 kHz on a
+    // 2-core CI machine 78 and 248 did in two runs, locally ~1000). So the count is only asked
+    // to be positive; what shows the backlog was found stale is the age of the oldest one
+    // skipped: about the length of the stop, far beyond the 50 ms limit.
+    assert!(skipped >= 1, "stale estimates skipped {skipped}:\n{log}");
+    let oldest_ms: u64 = log
+        .split("stale on arrival (up to ")
+        .nth(1)
+        .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no age of the stale estimates:\n{log}"));
+    assert!(oldest_ms >= 500, "the oldest stale estimate was {oldest_ms} ms old:\n{log}");
     assert!(
         jumps[starved..].iter().any(|j| j.2 == -3 && j.3 == 4),
         "not caught again after the stop: {jumps:?}\n{log}"
