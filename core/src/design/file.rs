@@ -522,9 +522,8 @@ impl Design {
             .estimator
             .set_predictor(crate::stages::DelayPredictor::new(params, scenario.ts, steps));
         if let Some(a) = c.reswing.and_then(|r| r.adapt_model) {
-            stack.estimator.set_identifier(Some(
-                crate::model::identify::EnergyIdentifier::new(&params, a, scenario.ts),
-            ));
+            let identifier = crate::model::identify::EnergyIdentifier::new(&params, a, scenario.ts);
+            stack.estimator.set_identifier(Some(identifier));
         }
         if scenario.unified() {
             let schedule = scenario.setpoint_schedule()?;
