@@ -253,6 +253,12 @@ fn model_error_scenario(
     path.display().to_string()
 }
 
+/// `pendubot sim` of [`model_error_scenario`]: the run summary.
+fn sim_model_error(dir: &std::path::Path, tag: &str, mismatch: serde_json::Value, drop: &[&str]) -> Value {
+    let p = model_error_scenario(dir, tag, mismatch, drop);
+    pendubot_json(&["sim", &p, "--json", "--no-output"]).0
+}
+
 /// The benchmark's success box around the upright on a run summary's final state
 /// ([φ1, φ̇1, φ2, φ̇2]: |φ1|, |φ2| < 0.35 rad wrapped, |φ̇1|, |φ̇2| < 1 rad/s).
 fn ends_upright(v: &Value) -> bool {
@@ -274,13 +280,11 @@ fn with_a_wrong_link_2_the_damped_reswing_ends_upright() {
     ];
     for (tag, m) in cases {
         // (Both on the nominal model: the damping alone.)
-        let p = model_error_scenario(&dir, tag, m.clone(), &["adapt_model"]);
-        let (v, _) = pendubot_json(&["sim", &p, "--json", "--no-output"]);
+        let v = sim_model_error(&dir, tag, m.clone(), &["adapt_model"]);
         let jumps = mode_jumps(&v);
         assert!(jumps.iter().any(|j| j.1 == 3 && j.2 == 14), "{tag}: {jumps:?}");
         assert!(ends_upright(&v), "{tag} with the damped re-swing: {v}");
-        let p = model_error_scenario(&dir, &format!("{tag}-default"), m, &["adapt_model", "nmpc"]);
-        let (v, _) = pendubot_json(&["sim", &p, "--json", "--no-output"]);
+        let v = sim_model_error(&dir, &format!("{tag}-default"), m, &["adapt_model", "nmpc"]);
         assert!(!ends_upright(&v), "{tag} with the default re-swing NMPC: {v}");
     }
 }
@@ -296,13 +300,11 @@ fn with_a_light_link_2_the_reswing_on_the_identified_model_ends_upright() {
         ("m2r2-0.8", serde_json::json!({ "m2r2": 0.8 })),
     ];
     for (tag, m) in cases {
-        let p = model_error_scenario(&dir, tag, m.clone(), &[]);
-        let (v, _) = pendubot_json(&["sim", &p, "--json", "--no-output"]);
+        let v = sim_model_error(&dir, tag, m.clone(), &[]);
         let jumps = mode_jumps(&v);
         assert!(jumps.iter().any(|j| j.1 == 3 && j.2 == 14), "{tag}: {jumps:?}");
         assert!(ends_upright(&v), "{tag} with the identified model: {v}");
-        let p = model_error_scenario(&dir, &format!("{tag}-nominal"), m, &["adapt_model"]);
-        let (v, _) = pendubot_json(&["sim", &p, "--json", "--no-output"]);
+        let v = sim_model_error(&dir, &format!("{tag}-nominal"), m, &["adapt_model"]);
         assert!(!ends_upright(&v), "{tag} on the nominal model: {v}");
     }
 }
